@@ -1,0 +1,6 @@
+fn main() {
+    beed_build::link(beed_build::Natives {
+        mujoco: true,
+        torch: true,
+    });
+}

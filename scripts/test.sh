@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# The README's second command: set everything up and run the whole test suite, with the same
+# formatting and lint gates as CI (.ci/run calls exactly this).
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+bash scripts/setup.sh --test "$@"
+. scripts/env.sh
+echo "==> cargo fmt --check"
+cargo fmt --all --check
+echo "==> cargo clippy (warnings are errors)"
+cargo clippy --release --locked --workspace --all-targets -- -D warnings
+echo "==> cargo build (the end-to-end tests drive the real binaries)"
+cargo build --release --locked --workspace --bins
+echo "==> cargo test"
+cargo test --release --locked --workspace
