@@ -1,8 +1,19 @@
 //! `bee` owns the BEE algorithm and nothing else: the VAE, latent dynamics, relevance
 //! discriminators and SMM models, the CEM planner, the explorers (BEE, Disagreement, SMM, Random),
-//! the replay buffer and the training schedule. It does no I/O: the daemon feeds it frames and
-//! persists what it returns.
+//! the replay buffer and the training schedule. It does no I/O beyond model checkpoints handed
+//! to it as paths: the daemon feeds it frames and persists what it returns.
 
+pub mod augment;
+pub mod config;
 pub mod device;
+pub mod explore;
+pub mod models;
+pub mod optim;
+pub mod planner;
+pub mod replay;
+pub mod world;
 
+pub use config::{BeeConfig, Method, Preset};
 pub use device::{select_device, set_torch_threads, DeviceError, DeviceKind};
+pub use explore::{Explorer, ExplorerError, TrainStats};
+pub use replay::{EpisodeData, Replay};

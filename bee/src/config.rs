@@ -1,0 +1,242 @@
+//! Every setting of the algorithm, with the paper's numbers as defaults (`paper` preset) and a
+//! `tiny` preset small enough for tests. Where the authors' released code differs from the paper,
+//! the released variant is an option.
+
+use crate::device::DeviceKind;
+use crate::models::discriminator::EnsembleReward;
+use crate::models::dynamics::DynamicsKind;
+use crate::planner::cem::CemConfig;
+use serde::{Deserialize, Serialize};
+
+/// The exploration method.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Batch Exploration with Examples: max of relevance discriminators.
+    #[default]
+    Bee,
+    /// Variance of an ensemble of dynamics models (Plan2Explore-style).
+    Disagreement,
+    /// State marginal matching: log p*(z) − log p(z).
+    Smm,
+    /// Uniform random actions.
+    Random,
+}
+
+impl Method {
+    /// The method's name as written in configs and datasets.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Method::Bee => "bee",
+            Method::Disagreement => "disagreement",
+            Method::Smm => "smm",
+            Method::Random => "random",
+        }
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "bee" => Ok(Self::Bee),
+            "disagreement" => Ok(Self::Disagreement),
+            "smm" => Ok(Self::Smm),
+            "random" => Ok(Self::Random),
+            o => Err(format!(
+                "unknown method '{o}': use bee, disagreement, smm or random"
+            )),
+        }
+    }
+}
+
+/// When the discriminators are updated.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DiscriminatorSchedule {
+    /// Once at the end of each episode (paper appendix, released code).
+    #[default]
+    PerEpisode,
+    /// In every one of the U updates (the paper's Algorithm 1).
+    EveryUpdate,
+}
+
+/// Which presets exist.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Preset {
+    /// Every number from the paper.
+    #[default]
+    Paper,
+    /// Small models and samples for tests and the quickstart.
+    Tiny,
+}
+
+/// All algorithm settings of a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BeeConfig {
+    /// Exploration method.
+    pub method: Method,
+    /// Where tensors live.
+    pub device: DeviceKind,
+    /// libtorch intra-op threads; 0 = all cores but one.
+    pub torch_threads: usize,
+    /// Latent size L.
+    pub latent: i64,
+    /// KL weight of the image VAE.
+    pub vae_beta: f64,
+    /// Adam learning rate (one optimizer per model).
+    pub lr: f64,
+    /// Dynamics architecture.
+    pub dynamics: DynamicsKind,
+    /// Hidden width of dynamics networks.
+    pub dynamics_hidden: i64,
+    /// Discriminator ensemble size.
+    pub discriminators: usize,
+    /// How the ensemble's outputs become the reward.
+    pub ensemble_reward: EnsembleReward,
+    /// When the discriminators are trained.
+    pub discriminator_schedule: DiscriminatorSchedule,
+    /// Mixup α (λ ~ Beta(α, α)).
+    pub mixup_alpha: f64,
+    /// `None`: the loss is the mixup BCE alone (paper). `Some(w)`: clean BCE + w · mixup BCE (released code: 0.1).
+    pub mixup_weight: Option<f64>,
+    /// Dynamics models in the Disagreement ensemble.
+    pub disagreement_models: usize,
+    /// SMM latent-VAE code size.
+    pub smm_code: i64,
+    /// SMM latent-VAE β.
+    pub smm_beta: f64,
+    /// Weight of log p*(z) in the SMM reward (paper 1; released code 1000).
+    pub smm_example_weight: f64,
+    /// Episodes of uniform random actions before planning starts.
+    pub warmup_episodes: usize,
+    /// Model updates after each episode (U).
+    pub updates_per_episode: usize,
+    /// Batch size of every update (frames or sequences).
+    pub batch_size: usize,
+    /// Sequences are drawn from this many most recent episodes.
+    pub recent_episodes: usize,
+    /// Dynamics horizon curriculum: `(episodes, H)` stages in order; after the last, `final_horizon`.
+    pub horizon_curriculum: Vec<(usize, usize)>,
+    /// Dynamics horizon after the curriculum.
+    pub final_horizon: usize,
+    /// Crop augmentation padding in pixels.
+    pub crop_pad: i64,
+    /// Train the VAE on a balanced batch of example frames too (sim: yes; the real robot: no).
+    pub vae_examples: bool,
+    /// The exploration planner.
+    pub planner: CemConfig,
+    /// Probability of replacing each planned action by a uniformly random one.
+    pub random_action_prob: f64,
+    /// Steps executed per plan before replanning.
+    pub replan_every: usize,
+}
+
+impl Default for BeeConfig {
+    fn default() -> Self {
+        Self::preset(Preset::Paper)
+    }
+}
+
+impl BeeConfig {
+    /// The settings of a preset.
+    pub fn preset(p: Preset) -> Self {
+        let paper = Self {
+            method: Method::Bee,
+            device: DeviceKind::Cpu,
+            torch_threads: 0,
+            latent: 256,
+            vae_beta: 1e-3,
+            lr: 1e-3,
+            dynamics: DynamicsKind::Lstm,
+            dynamics_hidden: 128,
+            discriminators: 3,
+            ensemble_reward: EnsembleReward::Max,
+            discriminator_schedule: DiscriminatorSchedule::PerEpisode,
+            mixup_alpha: 1.0,
+            mixup_weight: None,
+            disagreement_models: 5,
+            smm_code: 100,
+            smm_beta: 0.5,
+            smm_example_weight: 1.0,
+            warmup_episodes: 100,
+            updates_per_episode: 20,
+            batch_size: 32,
+            recent_episodes: 500,
+            horizon_curriculum: vec![(50, 2), (100, 4), (150, 8)],
+            final_horizon: 10,
+            crop_pad: 4,
+            vae_examples: true,
+            planner: CemConfig::default(),
+            random_action_prob: 0.1,
+            replan_every: 10,
+        };
+        match p {
+            Preset::Paper => paper,
+            Preset::Tiny => Self {
+                latent: 32,
+                dynamics_hidden: 32,
+                warmup_episodes: 1,
+                updates_per_episode: 2,
+                batch_size: 8,
+                horizon_curriculum: vec![(1, 2)],
+                final_horizon: 4,
+                planner: CemConfig {
+                    samples: 64,
+                    ..CemConfig::default()
+                },
+                ..paper
+            },
+        }
+    }
+
+    /// The dynamics horizon H for training after `episodes` collected episodes.
+    pub fn horizon_at(&self, episodes: usize) -> usize {
+        let mut start = 0;
+        for &(len, h) in &self.horizon_curriculum {
+            if episodes < start + len {
+                return h;
+            }
+            start += len;
+        }
+        self.final_horizon
+    }
+
+    /// Checks the settings for values that cannot work, with a message that says which.
+    pub fn validate(&self) -> Result<(), String> {
+        let pos = [
+            ("latent", self.latent as f64),
+            ("lr", self.lr),
+            ("batch_size", self.batch_size as f64),
+            ("discriminators", self.discriminators as f64),
+            ("disagreement_models", self.disagreement_models as f64),
+            ("planner.samples", self.planner.samples as f64),
+            ("planner.horizon", self.planner.horizon as f64),
+            ("replan_every", self.replan_every as f64),
+            ("final_horizon", self.final_horizon as f64),
+        ];
+        for (k, v) in pos {
+            if v.is_nan() || v <= 0.0 {
+                return Err(format!("{k} must be > 0 (got {v})"));
+            }
+        }
+        if self.method == Method::Disagreement && self.disagreement_models < 2 {
+            return Err("disagreement needs at least 2 dynamics models".into());
+        }
+        if !(0.0..=1.0).contains(&self.random_action_prob) {
+            return Err(format!(
+                "random_action_prob must be in [0, 1] (got {})",
+                self.random_action_prob
+            ));
+        }
+        if self.replan_every > self.planner.horizon {
+            return Err(format!(
+                "replan_every ({}) cannot exceed the planning horizon ({})",
+                self.replan_every, self.planner.horizon
+            ));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,103 @@
+//! BEE's reward: relevance discriminators on the latent, trained to tell example states (1)
+//! from the agent's states (0); the reward is their aggregate (max by default) probability.
+
+use super::{load_trained, save_trained, RewardModel, UpdateCtx};
+use crate::augment::{mixup_lambda, random_crop};
+use crate::config::BeeConfig;
+use crate::models::discriminator::{bce, mixup_bce, Discriminator, EnsembleReward};
+use crate::world::Trained;
+use std::path::Path;
+use tch::{Device, Kind, Tensor};
+
+/// The discriminator ensemble, one optimizer per member.
+pub struct BeeReward {
+    members: Vec<Trained<Discriminator>>,
+    mode: EnsembleReward,
+}
+
+impl BeeReward {
+    /// Builds `cfg.discriminators` members, each with its own random initialisation.
+    pub fn new(cfg: &BeeConfig, device: Device) -> Self {
+        let members = (0..cfg.discriminators)
+            .map(|_| Trained::new(device, cfg.lr, |p| Discriminator::new(p, cfg.latent)))
+            .collect();
+        Self {
+            members,
+            mode: cfg.ensemble_reward,
+        }
+    }
+
+    /// One step of every member, each on its own balanced batch of cropped frames.
+    fn step(&mut self, ctx: &mut UpdateCtx) -> Option<f64> {
+        if ctx.examples.is_empty() || ctx.replay.is_empty() {
+            return None;
+        }
+        let n = ctx.cfg.batch_size;
+        let mut total = 0.0;
+        for m in &mut self.members {
+            let pos = ctx.sample_examples(n);
+            let neg = ctx.replay.sample_frames(n, ctx.rng);
+            let x = Tensor::cat(&[ctx.world.frames(&pos, n), ctx.world.frames(&neg, n)], 0);
+            let z = tch::no_grad(|| ctx.world.vae.net.embed(&random_crop(&x, ctx.cfg.crop_pad)));
+            let dev = z.device();
+            let y = Tensor::cat(
+                &[
+                    Tensor::ones([n as i64], (Kind::Float, dev)),
+                    Tensor::zeros([n as i64], (Kind::Float, dev)),
+                ],
+                0,
+            );
+            let lam = mixup_lambda(2 * n as i64, ctx.cfg.mixup_alpha, dev);
+            let mixed = mixup_bce(&m.net, &z, &y, &lam);
+            let loss = match ctx.cfg.mixup_weight {
+                None => mixed,
+                Some(w) => bce(&m.net, &z, &y) + mixed * w,
+            };
+            m.opt.backward_step(&loss);
+            total += f64::try_from(&loss).unwrap_or(f64::NAN);
+        }
+        Some(total / self.members.len() as f64)
+    }
+
+    /// Reward aggregated over the members (also used by tests).
+    pub fn reward(&self, z: &Tensor) -> Tensor {
+        let probs: Vec<Tensor> = self
+            .members
+            .iter()
+            .map(|m| m.net.logits(z, false).sigmoid())
+            .collect();
+        match self.mode {
+            EnsembleReward::Single => probs[0].shallow_clone(),
+            EnsembleReward::Max => Tensor::stack(&probs, 0).amax([0i64].as_slice(), false),
+            EnsembleReward::MeanVar => {
+                let p = Tensor::stack(&probs, 0);
+                p.mean_dim([0i64].as_slice(), false, Kind::Float)
+                    + p.var_dim([0i64].as_slice(), false, false)
+            }
+        }
+    }
+}
+
+impl RewardModel for BeeReward {
+    fn latent_reward(&self, z: &Tensor) -> Option<Tensor> {
+        Some(self.reward(z))
+    }
+    fn update(&mut self, ctx: &mut UpdateCtx) -> Option<f64> {
+        self.step(ctx)
+    }
+    fn update_per_episode(&mut self, ctx: &mut UpdateCtx) -> Option<f64> {
+        self.step(ctx)
+    }
+    fn save(&self, dir: &Path) -> Result<(), tch::TchError> {
+        for (i, m) in self.members.iter().enumerate() {
+            save_trained(m, &dir.join(format!("discriminator{i}")))?;
+        }
+        Ok(())
+    }
+    fn load(&mut self, dir: &Path) -> Result<(), tch::TchError> {
+        for (i, m) in self.members.iter_mut().enumerate() {
+            load_trained(m, &dir.join(format!("discriminator{i}")))?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,375 @@
+//! Explorers: the policy that picks actions during collection, and the training it does between
+//! episodes. BEE and its baselines share the world model and the CEM planner and differ only in
+//! the reward they plan for ([`RewardModel`]).
+
+pub mod bee;
+pub mod disagreement;
+pub mod random;
+pub mod smm;
+
+use crate::config::{BeeConfig, DiscriminatorSchedule, Method};
+use crate::device::{select_device, DeviceError};
+use crate::planner::cem;
+use crate::replay::Replay;
+use crate::world::WorldModel;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use std::path::Path;
+use tch::{Device, Kind, Tensor};
+
+/// The reward a method plans for.
+pub trait RewardModel {
+    /// State reward `[N]` of latents `[N, L]`, for methods that score states (BEE, SMM).
+    fn latent_reward(&self, z: &Tensor) -> Option<Tensor>;
+
+    /// Score `[M]` of predicted latents `[K, M, T, L]` (K dynamics models): by default the state
+    /// reward summed over the predicted steps t+1..t+T of the ensemble-mean prediction.
+    fn trajectory_score(&self, preds: &Tensor) -> Tensor {
+        let p = preds.mean_dim([0i64].as_slice(), false, Kind::Float);
+        let (m, t, l) = (p.size()[0], p.size()[1], p.size()[2]);
+        let r = self
+            .latent_reward(&p.view([m * t, l]))
+            .expect("state-reward model");
+        r.view([m, t])
+            .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
+    }
+
+    /// Reward `[T]` of executed transitions: next latents `[T, L]`, one-step predictions `[K, T, L]`.
+    fn transition_rewards(&self, next_z: &Tensor, _one_step: &Tensor) -> Tensor {
+        self.latent_reward(next_z).expect("state-reward model")
+    }
+
+    /// Called in each of the U updates after an episode; returns a loss when it trained.
+    fn update(&mut self, _ctx: &mut UpdateCtx) -> Option<f64> {
+        None
+    }
+
+    /// Called once at the end of each episode's updates; returns a loss when it trained.
+    fn update_per_episode(&mut self, _ctx: &mut UpdateCtx) -> Option<f64> {
+        None
+    }
+
+    /// Saves the model's variables and optimizer state under `dir`.
+    fn save(&self, dir: &Path) -> Result<(), tch::TchError>;
+
+    /// Restores what [`RewardModel::save`] wrote.
+    fn load(&mut self, dir: &Path) -> Result<(), tch::TchError>;
+}
+
+/// What a reward model may use while it trains.
+pub struct UpdateCtx<'a> {
+    /// The world model (frozen here: encode without grad).
+    pub world: &'a WorldModel,
+    /// Agent data.
+    pub replay: &'a Replay,
+    /// Example frames (`K · frame_len` bytes).
+    pub examples: &'a [u8],
+    /// The run's settings.
+    pub cfg: &'a BeeConfig,
+    /// Seeded randomness.
+    pub rng: &'a mut StdRng,
+}
+
+impl UpdateCtx<'_> {
+    /// `n` example frames drawn with replacement.
+    pub fn sample_examples(&mut self, n: usize) -> Vec<u8> {
+        sample_examples(self.examples, self.replay.frame_len(), n, self.rng)
+    }
+}
+
+fn sample_examples(examples: &[u8], fl: usize, n: usize, rng: &mut impl Rng) -> Vec<u8> {
+    let k = examples.len() / fl;
+    let mut out = Vec::with_capacity(n * fl);
+    for _ in 0..n {
+        let i = rng.gen_range(0..k);
+        out.extend_from_slice(&examples[i * fl..(i + 1) * fl]);
+    }
+    out
+}
+
+/// Losses and counters of one round of training.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct TrainStats {
+    /// Mean VAE loss over the updates.
+    pub vae_loss: Option<f64>,
+    /// Mean dynamics loss over the updates.
+    pub dynamics_loss: Option<f64>,
+    /// Mean reward-model loss (discriminators / SMM densities).
+    pub reward_loss: Option<f64>,
+    /// Dynamics horizon used.
+    pub horizon: usize,
+}
+
+/// Errors of building or restoring an explorer.
+#[derive(Debug, thiserror::Error)]
+pub enum ExplorerError {
+    /// The device is not usable.
+    #[error(transparent)]
+    Device(#[from] DeviceError),
+    /// The settings cannot work.
+    #[error("invalid settings: {0}")]
+    Config(String),
+    /// No example frames although the method needs them.
+    #[error("method '{0}' needs example images, and none were given")]
+    NoExamples(&'static str),
+    /// A checkpoint could not be written or read.
+    #[error("checkpoint {path}: {source}")]
+    Checkpoint {
+        /// The file or folder.
+        path: String,
+        /// What libtorch said.
+        #[source]
+        source: tch::TchError,
+    },
+}
+
+/// An explorer: world model + reward model + planner + training schedule.
+pub struct Explorer {
+    cfg: BeeConfig,
+    device: Device,
+    action_dim: usize,
+    frame_len: usize,
+    world: WorldModel,
+    reward: Box<dyn RewardModel>,
+    examples: Vec<u8>,
+    rng: StdRng,
+    seed: u64,
+}
+
+impl Explorer {
+    /// Builds an explorer for `image = (h, w)` RGB frames and `action_dim` actions in [−1, 1].
+    pub fn new(
+        cfg: BeeConfig,
+        image: (usize, usize),
+        action_dim: usize,
+        examples: Vec<u8>,
+        seed: u64,
+    ) -> Result<Self, ExplorerError> {
+        cfg.validate().map_err(ExplorerError::Config)?;
+        if image != (64, 64) {
+            return Err(ExplorerError::Config(format!(
+                "the paper's VAE is built for 64×64 frames, got {}×{}: set the env's image size to 64",
+                image.0, image.1
+            )));
+        }
+        let frame_len = image.0 * image.1 * 3;
+        if !examples.len().is_multiple_of(frame_len) {
+            return Err(ExplorerError::Config(
+                "example bytes are not a whole number of frames".into(),
+            ));
+        }
+        if examples.is_empty() && matches!(cfg.method, Method::Bee | Method::Smm) {
+            return Err(ExplorerError::NoExamples(cfg.method.as_str()));
+        }
+        let device = select_device(cfg.device)?;
+        tch::manual_seed(seed as i64);
+        let n_dyn = if cfg.method == Method::Disagreement {
+            cfg.disagreement_models
+        } else {
+            1
+        };
+        let world = WorldModel::new(&cfg, device, image, action_dim, n_dyn);
+        let reward: Box<dyn RewardModel> = match cfg.method {
+            Method::Bee => Box::new(bee::BeeReward::new(&cfg, device)),
+            Method::Disagreement => Box::new(disagreement::DisagreementReward),
+            Method::Smm => Box::new(smm::SmmReward::new(&cfg, device)),
+            Method::Random => Box::new(random::RandomReward),
+        };
+        Ok(Self {
+            cfg,
+            device,
+            action_dim,
+            frame_len,
+            world,
+            reward,
+            examples,
+            rng: StdRng::seed_from_u64(seed),
+            seed,
+        })
+    }
+
+    /// Reseeds every random source for episode `index`, so a resumed run repeats exactly what an
+    /// uninterrupted one would have done.
+    pub fn begin_episode(&mut self, index: u64) {
+        let s = self
+            .seed
+            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            .wrapping_add(index.wrapping_mul(0xD1B5_4A32_D192_ED03));
+        tch::manual_seed((s >> 1) as i64);
+        self.rng = StdRng::seed_from_u64(s);
+    }
+
+    /// Whether episode `index` (0-based) is a warm-up episode of uniform random actions.
+    pub fn is_warmup(&self, index: usize) -> bool {
+        self.cfg.method == Method::Random || index < self.cfg.warmup_episodes
+    }
+
+    /// Plans the next `planner.horizon` actions (row-major `[T, A]`) from the current frame, with
+    /// each action replaced by a uniformly random one with probability `random_action_prob`.
+    /// Returns uniform random actions during warm-up and for the Random method.
+    pub fn plan(&mut self, frame: &[u8], episode_index: usize) -> Vec<f32> {
+        let (t, a) = (self.cfg.planner.horizon, self.action_dim);
+        if self.is_warmup(episode_index) {
+            return (0..t * a)
+                .map(|_| self.rng.gen_range(-1.0f32..=1.0))
+                .collect();
+        }
+        let z0 = self.world.embed(frame, 1);
+        let world = &self.world;
+        let reward = &self.reward;
+        let plan = cem::plan(&self.cfg.planner, a, -1.0, 1.0, self.device, |seqs| {
+            reward.trajectory_score(&world.rollout(&z0, seqs))
+        });
+        let mut actions: Vec<f32> =
+            Vec::<f32>::try_from(plan.actions.flatten(0, -1)).expect("f32 plan");
+        for step in actions.chunks_mut(a) {
+            if self.rng.gen::<f64>() < self.cfg.random_action_prob {
+                for v in step.iter_mut() {
+                    *v = self.rng.gen_range(-1.0f32..=1.0);
+                }
+            }
+        }
+        actions
+    }
+
+    /// The exploration reward of each executed transition of an episode: `frames` holds T + 1
+    /// frames, `actions` T actions. Zeros for the Random method.
+    pub fn transition_rewards(&self, frames: &[u8], actions: &[f32]) -> Vec<f32> {
+        let t = actions.len() / self.action_dim;
+        if self.cfg.method == Method::Random || t == 0 {
+            return vec![0.0; t];
+        }
+        tch::no_grad(|| {
+            let z = self.world.embed(frames, t + 1);
+            let a = Tensor::from_slice(actions)
+                .view([t as i64, self.action_dim as i64])
+                .to_device(self.device);
+            let z_prev = z.narrow(0, 0, t as i64);
+            let one_step = Tensor::stack(
+                &self
+                    .world
+                    .dynamics
+                    .iter()
+                    .map(|d| d.net.step(&z_prev, &a, &d.net.initial_state(t as i64)).0)
+                    .collect::<Vec<_>>(),
+                0,
+            );
+            let r = self
+                .reward
+                .transition_rewards(&z.narrow(0, 1, t as i64), &one_step);
+            Vec::<f32>::try_from(r.to_kind(Kind::Float).to_device(Device::Cpu))
+                .expect("f32 rewards")
+        })
+    }
+
+    /// The training after an episode: U updates of VAE and dynamics (and the reward model when it
+    /// trains every update), then the per-episode reward-model update. `episodes` is the number of
+    /// episodes collected so far (it sets the dynamics horizon). Random trains nothing.
+    pub fn train(&mut self, replay: &Replay, episodes: usize) -> TrainStats {
+        let h = self.cfg.horizon_at(episodes);
+        let mut stats = TrainStats {
+            horizon: h,
+            ..Default::default()
+        };
+        if self.cfg.method == Method::Random || replay.is_empty() {
+            return stats;
+        }
+        let (mut vae, mut dyn_, mut rew) = (Vec::new(), Vec::new(), Vec::new());
+        let bs = self.cfg.batch_size;
+        for _ in 0..self.cfg.updates_per_episode {
+            let agent = replay.sample_frames(bs, &mut self.rng);
+            let ex = (self.cfg.vae_examples && !self.examples.is_empty())
+                .then(|| sample_examples(&self.examples, self.frame_len, bs, &mut self.rng));
+            vae.push(self.world.vae_step(
+                &agent,
+                ex.as_deref(),
+                self.cfg.crop_pad,
+                self.cfg.vae_beta,
+            ));
+            if let Some(l) = self.world.dynamics_step(replay, bs, h, &mut self.rng) {
+                dyn_.push(l);
+            }
+            let every = self.cfg.method == Method::Smm
+                || self.cfg.discriminator_schedule == DiscriminatorSchedule::EveryUpdate;
+            if every {
+                let mut ctx = UpdateCtx {
+                    world: &self.world,
+                    replay,
+                    examples: &self.examples,
+                    cfg: &self.cfg,
+                    rng: &mut self.rng,
+                };
+                if let Some(l) = self.reward.update(&mut ctx) {
+                    rew.push(l);
+                }
+            }
+        }
+        if self.cfg.discriminator_schedule == DiscriminatorSchedule::PerEpisode {
+            let mut ctx = UpdateCtx {
+                world: &self.world,
+                replay,
+                examples: &self.examples,
+                cfg: &self.cfg,
+                rng: &mut self.rng,
+            };
+            if let Some(l) = self.reward.update_per_episode(&mut ctx) {
+                rew.push(l);
+            }
+        }
+        let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+        stats.vae_loss = mean(&vae);
+        stats.dynamics_loss = mean(&dyn_);
+        stats.reward_loss = mean(&rew);
+        stats
+    }
+
+    /// Writes every model's variables and optimizer state into `dir` (created if needed).
+    pub fn save(&self, dir: &Path) -> Result<(), ExplorerError> {
+        let ck = |path: &Path, source| ExplorerError::Checkpoint {
+            path: path.display().to_string(),
+            source,
+        };
+        std::fs::create_dir_all(dir).map_err(|e| ck(dir, tch::TchError::Io(e)))?;
+        save_trained(&self.world.vae, &dir.join("vae")).map_err(|e| ck(dir, e))?;
+        for (i, d) in self.world.dynamics.iter().enumerate() {
+            save_trained(d, &dir.join(format!("dynamics{i}"))).map_err(|e| ck(dir, e))?;
+        }
+        self.reward.save(dir).map_err(|e| ck(dir, e))
+    }
+
+    /// Restores a checkpoint written by [`Explorer::save`] with the same settings.
+    pub fn load(&mut self, dir: &Path) -> Result<(), ExplorerError> {
+        let ck = |source| ExplorerError::Checkpoint {
+            path: dir.display().to_string(),
+            source,
+        };
+        load_trained(&mut self.world.vae, &dir.join("vae")).map_err(ck)?;
+        for (i, d) in self.world.dynamics.iter_mut().enumerate() {
+            load_trained(d, &dir.join(format!("dynamics{i}"))).map_err(ck)?;
+        }
+        self.reward.load(dir).map_err(ck)
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &BeeConfig {
+        &self.cfg
+    }
+
+    /// The world model (for diagnostics and tests).
+    pub fn world(&self) -> &WorldModel {
+        &self.world
+    }
+}
+
+/// Saves a network's variables (`<stem>.safetensors`) and optimizer state (`<stem>.adam.ot`).
+pub fn save_trained<M>(t: &crate::world::Trained<M>, stem: &Path) -> Result<(), tch::TchError> {
+    t.vs.save(stem.with_extension("safetensors"))?;
+    Tensor::save_multi(&t.opt.state(), stem.with_extension("adam.ot"))
+}
+
+/// Restores what [`save_trained`] wrote.
+pub fn load_trained<M>(t: &mut crate::world::Trained<M>, stem: &Path) -> Result<(), tch::TchError> {
+    t.vs.load(stem.with_extension("safetensors"))?;
+    t.opt
+        .load_state(Tensor::load_multi(stem.with_extension("adam.ot"))?)
+}

@@ -1,0 +1,3 @@
+//! Sampling-based planners over action sequences.
+
+pub mod cem;

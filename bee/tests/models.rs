@@ -1,0 +1,189 @@
+//! Numeric checks of the networks against independent computations.
+
+use bee::models::discriminator::{mixup_bce, Discriminator};
+use bee::models::dynamics::{Dynamics, DynamicsKind};
+use bee::models::spectral::SnLinear;
+use bee::models::vae::Vae;
+use bee::optim::Adam;
+use tch::nn::{self, OptimizerConfig, VarStore};
+use tch::{Device, Kind, Tensor};
+
+fn f(t: &Tensor) -> f64 {
+    f64::try_from(t).unwrap()
+}
+
+#[test]
+fn dynamics_gradient_matches_finite_differences() {
+    tch::manual_seed(1);
+    for kind in [DynamicsKind::Mlp, DynamicsKind::Lstm] {
+        let mut vs = VarStore::new(Device::Cpu);
+        let net = Dynamics::new(vs.root(), kind, 4, 2, 8);
+        vs.double();
+        let z = Tensor::randn([3, 4, 4], (Kind::Double, Device::Cpu));
+        let a = Tensor::randn([3, 3, 2], (Kind::Double, Device::Cpu));
+        let loss = net.loss(&z, &a);
+        loss.backward();
+        let vars = vs.variables();
+        let (name, w) = vars
+            .iter()
+            .find(|(n, _)| n.as_str() == "fc0.weight")
+            .unwrap();
+        let g = w.grad();
+        for idx in [0i64, 5, 11] {
+            let flat = w.view([-1]);
+            let orig = flat.double_value(&[idx]);
+            let eps = 1e-6;
+            let eval = |v: f64| {
+                tch::no_grad(|| {
+                    let _ = flat.get(idx).fill_(v);
+                });
+                tch::no_grad(|| f(&net.loss(&z, &a)))
+            };
+            let up = eval(orig + eps);
+            let down = eval(orig - eps);
+            eval(orig);
+            let fd = (up - down) / (2.0 * eps);
+            let ad = g.view([-1]).double_value(&[idx]);
+            assert!(
+                (fd - ad).abs() < 1e-6 * (1.0 + ad.abs()),
+                "{kind:?} {name}[{idx}]: finite diff {fd} vs autograd {ad}"
+            );
+        }
+    }
+}
+
+#[test]
+fn spectral_norm_bounds_the_largest_singular_value_near_one() {
+    tch::manual_seed(2);
+    let vs = VarStore::new(Device::Cpu);
+    let l = SnLinear::new(vs.root(), 40, 30);
+    // Scale the raw weight far from norm 1: normalisation must undo it.
+    tch::no_grad(|| {
+        let _ = l.weight.shallow_clone().g_mul_scalar_(25.0);
+    });
+    let x = Tensor::randn([8, 40], (Kind::Float, Device::Cpu));
+    for _ in 0..50 {
+        let _ = l.forward(&x, true);
+    }
+    let s = l.normalized_spectral_norm();
+    assert!(
+        (s - 1.0).abs() < 0.05,
+        "σ_max of the normalised weight is {s}"
+    );
+    // And the raw weight really is large, so the test is not trivial.
+    let (_, raw, _) = l.weight.svd(true, false);
+    assert!(raw.double_value(&[0]) > 5.0);
+}
+
+#[test]
+fn our_adam_matches_libtorch_adam() {
+    let run = |ours: bool| {
+        tch::manual_seed(3);
+        let vs = VarStore::new(Device::Cpu);
+        let lin = nn::linear(vs.root(), 6, 1, Default::default());
+        let x = Tensor::randn([16, 6], (Kind::Float, Device::Cpu));
+        let y = Tensor::randn([16, 1], (Kind::Float, Device::Cpu));
+        let loss_fn = || x.apply(&lin).mse_loss(&y, tch::Reduction::Mean);
+        if ours {
+            let mut opt = Adam::new(&vs, 1e-2);
+            for _ in 0..20 {
+                opt.backward_step(&loss_fn());
+            }
+        } else {
+            let mut opt = nn::Adam::default().build(&vs, 1e-2).unwrap();
+            for _ in 0..20 {
+                opt.backward_step(&loss_fn());
+            }
+        }
+        Vec::<f32>::try_from(lin.ws.flatten(0, -1)).unwrap()
+    };
+    let (a, b) = (run(true), run(false));
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() < 1e-5, "ours {a:?} vs libtorch {b:?}");
+    }
+}
+
+#[test]
+fn adam_state_round_trips() {
+    tch::manual_seed(4);
+    let vs = VarStore::new(Device::Cpu);
+    let lin = nn::linear(vs.root(), 3, 1, Default::default());
+    let mut opt = Adam::new(&vs, 1e-2);
+    let x = Tensor::randn([4, 3], (Kind::Float, Device::Cpu));
+    opt.backward_step(&x.apply(&lin).sum(Kind::Float));
+    let mut other = Adam::new(&vs, 1e-2);
+    other.load_state(opt.state()).unwrap();
+    assert_eq!(other.steps(), 1);
+    // A state from another network is refused, not silently accepted.
+    let vs2 = VarStore::new(Device::Cpu);
+    let _l2 = nn::linear(vs2.root(), 5, 2, Default::default());
+    assert!(Adam::new(&vs2, 1e-2).load_state(opt.state()).is_err());
+}
+
+#[test]
+fn discriminator_learns_to_separate_example_from_agent_latents() {
+    tch::manual_seed(5);
+    let vs = VarStore::new(Device::Cpu);
+    let d = Discriminator::new(vs.root(), 16);
+    let mut opt = Adam::new(&vs, 1e-3);
+    let shift = Tensor::ones([16], (Kind::Float, Device::Cpu)) * 0.8;
+    let pos = Tensor::randn([64, 16], (Kind::Float, Device::Cpu)) + &shift;
+    let neg = Tensor::randn([64, 16], (Kind::Float, Device::Cpu)) - &shift;
+    let z = Tensor::cat(&[&pos, &neg], 0);
+    let y = Tensor::cat(
+        &[
+            Tensor::ones([64], (Kind::Float, Device::Cpu)),
+            Tensor::zeros([64], (Kind::Float, Device::Cpu)),
+        ],
+        0,
+    );
+    for _ in 0..300 {
+        let lam = bee::augment::mixup_lambda(128, 1.0, Device::Cpu);
+        opt.backward_step(&mixup_bce(&d, &z, &y, &lam));
+    }
+    // Held-out latents from the same two distributions.
+    let tp = d
+        .logits(
+            &(Tensor::randn([200, 16], (Kind::Float, Device::Cpu)) + &shift),
+            false,
+        )
+        .sigmoid();
+    let tn = d
+        .logits(
+            &(Tensor::randn([200, 16], (Kind::Float, Device::Cpu)) - &shift),
+            false,
+        )
+        .sigmoid();
+    let acc = (f(&tp.gt(0.5).to_kind(Kind::Float).mean(Kind::Float))
+        + f(&tn.lt(0.5).to_kind(Kind::Float).mean(Kind::Float)))
+        / 2.0;
+    assert!(acc > 0.9, "held-out accuracy {acc}");
+}
+
+#[test]
+fn vae_has_the_papers_shapes_and_its_loss_falls() {
+    tch::manual_seed(6);
+    let vs = VarStore::new(Device::Cpu);
+    let vae = Vae::new(vs.root(), 256);
+    // Fixed frames: a bright square at different places on a dark background.
+    let x = Tensor::zeros([8, 3, 64, 64], (Kind::Float, Device::Cpu)) + 0.1;
+    for i in 0..8 {
+        let _ = x
+            .get(i)
+            .narrow(1, 4 + 6 * i, 12)
+            .narrow(2, 8 + 4 * i, 12)
+            .fill_(0.9);
+    }
+    let (mu, logvar) = vae.encode(&x);
+    assert_eq!(mu.size(), [8, 256]);
+    assert_eq!(logvar.size(), [8, 256]);
+    assert_eq!(vae.decode(&mu).size(), [8, 3, 64, 64]);
+    let mut opt = Adam::new(&vs, 1e-3);
+    let first = vae.loss(&x, 1e-3).recon;
+    for _ in 0..40 {
+        let l = vae.loss(&x, 1e-3);
+        opt.backward_step(&l.total);
+    }
+    let last = vae.loss(&x, 1e-3).recon;
+    assert!(last < first * 0.5, "reconstruction error {first} -> {last}");
+}
