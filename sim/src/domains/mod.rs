@@ -1,0 +1,143 @@
+//! The simulated domains and the factory that builds one from a name and a [`SimConfig`].
+//! A domain only describes its objects (MJCF fragments, what to report, how to pose it);
+//! [`crate::TabletopEnv`] does the physics, control and rendering for all of them.
+
+mod blocks;
+mod door;
+mod drawer;
+
+use crate::config::SimConfig;
+use crate::env::{EnvError, TaskState};
+use crate::metrics::InteractionRule;
+use crate::rng::SplitMix64;
+use crate::scene::SceneBuilder;
+use crate::world::Probe;
+
+pub(crate) use blocks::Blocks;
+pub(crate) use door::Door;
+pub(crate) use drawer::Drawer;
+
+/// Names of the domains [`crate::make_env`] knows.
+pub const DOMAINS: [&str; 3] = ["blocks", "door", "drawer"];
+
+/// Where to put the gripper when posing a scene.
+#[derive(Clone, Debug, PartialEq)]
+pub enum GripperAt {
+    /// At a world position (metres).
+    World([f64; 3]),
+    /// At an offset from an object of the task state, after joints and objects are set
+    /// (e.g. next to a door handle whose position depends on the door angle).
+    Object {
+        /// Object name in [`TaskState`].
+        name: String,
+        /// Offset in metres, world frame.
+        offset: [f64; 3],
+    },
+}
+
+/// A configuration to put a scene into directly (example states, downstream goals).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScenePose {
+    /// Hinge/slide values by joint name.
+    pub joints: Vec<(String, f64)>,
+    /// Loose objects to move, by name, to a centre position (upright, at rest).
+    pub objects: Vec<(String, [f64; 3])>,
+    /// Gripper position.
+    pub gripper: GripperAt,
+    /// Gripper yaw, radians.
+    pub yaw: f64,
+    /// Finger opening in [0, 1], 1 = open.
+    pub opening: f64,
+}
+
+/// What the env needs to know about one domain.
+pub(crate) trait Domain {
+    /// Domain name, as in [`DOMAINS`].
+    fn name(&self) -> &'static str;
+    /// Where the gripper starts each episode.
+    fn gripper_start(&self) -> [f64; 3] {
+        [0.0, -0.1, 0.1]
+    }
+    /// Adds the domain's objects to the scene.
+    fn compose(&self, scene: &mut SceneBuilder);
+    /// Objects the task state reports, in env-state order.
+    fn probes(&self) -> Vec<Probe>;
+    /// Hinge/slide joints the task state reports.
+    fn joints(&self) -> Vec<&'static str> {
+        Vec::new()
+    }
+    /// Free bodies that reset noise may move (their free joints share the body name).
+    fn loose(&self) -> Vec<&'static str>;
+    /// Joint values at reset.
+    fn initial_joints(&self) -> Vec<(&'static str, f64)> {
+        Vec::new()
+    }
+    /// The interaction metric.
+    fn interaction(&self) -> InteractionRule;
+    /// One example state (the appendix's "human" example), from the episode's initial state.
+    fn example_pose(&self, start: &TaskState, rng: &mut SplitMix64) -> ScenePose;
+}
+
+/// Builds the domain description for `name`.
+pub(crate) fn domain(name: &str, cfg: &SimConfig) -> Result<Box<dyn Domain>, EnvError> {
+    Ok(match name {
+        "blocks" => Box::new(Blocks::new(cfg.blocks.clone())),
+        "door" => Box::new(Door::new(cfg.door.clone())),
+        "drawer" => Box::new(Drawer::new(cfg.drawer.clone())),
+        _ => {
+            return Err(EnvError::UnknownDomain {
+                name: name.to_string(),
+                known: DOMAINS.join(", "),
+            })
+        }
+    })
+}
+
+/// Adds loose boxes (blocks, towers) to a scene: `(name, x, y, half sizes, rgba)`.
+pub(crate) fn add_boxes(scene: &mut SceneBuilder, boxes: &[LooseBox]) {
+    use crate::scene::num;
+    for b in boxes {
+        scene.add(
+            crate::assets::FREE_BOX,
+            &[
+                ("NAME", b.name.to_string()),
+                ("X", num(b.xy[0])),
+                ("Y", num(b.xy[1])),
+                ("HX", num(b.half[0])),
+                ("HY", num(b.half[1])),
+                ("HZ", num(b.half[2])),
+                ("MASS", num(b.mass)),
+                ("RGBA", b.rgba.to_string()),
+            ],
+        );
+    }
+}
+
+/// A loose box on the table.
+pub(crate) struct LooseBox {
+    /// Body, joint and geom name.
+    pub name: &'static str,
+    /// Initial centre x, y (metres); it rests on the table.
+    pub xy: [f64; 2],
+    /// Half sizes (metres).
+    pub half: [f64; 3],
+    /// Mass (kg).
+    pub mass: f64,
+    /// MJCF colour.
+    pub rgba: &'static str,
+}
+
+/// Random sign times a uniform magnitude in [lo, hi].
+pub(crate) fn signed_range(rng: &mut SplitMix64, lo: f64, hi: f64) -> f64 {
+    let m = rng.range(lo, hi);
+    if rng.coin() {
+        m
+    } else {
+        -m
+    }
+}
+
+/// `p + [dx, dy, dz]` for f32 task-state positions.
+pub(crate) fn offset(p: [f32; 3], d: [f64; 3]) -> [f64; 3] {
+    [p[0] as f64 + d[0], p[1] as f64 + d[1], p[2] as f64 + d[2]]
+}
