@@ -1,7 +1,56 @@
 //! `schema` owns every byte beed writes for users: step and episode types, spaces, the on-disk
 //! dataset layout (raw MCAP per episode, immutable LeRobot v3.0 Parquet versions with manifests),
 //! and the reader that training pipelines use.
+//!
+//! Writing: [`Dataset::create_or_open`] takes the dataset's lock, checks the env spec and
+//! recovers from a crash, returning a [`Writer`]; [`Writer::commit_episode`] stores one episode
+//! durably in `raw/<uuid>.mcap`; [`Writer::cut_version`] publishes everything committed as a
+//! new immutable LeRobot v3.0 version. Reading: [`DatasetReader::open`] at `CURRENT` or a pinned
+//! version. The layout and every column are described in `schema/DATASET.md`.
 
+pub mod episode;
+pub mod error;
+mod fsutil;
+pub mod image;
+pub mod lerobot;
+pub mod lock;
+pub mod manifest;
+pub mod mcap;
+pub mod reader;
+mod recover;
 pub mod spec;
+pub mod stats;
+mod tables;
+mod version;
+pub mod writer;
 
+pub use episode::{Episode, EpisodeMeta, Step};
+pub use error::{Error, Result};
+pub use lerobot::EpisodeInfo;
+pub use manifest::{FileEntry, Manifest, Provenance, VersionId};
+pub use mcap::{McapImage, RawEpisode};
+pub use reader::{DatasetReader, VersionSel, Window};
 pub use spec::{EnvSpec, FeatureSpec, ImageSpec};
+pub use writer::{CommitInfo, CutInfo, Dataset, Writer, WriterInfo};
+
+/// Semver of the on-disk format this build writes; it reads any version with the same major.
+pub const SCHEMA_VERSION: &str = "1.0.0";
+
+/// Major version of [`SCHEMA_VERSION`].
+pub const SCHEMA_MAJOR: u64 = 1;
+
+/// Fails with [`Error::UnsupportedSchema`] unless `found` is a semver with this build's major.
+pub(crate) fn check_schema_version(path: &std::path::Path, found: &str) -> Result<()> {
+    let major = found.split('.').next().and_then(|m| m.parse::<u64>().ok());
+    let well_formed =
+        found.split('.').count() == 3 && found.split('.').all(|p| p.parse::<u64>().is_ok());
+    if major == Some(SCHEMA_MAJOR) && well_formed {
+        Ok(())
+    } else {
+        Err(Error::UnsupportedSchema {
+            path: path.to_path_buf(),
+            found: found.to_string(),
+            supported: SCHEMA_MAJOR,
+        })
+    }
+}

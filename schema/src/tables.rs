@@ -1,0 +1,179 @@
+//! Reading back the episodes and tasks tables of a version (Parquet), with typed errors.
+
+use crate::episode::EpisodeMeta;
+use crate::error::{Error, IoContext, Result};
+use crate::lerobot::EpisodeInfo;
+use crate::stats::FeatureStats;
+use arrow_array::{
+    Array, BooleanArray, Int64Array, ListArray, RecordBatch, StringArray, UInt64Array,
+};
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Reads every batch of a Parquet file.
+pub(crate) fn read_batches(path: &Path) -> Result<Vec<RecordBatch>> {
+    let f = std::fs::File::open(path).at(path, "opening")?;
+    let bad = |e: &dyn std::fmt::Display| Error::corrupt(path, format!("Parquet: {e}"));
+    let r = ParquetRecordBatchReaderBuilder::try_new(f)
+        .map_err(|e| bad(&e))?
+        .with_batch_size(1 << 16)
+        .build()
+        .map_err(|e| bad(&e))?;
+    r.map(|b| b.map_err(|e| bad(&e))).collect()
+}
+
+/// Typed access to a batch's columns by name.
+pub(crate) struct Cols<'a> {
+    pub path: &'a Path,
+    pub batch: &'a RecordBatch,
+}
+
+impl<'a> Cols<'a> {
+    /// The column `name` as array type `A`, or a corrupt-file error naming both.
+    pub fn get<A: Array + 'static>(&self, name: &str) -> Result<&'a A> {
+        self.batch
+            .column_by_name(name)
+            .ok_or_else(|| Error::corrupt(self.path, format!("no column {name:?}")))?
+            .as_any()
+            .downcast_ref::<A>()
+            .ok_or_else(|| Error::corrupt(self.path, format!("column {name:?} has the wrong type")))
+    }
+
+    fn u64(&self, name: &str, i: usize) -> Result<u64> {
+        let a = self.get::<Int64Array>(name)?;
+        if a.is_null(i) || a.value(i) < 0 {
+            return Err(Error::corrupt(
+                self.path,
+                format!("column {name:?} row {i} is null or negative"),
+            ));
+        }
+        Ok(a.value(i) as u64)
+    }
+
+    fn string(&self, name: &str, i: usize) -> Result<Option<String>> {
+        let a = self.get::<StringArray>(name)?;
+        Ok((!a.is_null(i)).then(|| a.value(i).to_string()))
+    }
+
+    fn req_string(&self, name: &str, i: usize) -> Result<String> {
+        self.string(name, i)?
+            .ok_or_else(|| Error::corrupt(self.path, format!("column {name:?} row {i} is null")))
+    }
+}
+
+/// Reads the episodes table, checking that `episode_index` and the frame ranges are contiguous.
+pub(crate) fn read_episodes(path: &Path, tasks: &[String]) -> Result<Vec<EpisodeInfo>> {
+    let mut out = Vec::new();
+    for batch in read_batches(path)? {
+        let c = Cols {
+            path,
+            batch: &batch,
+        };
+        let stat_keys: Vec<String> = batch
+            .schema()
+            .fields()
+            .iter()
+            .filter_map(|f| {
+                f.name()
+                    .strip_prefix("stats/")?
+                    .strip_suffix("/count")
+                    .map(str::to_string)
+            })
+            .collect();
+        for i in 0..batch.num_rows() {
+            let task_index = c.u64("task_index", i)?;
+            let task = tasks.get(task_index as usize).ok_or_else(|| {
+                Error::corrupt(
+                    path,
+                    format!("row {i}: task_index {task_index} is not in meta/tasks.parquet"),
+                )
+            })?;
+            let uuid_s = c.req_string("uuid", i)?;
+            let mut stats = BTreeMap::new();
+            for key in &stat_keys {
+                let list = |name: &str| -> Option<Vec<f64>> {
+                    let a = c.get::<ListArray>(&format!("stats/{key}/{name}")).ok()?;
+                    let v = a.value(i);
+                    let v = v.as_any().downcast_ref::<arrow_array::Float64Array>()?;
+                    Some(v.values().to_vec())
+                };
+                let count = c
+                    .get::<ListArray>(&format!("stats/{key}/count"))?
+                    .value(i)
+                    .as_any()
+                    .downcast_ref::<Int64Array>()
+                    .and_then(|a| a.values().first().copied())
+                    .unwrap_or(0);
+                let s = FeatureStats::from_named(list, count as u64).ok_or_else(|| {
+                    Error::corrupt(path, format!("stats of {key:?} are incomplete"))
+                })?;
+                stats.insert(key.clone(), s);
+            }
+            let seed = c.get::<UInt64Array>("seed")?;
+            let start = c.get::<UInt64Array>("start_unix_ns")?;
+            let inter = c.get::<BooleanArray>("interaction")?;
+            let row = EpisodeInfo {
+                episode_index: c.u64("episode_index", i)?,
+                length: c.u64("length", i)?,
+                from_index: c.u64("dataset_from_index", i)?,
+                to_index: c.u64("dataset_to_index", i)?,
+                task_index,
+                data_chunk: c.u64("data/chunk_index", i)?,
+                data_file: c.u64("data/file_index", i)?,
+                meta: EpisodeMeta {
+                    uuid: uuid_s.parse().map_err(|e| {
+                        Error::corrupt(path, format!("row {i}: uuid {uuid_s:?}: {e}"))
+                    })?,
+                    run_id: c.req_string("run_id", i)?,
+                    method: c.req_string("method", i)?,
+                    domain: c.req_string("domain", i)?,
+                    task: task.clone(),
+                    seed: seed.value(i),
+                    run_episode_index: c.u64("run_episode_index", i)?,
+                    interaction: (!inter.is_null(i)).then(|| inter.value(i)),
+                    truncation: c.string("truncation", i)?,
+                    start_unix_ns: start.value(i),
+                },
+                stats,
+            };
+            let expect_from = out.last().map(|p: &EpisodeInfo| p.to_index).unwrap_or(0);
+            if row.episode_index != out.len() as u64
+                || row.from_index != expect_from
+                || row.to_index != row.from_index + row.length
+                || row.length == 0
+            {
+                return Err(Error::corrupt(
+                    path,
+                    format!(
+                        "row {i}: episode {} frames {}..{} (length {}) breaks the contiguous order",
+                        row.episode_index, row.from_index, row.to_index, row.length
+                    ),
+                ));
+            }
+            out.push(row);
+        }
+    }
+    Ok(out)
+}
+
+/// Reads `meta/tasks.parquet`: the task texts in `task_index` order.
+pub(crate) fn read_tasks(path: &Path) -> Result<Vec<String>> {
+    let mut out = Vec::new();
+    for batch in read_batches(path)? {
+        let c = Cols {
+            path,
+            batch: &batch,
+        };
+        for i in 0..batch.num_rows() {
+            if c.u64("task_index", i)? != out.len() as u64 {
+                return Err(Error::corrupt(
+                    path,
+                    format!("row {i}: task_index is not {}", out.len()),
+                ));
+            }
+            out.push(c.req_string("task", i)?);
+        }
+    }
+    Ok(out)
+}

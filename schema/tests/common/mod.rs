@@ -1,0 +1,103 @@
+//! Shared helpers of the schema tests: a Panda-like spec with an extra feature and
+//! deterministic episodes with textured images.
+#![allow(dead_code)]
+
+use schema::{EnvSpec, Episode, EpisodeMeta, FeatureSpec, ImageSpec, Step, WriterInfo};
+use std::collections::BTreeMap;
+
+/// A 64×64 RGB spec with 5 state dims, 4 env state dims, 5-D action and one extra feature.
+pub fn spec() -> EnvSpec {
+    EnvSpec {
+        domain: "drawer".into(),
+        image: ImageSpec {
+            height: 64,
+            width: 64,
+            channels: 3,
+        },
+        state_names: ["x", "y", "z", "yaw", "finger"].map(String::from).to_vec(),
+        env_state_names: ["drawer_slide", "obj_x", "obj_y", "obj_z"]
+            .map(String::from)
+            .to_vec(),
+        action_names: ["vx", "vy", "vz", "yaw_rate", "grip"]
+            .map(String::from)
+            .to_vec(),
+        action_low: vec![-1.0; 5],
+        action_high: vec![1.0; 5],
+        fps: 10,
+        extras: vec![FeatureSpec {
+            key: "action.clipped".into(),
+            names: ["vx", "vy", "vz", "yaw_rate", "grip"]
+                .map(String::from)
+                .to_vec(),
+            description: "the action after clipping to the workspace".into(),
+        }],
+    }
+}
+
+/// The writer info of the tests.
+pub fn writer() -> WriterInfo {
+    WriterInfo::new("schema-tests", "0.0.1")
+}
+
+/// A small deterministic generator (xorshift).
+pub struct Rng(pub u64);
+impl Rng {
+    pub fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+    pub fn f32(&mut self) -> f32 {
+        (self.next() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+    }
+}
+
+/// Episode `k` of a run: `len` steps, with noisy images and distinct values everywhere.
+pub fn episode(spec: &EnvSpec, k: u64, len: usize) -> Episode {
+    let mut r = Rng(0x9e3779b97f4a7c15 ^ (k + 1).wrapping_mul(0x2545f4914f6cdd1d));
+    let steps = (0..len)
+        .map(|t| {
+            let mut image = vec![0u8; spec.image_len()];
+            for (i, px) in image.iter_mut().enumerate() {
+                // A smooth gradient plus some noise: compressible like a render, not trivial.
+                *px = ((i / 3 % 64) as u64 * 3 + t as u64 * 5 + k * 11 + (r.next() % 8)) as u8;
+            }
+            let v = |n: usize, r: &mut Rng| (0..n).map(|_| r.f32()).collect::<Vec<f32>>();
+            let action = v(5, &mut r);
+            let clipped = action.iter().map(|a| a.clamp(-0.5, 0.5)).collect();
+            Step {
+                image,
+                state: v(5, &mut r),
+                env_state: v(4, &mut r),
+                action,
+                reward: r.f32() * 3.0,
+                timestamp: t as f32 / spec.fps as f32,
+                extras: BTreeMap::from([("action.clipped".to_string(), clipped)]),
+            }
+        })
+        .collect();
+    Episode {
+        meta: EpisodeMeta {
+            uuid: uuid::Uuid::from_u64_pair(0xbeed, k + 1),
+            run_id: format!("run-{}", k / 10),
+            method: "bee".into(),
+            domain: spec.domain.clone(),
+            task: if k % 3 == 0 {
+                "open the drawer".into()
+            } else {
+                "explore the drawer ✓".into()
+            },
+            seed: 1000 + k,
+            run_episode_index: k % 10,
+            interaction: match k % 3 {
+                0 => Some(true),
+                1 => Some(false),
+                _ => None,
+            },
+            truncation: (k % 4 == 3).then(|| "time limit".to_string()),
+            start_unix_ns: 1_700_000_000_000_000_000 + k * 1_000_000_000,
+        },
+        steps,
+    }
+}
