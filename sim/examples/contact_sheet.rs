@@ -32,7 +32,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     cfg.image.height = size;
     let mut env = TabletopEnv::new(&domain, &cfg)?;
     let s = size as usize;
-    let frame = |img: Vec<u8>| Frame { width: s, height: s, rgb: img };
+    let frame = |img: Vec<u8>| Frame {
+        width: s,
+        height: s,
+        rgb: img,
+    };
 
     let mut tiles = vec![frame(env.reset(seed)?.image)];
     let mut rng = sim::rng::SplitMix64::new(seed);
@@ -90,5 +94,9 @@ fn compose(tiles: &[Frame], s: usize, scale: usize) -> Frame {
             }
         }
     }
-    Frame { width: w, height: h, rgb }
+    Frame {
+        width: w,
+        height: h,
+        rgb,
+    }
 }

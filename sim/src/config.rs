@@ -56,23 +56,37 @@ impl SimConfig {
         }
         for i in 0..3 {
             if self.control.workspace_low[i] >= self.control.workspace_high[i] {
-                return bad("control.workspace_low must be below workspace_high on every axis".into());
+                return bad(
+                    "control.workspace_low must be below workspace_high on every axis".into(),
+                );
             }
         }
         if !(0.0..=0.05).contains(&self.init_noise_m) {
-            return bad(format!("init_noise_m = {} must be in [0, 0.05]", self.init_noise_m));
+            return bad(format!(
+                "init_noise_m = {} must be in [0, 0.05]",
+                self.init_noise_m
+            ));
         }
         if self.blocks.targets.is_empty() || self.blocks.targets.len() > 2 {
             return bad("blocks.targets takes one or two of \"pink\", \"green\", \"blue\"".into());
         }
         if ![3, 5].contains(&self.door.distractors) {
-            return bad(format!("door.distractors = {} must be 3 or 5", self.door.distractors));
+            return bad(format!(
+                "door.distractors = {} must be 3 or 5",
+                self.door.distractors
+            ));
         }
         if self.drawer.distractors > 3 {
-            return bad(format!("drawer.distractors = {} must be 0..=3", self.drawer.distractors));
+            return bad(format!(
+                "drawer.distractors = {} must be 0..=3",
+                self.drawer.distractors
+            ));
         }
         if !(0.0..=0.16).contains(&self.drawer.start_open_m) {
-            return bad(format!("drawer.start_open_m = {} must be in [0, 0.16]", self.drawer.start_open_m));
+            return bad(format!(
+                "drawer.start_open_m = {} must be in [0, 0.16]",
+                self.drawer.start_open_m
+            ));
         }
         Ok(())
     }
@@ -90,7 +104,10 @@ pub struct ImageConfig {
 
 impl Default for ImageConfig {
     fn default() -> Self {
-        Self { width: 64, height: 64 }
+        Self {
+            width: 64,
+            height: 64,
+        }
     }
 }
 
@@ -188,7 +205,9 @@ pub struct BlocksConfig {
 
 impl Default for BlocksConfig {
     fn default() -> Self {
-        Self { targets: vec![BlockColor::Pink] }
+        Self {
+            targets: vec![BlockColor::Pink],
+        }
     }
 }
 
@@ -218,6 +237,9 @@ pub struct DrawerConfig {
 
 impl Default for DrawerConfig {
     fn default() -> Self {
-        Self { start_open_m: 0.05, distractors: 2 }
+        Self {
+            start_open_m: 0.05,
+            distractors: 2,
+        }
     }
 }

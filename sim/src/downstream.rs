@@ -41,15 +41,21 @@ impl Success {
     /// Whether a trial that went from `start` to `end` succeeded (missing names: no success).
     pub fn check(&self, start: &TaskState, end: &TaskState) -> bool {
         match *self {
-            Success::ObjectShift { object, axis, min_m } => {
-                match (start.object(object), end.object(object)) {
-                    (Some(a), Some(b)) => {
-                        let d = b[axis] - a[axis];
-                        if min_m >= 0.0 { d > min_m } else { d < min_m }
+            Success::ObjectShift {
+                object,
+                axis,
+                min_m,
+            } => match (start.object(object), end.object(object)) {
+                (Some(a), Some(b)) => {
+                    let d = b[axis] - a[axis];
+                    if min_m >= 0.0 {
+                        d > min_m
+                    } else {
+                        d < min_m
                     }
-                    _ => false,
                 }
-            }
+                _ => false,
+            },
             Success::JointAtLeast { joint, min } => end.joint(joint).is_some_and(|v| v >= min),
             Success::JointGain { joint, min } => match (start.joint(joint), end.joint(joint)) {
                 (Some(a), Some(b)) => b - a >= min,
@@ -85,11 +91,17 @@ impl DownstreamTask {
                 domain: "drawer",
                 door_distractors: None,
                 horizon: 50,
-                success: Success::JointGain { joint: "drawer_slide", min: 0.03 },
+                success: Success::JointGain {
+                    joint: "drawer_slide",
+                    min: 0.03,
+                },
                 goal: |_| ScenePose {
                     joints: vec![("drawer_slide".into(), 0.15)],
                     objects: Vec::new(),
-                    gripper: GripperAt::Object { name: "drawer_handle".into(), offset: [0.0, 0.0, 0.06] },
+                    gripper: GripperAt::Object {
+                        name: "drawer_handle".into(),
+                        offset: [0.0, 0.0, 0.06],
+                    },
                     yaw: 0.0,
                     opening: 1.0,
                 },
@@ -99,7 +111,11 @@ impl DownstreamTask {
                 domain: "blocks",
                 door_distractors: None,
                 horizon: 50,
-                success: Success::ObjectShift { object: "block_blue", axis: 0, min_m: 0.05 },
+                success: Success::ObjectShift {
+                    object: "block_blue",
+                    axis: 0,
+                    min_m: 0.05,
+                },
                 goal: |s| block_goal(s, "block_blue", [0.10, 0.0]),
             },
             DownstreamTask {
@@ -107,7 +123,11 @@ impl DownstreamTask {
                 domain: "blocks",
                 door_distractors: None,
                 horizon: 50,
-                success: Success::ObjectShift { object: "block_green", axis: 0, min_m: -0.05 },
+                success: Success::ObjectShift {
+                    object: "block_green",
+                    axis: 0,
+                    min_m: -0.05,
+                },
                 goal: |s| block_goal(s, "block_green", [-0.10, -0.04]),
             },
             door_task("door-5", 5),
@@ -117,10 +137,16 @@ impl DownstreamTask {
 
     /// The task of that name.
     pub fn by_name(name: &str) -> Result<DownstreamTask, EnvError> {
-        Self::all().into_iter().find(|t| t.name == name).ok_or_else(|| {
-            let known: Vec<_> = Self::all().iter().map(|t| t.name).collect();
-            EnvError::Config(format!("unknown downstream task '{name}': use one of {}", known.join(", ")))
-        })
+        Self::all()
+            .into_iter()
+            .find(|t| t.name == name)
+            .ok_or_else(|| {
+                let known: Vec<_> = Self::all().iter().map(|t| t.name).collect();
+                EnvError::Config(format!(
+                    "unknown downstream task '{name}': use one of {}",
+                    known.join(", ")
+                ))
+            })
     }
 
     /// `base` with what the task fixes (e.g. 5 door distractors).
@@ -180,11 +206,17 @@ fn door_task(name: &'static str, distractors: u32) -> DownstreamTask {
         domain: "door",
         door_distractors: Some(distractors),
         horizon: 50,
-        success: Success::JointAtLeast { joint: "door_hinge", min: 0.15 },
+        success: Success::JointAtLeast {
+            joint: "door_hinge",
+            min: 0.15,
+        },
         goal: |_| ScenePose {
             joints: vec![("door_hinge".into(), 0.35)],
             objects: Vec::new(),
-            gripper: GripperAt::Object { name: "door_handle".into(), offset: [0.0, 0.0, 0.05] },
+            gripper: GripperAt::Object {
+                name: "door_handle".into(),
+                offset: [0.0, 0.0, 0.05],
+            },
             yaw: 0.0,
             opening: 1.0,
         },

@@ -85,7 +85,9 @@ impl TaskState {
 #[derive(Debug, thiserror::Error)]
 pub enum EnvError {
     /// The action has the wrong length.
-    #[error("action has {got} components, the env takes {expected} (vx, vy, vz, yaw_rate, gripper)")]
+    #[error(
+        "action has {got} components, the env takes {expected} (vx, vy, vz, yaw_rate, gripper)"
+    )]
     ActionDim {
         /// Expected length.
         expected: usize,

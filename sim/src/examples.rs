@@ -22,7 +22,11 @@ pub struct ExampleState {
 impl ExampleState {
     /// The image as a [`Frame`] (e.g. to save as PNG); `width`/`height` are the env's image size.
     pub fn frame(&self, width: usize, height: usize) -> Frame {
-        Frame { width, height, rgb: self.obs.image.clone() }
+        Frame {
+            width,
+            height,
+            rgb: self.obs.image.clone(),
+        }
     }
 }
 
@@ -38,7 +42,11 @@ impl TabletopEnv {
             .map(|_| {
                 let pose = self.example_pose(&start, &mut rng);
                 let obs = self.pose(&pose)?;
-                Ok(ExampleState { obs, task_state: self.task_state(), pose })
+                Ok(ExampleState {
+                    obs,
+                    task_state: self.task_state(),
+                    pose,
+                })
             })
             .collect()
     }

@@ -37,7 +37,11 @@ pub(crate) struct Motion {
 impl GripperControl {
     /// A controller for this configuration, with its target at `pos`.
     pub(crate) fn new(cfg: ControlConfig, pos: [f64; 3]) -> Self {
-        Self { cfg, target: pos, yaw: 0.0 }
+        Self {
+            cfg,
+            target: pos,
+            yaw: 0.0,
+        }
     }
 
     /// Clips a position to the workspace box.
@@ -62,7 +66,8 @@ impl GripperControl {
         }
         to = self.clip(to);
         let yaw_from = self.yaw;
-        let yaw_to = (yaw_from + a[3] as f64 * self.cfg.max_yaw_step_rad).clamp(-YAW_LIMIT, YAW_LIMIT);
+        let yaw_to =
+            (yaw_from + a[3] as f64 * self.cfg.max_yaw_step_rad).clamp(-YAW_LIMIT, YAW_LIMIT);
         self.target = to;
         self.yaw = yaw_to;
         Motion {

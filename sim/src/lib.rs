@@ -20,7 +20,9 @@ mod scene;
 mod tabletop;
 mod world;
 
-pub use config::{BlockColor, BlocksConfig, ControlConfig, DoorConfig, DrawerConfig, ImageConfig, SimConfig};
+pub use config::{
+    BlockColor, BlocksConfig, ControlConfig, DoorConfig, DrawerConfig, ImageConfig, SimConfig,
+};
 pub use domains::{GripperAt, ScenePose, DOMAINS};
 pub use downstream::{DownstreamTask, Success};
 pub use env::{Env, EnvError, ObjectPos, Observation, StepResult, TaskState};

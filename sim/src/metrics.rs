@@ -42,7 +42,11 @@ pub struct InteractionTracker {
 impl InteractionTracker {
     /// Starts tracking from the episode's initial state.
     pub fn new(rule: InteractionRule, start: &TaskState) -> Self {
-        Self { rule, start: start.clone(), best_m: 0.0 }
+        Self {
+            rule,
+            start: start.clone(),
+            best_m: 0.0,
+        }
     }
 
     /// Takes in the state after a step.
@@ -64,7 +68,9 @@ impl InteractionTracker {
                 .iter()
                 .filter_map(|o| Some(dist(self.start.object(o)?, now.object(o)?)))
                 .fold(0.0, f32::max),
-            InteractionRule::Arc { joint: j, radius_m, .. } => joint(j).abs() * radius_m,
+            InteractionRule::Arc {
+                joint: j, radius_m, ..
+            } => joint(j).abs() * radius_m,
             InteractionRule::Opened { joint: j, .. } => joint(j),
         }
     }

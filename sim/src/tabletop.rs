@@ -49,7 +49,12 @@ impl TabletopEnv {
         let domain = domains::domain(name, cfg)?;
         let mut scene = SceneBuilder::new(domain.gripper_start());
         domain.compose(&mut scene);
-        let xml = scene.build(name, cfg.control.timestep_s, cfg.image.width, cfg.image.height);
+        let xml = scene.build(
+            name,
+            cfg.control.timestep_s,
+            cfg.image.width,
+            cfg.image.height,
+        );
         let world = World::new(name, &xml, &domain.probes(), &domain.joints())?;
         let renderer = Renderer::new(
             world.model(),
@@ -109,7 +114,8 @@ impl TabletopEnv {
         }
         let a = clip_action(action)?;
         let motion = self.control.command(&a, self.world.hand_pos());
-        self.world.set_fingers(motion.opening * crate::world::FINGER_TRAVEL);
+        self.world
+            .set_fingers(motion.opening * crate::world::FINGER_TRAVEL);
         for k in 1..=self.substeps {
             let (p, yaw) = motion.at(k, self.substeps);
             self.world.set_mocap(p, yaw);
@@ -141,12 +147,18 @@ impl TabletopEnv {
         self.reset_state(0);
         for (j, v) in &pose.joints {
             if !self.world.set_joint(j, *v) {
-                return Err(EnvError::Config(format!("the {} scene has no joint '{j}'", self.domain.name())));
+                return Err(EnvError::Config(format!(
+                    "the {} scene has no joint '{j}'",
+                    self.domain.name()
+                )));
             }
         }
         for (o, p) in &pose.objects {
             if !self.world.set_free(o, *p) {
-                return Err(EnvError::Config(format!("the {} scene has no loose object '{o}'", self.domain.name())));
+                return Err(EnvError::Config(format!(
+                    "the {} scene has no loose object '{o}'",
+                    self.domain.name()
+                )));
             }
         }
         self.world.forward();
@@ -155,7 +167,10 @@ impl TabletopEnv {
             GripperAt::Object { name, offset } => {
                 let ts = self.world.task_state();
                 let p = ts.object(name).ok_or_else(|| {
-                    EnvError::Config(format!("the {} scene has no object '{name}'", self.domain.name()))
+                    EnvError::Config(format!(
+                        "the {} scene has no object '{name}'",
+                        self.domain.name()
+                    ))
                 })?;
                 crate::domains::offset(p, *offset)
             }
@@ -216,8 +231,9 @@ impl Env for TabletopEnv {
             extras: vec![FeatureSpec {
                 key: CLIPPED_ACTION_KEY.to_string(),
                 names: ACTION_NAMES.iter().map(|s| s.to_string()).collect(),
-                description: "the action after clipping each component to [-1, 1] (what was applied)"
-                    .to_string(),
+                description:
+                    "the action after clipping each component to [-1, 1] (what was applied)"
+                        .to_string(),
             }],
         }
     }

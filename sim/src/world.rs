@@ -72,8 +72,14 @@ impl World {
         let probes = probes
             .iter()
             .map(|p| match p {
-                Probe::Body(n) => Ok(Resolved::Body(n.to_string(), id(MjtObjBase::mjOBJ_BODY, n)?)),
-                Probe::Site(n) => Ok(Resolved::Site(n.to_string(), id(MjtObjBase::mjOBJ_SITE, n)?)),
+                Probe::Body(n) => Ok(Resolved::Body(
+                    n.to_string(),
+                    id(MjtObjBase::mjOBJ_BODY, n)?,
+                )),
+                Probe::Site(n) => Ok(Resolved::Site(
+                    n.to_string(),
+                    id(MjtObjBase::mjOBJ_SITE, n)?,
+                )),
             })
             .collect::<Result<Vec<_>, EnvError>>()?;
         let joints = joints

@@ -15,9 +15,27 @@ pub(crate) const BLOCK_HALF: f64 = 0.022;
 /// The three blocks, in [`BlockColor::ALL`] order. Blue has room 10 cm to its right and green
 /// 10 cm left and 4 cm towards the camera, for the downstream goals.
 pub(crate) const BLOCKS: [LooseBox; 3] = [
-    LooseBox { name: "block_pink", xy: [-0.13, 0.0], half: [BLOCK_HALF; 3], mass: 0.1, rgba: "1 0.35 0.7 1" },
-    LooseBox { name: "block_green", xy: [0.0, 0.12], half: [BLOCK_HALF; 3], mass: 0.1, rgba: "0.15 0.75 0.2 1" },
-    LooseBox { name: "block_blue", xy: [0.11, 0.0], half: [BLOCK_HALF; 3], mass: 0.1, rgba: "0.15 0.3 1 1" },
+    LooseBox {
+        name: "block_pink",
+        xy: [-0.13, 0.0],
+        half: [BLOCK_HALF; 3],
+        mass: 0.1,
+        rgba: "1 0.35 0.7 1",
+    },
+    LooseBox {
+        name: "block_green",
+        xy: [0.0, 0.12],
+        half: [BLOCK_HALF; 3],
+        mass: 0.1,
+        rgba: "0.15 0.75 0.2 1",
+    },
+    LooseBox {
+        name: "block_blue",
+        xy: [0.11, 0.0],
+        half: [BLOCK_HALF; 3],
+        mass: 0.1,
+        rgba: "0.15 0.3 1 1",
+    },
 ];
 
 /// The blocks domain with its target choice.
@@ -61,10 +79,16 @@ impl Domain for Blocks {
     fn example_pose(&self, start: &TaskState, rng: &mut SplitMix64) -> ScenePose {
         let pick = (rng.unit() * self.cfg.targets.len() as f64) as usize;
         let target: BlockColor = self.cfg.targets[pick.min(self.cfg.targets.len() - 1)];
-        let p = start.object(&target.object()).unwrap_or([0.0, 0.0, BLOCK_HALF as f32]);
+        let p = start
+            .object(&target.object())
+            .unwrap_or([0.0, 0.0, BLOCK_HALF as f32]);
         let at = offset(
             [p[0], p[1], 0.0],
-            [rng.range(-0.02, 0.02), rng.range(-0.02, 0.02), rng.range(0.06, 0.2)],
+            [
+                rng.range(-0.02, 0.02),
+                rng.range(-0.02, 0.02),
+                rng.range(0.06, 0.2),
+            ],
         );
         ScenePose {
             joints: Vec::new(),

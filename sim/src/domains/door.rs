@@ -16,11 +16,41 @@ pub(crate) const HANDLE_RADIUS: f64 = 0.1796;
 
 /// Distractor towers, outside the door's swing in either direction.
 const TOWERS: [LooseBox; 5] = [
-    LooseBox { name: "tower_0", xy: [0.2, 0.0], half: [0.02, 0.02, 0.05], mass: 0.2, rgba: "0.8 0.15 0.15 1" },
-    LooseBox { name: "tower_1", xy: [-0.22, -0.08], half: [0.02, 0.02, 0.05], mass: 0.2, rgba: "0.55 0.2 0.75 1" },
-    LooseBox { name: "tower_2", xy: [0.09, -0.13], half: [0.02, 0.02, 0.05], mass: 0.2, rgba: "0.1 0.7 0.75 1" },
-    LooseBox { name: "tower_3", xy: [0.22, 0.2], half: [0.02, 0.02, 0.05], mass: 0.2, rgba: "0.95 0.95 0.95 1" },
-    LooseBox { name: "tower_4", xy: [-0.24, 0.13], half: [0.02, 0.02, 0.05], mass: 0.2, rgba: "0.2 0.45 0.15 1" },
+    LooseBox {
+        name: "tower_0",
+        xy: [0.2, 0.0],
+        half: [0.02, 0.02, 0.05],
+        mass: 0.2,
+        rgba: "0.8 0.15 0.15 1",
+    },
+    LooseBox {
+        name: "tower_1",
+        xy: [-0.22, -0.08],
+        half: [0.02, 0.02, 0.05],
+        mass: 0.2,
+        rgba: "0.55 0.2 0.75 1",
+    },
+    LooseBox {
+        name: "tower_2",
+        xy: [0.09, -0.13],
+        half: [0.02, 0.02, 0.05],
+        mass: 0.2,
+        rgba: "0.1 0.7 0.75 1",
+    },
+    LooseBox {
+        name: "tower_3",
+        xy: [0.22, 0.2],
+        half: [0.02, 0.02, 0.05],
+        mass: 0.2,
+        rgba: "0.95 0.95 0.95 1",
+    },
+    LooseBox {
+        name: "tower_4",
+        xy: [-0.24, 0.13],
+        half: [0.02, 0.02, 0.05],
+        mass: 0.2,
+        rgba: "0.2 0.45 0.15 1",
+    },
 ];
 
 /// The door domain.
@@ -45,7 +75,10 @@ impl Domain for Door {
     }
 
     fn compose(&self, scene: &mut SceneBuilder) {
-        scene.add(crate::assets::DOOR, &[("X", num(HINGE[0])), ("Y", num(HINGE[1]))]);
+        scene.add(
+            crate::assets::DOOR,
+            &[("X", num(HINGE[0])), ("Y", num(HINGE[1]))],
+        );
         add_boxes(scene, self.towers());
     }
 
@@ -79,7 +112,11 @@ impl Domain for Door {
             objects: Vec::new(),
             gripper: GripperAt::Object {
                 name: "door_handle".into(),
-                offset: [rng.range(-0.015, 0.015), rng.range(-0.05, -0.03), rng.range(-0.05, 0.0)],
+                offset: [
+                    rng.range(-0.015, 0.015),
+                    rng.range(-0.05, -0.03),
+                    rng.range(-0.05, 0.0),
+                ],
             },
             yaw: 0.0,
             opening: 1.0,

@@ -14,9 +14,27 @@ const CABINET: [f64; 2] = [0.0, 0.17];
 
 /// Distractor blocks, in front of and beside the drawer's travel.
 const DISTRACTORS: [LooseBox; 3] = [
-    LooseBox { name: "distractor_0", xy: [-0.19, -0.06], half: [BLOCK_HALF; 3], mass: 0.1, rgba: "0.85 0.15 0.15 1" },
-    LooseBox { name: "distractor_1", xy: [0.19, -0.04], half: [BLOCK_HALF; 3], mass: 0.1, rgba: "0.1 0.7 0.75 1" },
-    LooseBox { name: "distractor_2", xy: [0.1, -0.16], half: [BLOCK_HALF; 3], mass: 0.1, rgba: "0.55 0.2 0.75 1" },
+    LooseBox {
+        name: "distractor_0",
+        xy: [-0.19, -0.06],
+        half: [BLOCK_HALF; 3],
+        mass: 0.1,
+        rgba: "0.85 0.15 0.15 1",
+    },
+    LooseBox {
+        name: "distractor_1",
+        xy: [0.19, -0.04],
+        half: [BLOCK_HALF; 3],
+        mass: 0.1,
+        rgba: "0.1 0.7 0.75 1",
+    },
+    LooseBox {
+        name: "distractor_2",
+        xy: [0.1, -0.16],
+        half: [BLOCK_HALF; 3],
+        mass: 0.1,
+        rgba: "0.55 0.2 0.75 1",
+    },
 ];
 
 /// The drawer domain.
@@ -41,7 +59,10 @@ impl Domain for Drawer {
     }
 
     fn compose(&self, scene: &mut SceneBuilder) {
-        scene.add(crate::assets::DRAWER, &[("X", num(CABINET[0])), ("Y", num(CABINET[1]))]);
+        scene.add(
+            crate::assets::DRAWER,
+            &[("X", num(CABINET[0])), ("Y", num(CABINET[1]))],
+        );
         add_boxes(scene, self.distractors());
     }
 
@@ -64,7 +85,10 @@ impl Domain for Drawer {
     }
 
     fn interaction(&self) -> InteractionRule {
-        InteractionRule::Opened { joint: "drawer_slide".into(), min_m: 0.03 }
+        InteractionRule::Opened {
+            joint: "drawer_slide".into(),
+            min_m: 0.03,
+        }
     }
 
     /// Gripper near the handle, drawer open a random 0–14 cm.
@@ -74,7 +98,11 @@ impl Domain for Drawer {
             objects: Vec::new(),
             gripper: GripperAt::Object {
                 name: "drawer_handle".into(),
-                offset: [rng.range(-0.03, 0.03), rng.range(-0.05, -0.025), rng.range(-0.02, 0.04)],
+                offset: [
+                    rng.range(-0.03, 0.03),
+                    rng.range(-0.05, -0.025),
+                    rng.range(-0.02, 0.04),
+                ],
             },
             yaw: 0.0,
             opening: 1.0,
