@@ -1,0 +1,93 @@
+//! Python users' view: pyarrow, pandas, Pillow and the mcap readers (from the test venv that
+//! `scripts/setup.sh --test` builds) read the Rust-written files and check every value.
+
+mod common;
+
+use common::{episode, spec, writer};
+use schema::{Dataset, Provenance};
+use serde_json::json;
+use sha2::Digest;
+use std::path::PathBuf;
+use std::process::Command;
+
+/// The test venv's python: `BEED_TEST_PYTHON`, else `$BEED_CACHE/venv-test` (default
+/// `~/.cache/beed/venv-test`). Missing is a failure, never a skip.
+pub fn test_python() -> PathBuf {
+    if let Some(p) = std::env::var_os("BEED_TEST_PYTHON") {
+        return PathBuf::from(p);
+    }
+    let cache = std::env::var_os("BEED_CACHE")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(std::env::var_os("HOME").expect("HOME is set")).join(".cache/beed")
+        });
+    let py = cache.join("venv-test/bin/python");
+    assert!(
+        py.exists(),
+        "the Python test venv is missing ({}): run scripts/setup.sh --test (or set BEED_TEST_PYTHON)",
+        py.display()
+    );
+    py
+}
+
+#[test]
+fn pyarrow_pandas_pillow_and_mcap_read_what_rust_wrote() {
+    let py = test_python();
+    let root = tempfile::tempdir().unwrap();
+    let s = spec();
+    let eps: Vec<_> = (0..6).map(|k| episode(&s, k, 8 + k as usize)).collect();
+    let mut w = Dataset::create_or_open(root.path(), "d", &s, writer()).unwrap();
+    for (i, e) in eps.iter().enumerate() {
+        w.commit_episode(e).unwrap();
+        if i == 2 {
+            w.cut_version(Provenance::default()).unwrap();
+        }
+    }
+    w.cut_version(Provenance::default()).unwrap();
+    let expected: Vec<_> = eps
+        .iter()
+        .enumerate()
+        .map(|(k, e)| {
+            let col = |f: &dyn Fn(&schema::Step) -> Vec<f32>| e.steps.iter().map(f).collect::<Vec<_>>();
+            json!({
+                "episode_index": k,
+                "uuid": e.meta.uuid.to_string(),
+                "seed": e.meta.seed,
+                "method": e.meta.method,
+                "task": e.meta.task,
+                "interaction": e.meta.interaction,
+                "length": e.len(),
+                "observation.state": col(&|s| s.state.clone()),
+                "observation.environment_state": col(&|s| s.env_state.clone()),
+                "action": col(&|s| s.action.clone()),
+                "action.clipped": col(&|s| s.extras["action.clipped"].clone()),
+                "reward": e.steps.iter().map(|s| s.reward).collect::<Vec<_>>(),
+                "timestamp": e.steps.iter().map(|s| s.timestamp).collect::<Vec<_>>(),
+                "image_sha256": e.steps.iter().map(|s| format!("{:x}", sha2::Sha256::digest(&s.image))).collect::<Vec<_>>(),
+            })
+        })
+        .collect();
+    let exp_path = root.path().join("expected.json");
+    std::fs::write(
+        &exp_path,
+        serde_json::to_vec(&json!({"episodes": expected, "data_files": 2})).unwrap(),
+    )
+    .unwrap();
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/interop.py");
+    let out = Command::new(&py)
+        .arg(&script)
+        .arg(Dataset::dir(root.path(), "d"))
+        .arg(&exp_path)
+        .output()
+        .unwrap_or_else(|e| panic!("running {}: {e}: run scripts/setup.sh --test", py.display()));
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        out.status.success(),
+        "the Python readers disagree with Rust:\n{text}"
+    );
+    assert!(text.contains("interop: ok"), "{text}");
+}
