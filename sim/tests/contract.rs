@@ -168,3 +168,25 @@ fn step_before_reset_and_bad_config_are_clear_errors() {
     assert_eq!(e.spec().fps, 10);
     assert_eq!(e.substeps(), 20);
 }
+
+#[test]
+fn every_scene_renders_cheaply_at_its_image_size() {
+    let cfg = SimConfig {
+        image: sim::ImageConfig {
+            width: 96,
+            height: 80,
+        },
+        ..Default::default()
+    };
+    for d in DOMAINS {
+        let mut e = sim::make_env(d, &cfg).unwrap();
+        let xml = e.scene_xml();
+        assert!(
+            xml.contains(r#"<quality shadowsize="0" offsamples="0"/>"#),
+            "{d}"
+        );
+        assert!(xml.contains(r#"offwidth="96" offheight="80""#), "{d}");
+        assert!(!xml.contains("{{"), "{d}: unfilled placeholder");
+        assert_eq!(e.reset(0).unwrap().image.len(), 96 * 80 * 3);
+    }
+}
