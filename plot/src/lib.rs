@@ -1,0 +1,175 @@
+//! `plot` owns the PNG charts people look at instead of CSV files: interaction-rate curves of
+//! collection runs and loss curves of offline training. Text is drawn with plotters' pure-Rust
+//! `ab_glyph` renderer from a system TrueType font (Debian's `fonts-dejavu-core`, installed by
+//! `scripts/setup.sh`), so there is no fontconfig/freetype dependency.
+
+use plotters::prelude::*;
+use std::path::Path;
+use std::sync::OnceLock;
+
+/// Plotting failed.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// No usable font was found.
+    #[error("no TrueType font found (looked for {0}); install one: apt-get install fonts-dejavu-core")]
+    NoFont(String),
+    /// Drawing or encoding failed.
+    #[error("could not draw {path}: {message}")]
+    Draw {
+        /// The output file.
+        path: String,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// Fonts tried in order; `BEED_FONT` overrides.
+const FONT_PATHS: [&str; 3] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+];
+
+fn ensure_font() -> Result<(), PlotError> {
+    static FONT: OnceLock<Result<(), String>> = OnceLock::new();
+    FONT.get_or_init(|| {
+        let mut paths: Vec<String> = std::env::var("BEED_FONT").into_iter().collect();
+        paths.extend(FONT_PATHS.iter().map(|s| s.to_string()));
+        for p in &paths {
+            if let Ok(bytes) = std::fs::read(p) {
+                // plotters keeps fonts for the life of the process.
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
+                    return Ok(());
+                }
+            }
+        }
+        Err(paths.join(", "))
+    })
+    .clone()
+    .map_err(PlotError::NoFont)
+}
+
+/// One named line of `(x, y)` points.
+pub struct Series {
+    /// Legend label.
+    pub label: String,
+    /// Points in x order.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// A line chart.
+pub struct Chart<'a> {
+    /// Title at the top.
+    pub title: &'a str,
+    /// X-axis label.
+    pub x_label: &'a str,
+    /// Y-axis label.
+    pub y_label: &'a str,
+    /// Fixed y range, or `None` to fit the data.
+    pub y_range: Option<(f64, f64)>,
+    /// Log-scale y (for losses).
+    pub log_y: bool,
+}
+
+/// Draws `series` as a 900×540 PNG at `path`.
+pub fn line_chart(path: &Path, chart: &Chart, series: &[Series]) -> Result<(), PlotError> {
+    ensure_font()?;
+    let err = |e: String| PlotError::Draw { path: path.display().to_string(), message: e };
+    let pts = series.iter().flat_map(|s| s.points.iter());
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for &(x, y) in pts.filter(|(x, y)| x.is_finite() && y.is_finite() && (!chart.log_y || *y > 0.0)) {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    if x0 > x1 {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    }
+    if x1 <= x0 {
+        x1 = x0 + 1.0;
+    }
+    if let Some((a, b)) = chart.y_range {
+        (y0, y1) = (a, b);
+    } else if y1 <= y0 {
+        y1 = y0 + 1.0;
+    }
+    let root = BitMapBackend::new(path, (900, 540)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let colors = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(255, 127, 14), RGBColor(148, 103, 189), RGBColor(140, 86, 75)];
+    macro_rules! draw {
+        ($ctx:expr) => {{
+            let mut ctx = $ctx;
+            ctx.configure_mesh().x_desc(chart.x_label).y_desc(chart.y_label).draw().map_err(|e| err(e.to_string()))?;
+            for (i, s) in series.iter().enumerate() {
+                let c = colors[i % colors.len()];
+                let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(|(x, y)| x.is_finite() && y.is_finite() && (!chart.log_y || *y > 0.0)).collect();
+                ctx.draw_series(LineSeries::new(pts, c.stroke_width(2)))
+                    .map_err(|e| err(e.to_string()))?
+                    .label(s.label.clone())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+            }
+            ctx.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| err(e.to_string()))?;
+        }};
+    }
+    let mut builder = ChartBuilder::on(&root);
+    builder.caption(chart.title, ("sans-serif", 24)).margin(16).x_label_area_size(44).y_label_area_size(64);
+    if chart.log_y {
+        let ctx = builder.build_cartesian_2d(x0..x1, (y0.max(1e-12)..y1.max(y0 * 10.0)).log_scale()).map_err(|e| err(e.to_string()))?;
+        draw!(ctx);
+    } else {
+        let ctx = builder.build_cartesian_2d(x0..x1, y0..y1).map_err(|e| err(e.to_string()))?;
+        draw!(ctx);
+    }
+    root.present().map_err(|e| err(e.to_string()))?;
+    Ok(())
+}
+
+/// Rolling mean over the last `window` values (fewer at the start), as `(index + 1, mean)`.
+pub fn rolling_mean(values: &[f64], window: usize) -> Vec<(f64, f64)> {
+    let mut out = Vec::with_capacity(values.len());
+    let mut sum = 0.0;
+    for (i, v) in values.iter().enumerate() {
+        sum += v;
+        if i >= window {
+            sum -= values[i - window];
+        }
+        let n = (i + 1).min(window);
+        out.push(((i + 1) as f64, sum / n as f64));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rolling_mean_matches_a_direct_computation() {
+        let v: Vec<f64> = (0..10).map(|i| (i % 3) as f64).collect();
+        let r = rolling_mean(&v, 4);
+        for (i, &(x, m)) in r.iter().enumerate() {
+            let lo = i.saturating_sub(3);
+            let direct = v[lo..=i].iter().sum::<f64>() / (i - lo + 1) as f64;
+            assert_eq!(x, (i + 1) as f64);
+            assert!((m - direct).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn writes_a_png_with_lines_and_text() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("c.png");
+        let s = Series { label: "bee".into(), points: rolling_mean(&[0.0, 1.0, 1.0, 0.0, 1.0], 2) };
+        line_chart(&p, &Chart { title: "interaction", x_label: "episode", y_label: "rate", y_range: Some((0.0, 1.0)), log_y: false }, &[s]).unwrap();
+        let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&p).unwrap()));
+        let mut r = dec.read_info().unwrap();
+        let mut buf = vec![0; r.output_buffer_size()];
+        let info = r.next_frame(&mut buf).unwrap();
+        assert_eq!((info.width, info.height), (900, 540));
+        // Not a blank canvas: the line colour appears.
+        let blue = buf.chunks(3).filter(|p| p[0] < 60 && p[2] > 150).count();
+        assert!(blue > 100, "line pixels: {blue}");
+    }
+}
