@@ -88,7 +88,7 @@ fn episode(s: &EnvSpec, k: u64, len: usize) -> Episode {
             task: "explore the drawer".into(),
             seed: k,
             run_episode_index: k,
-            interaction: Some(k % 2 == 0),
+            interaction: Some(k.is_multiple_of(2)),
             truncation: None,
             start_unix_ns: 1_700_000_000_000_000_000,
         },
@@ -120,14 +120,23 @@ fn main() {
     let windows = arg("--windows", 2000);
     let h = arg("--horizon", 10);
     let s = spec();
-    let root = tempfile::tempdir().expect("temp dir");
+    // `--out DIR` keeps the dataset (e.g. to load it with lerobot); default: a temp dir.
+    let a: Vec<String> = std::env::args().collect();
+    let keep = a
+        .iter()
+        .position(|x| x == "--out")
+        .and_then(|i| a.get(i + 1))
+        .map(PathBuf::from);
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let root_path = keep.unwrap_or_else(|| tmp.path().to_path_buf());
+    let root = &root_path;
     println!(
         "dataset store benchmark: {n} episodes x 50 steps, 64x64 RGB, in {}",
-        root.path().display()
+        root.display()
     );
     let eps: Vec<Episode> = (0..2 * n).map(|k| episode(&s, k, 50)).collect();
-    let mut w = Dataset::create_or_open(root.path(), "bench", &s, WriterInfo::new("bench", "0"))
-        .expect("open");
+    let mut w =
+        Dataset::create_or_open(root, "bench", &s, WriterInfo::new("bench", "0")).expect("open");
     let mut commit_ms = Vec::new();
     for e in &eps[..n as usize] {
         let t = Instant::now();
@@ -153,7 +162,7 @@ fn main() {
     );
     drop(w);
 
-    let r = DatasetReader::open(root.path(), "bench", VersionSel::Current).expect("reader");
+    let r = DatasetReader::open(root, "bench", VersionSel::Current).expect("reader");
     let mut rng = Rng(7);
     let sel: Vec<(u64, u64)> = (0..windows)
         .map(|_| (rng.next() % (2 * n), rng.next() % (50 - h as u64 + 1)))
@@ -179,7 +188,7 @@ fn main() {
                 });
             cache.join("venv-test/bin/python")
         });
-    let sel_path = root.path().join("windows.json");
+    let sel_path = root.join("windows.json");
     let items: Vec<_> = sel
         .iter()
         .map(|&(ep, start)| {

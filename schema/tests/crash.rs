@@ -31,7 +31,7 @@ fn crash_child() {
         writeln!(out, "CRASH-COMMITTED {}", c.uuid).unwrap();
         out.flush().unwrap();
         k += 1;
-        if k % 3 == 0 {
+        if k.is_multiple_of(3) {
             let v = w
                 .cut_version(Provenance {
                     reason: "crash test".into(),

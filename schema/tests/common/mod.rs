@@ -83,7 +83,7 @@ pub fn episode(spec: &EnvSpec, k: u64, len: usize) -> Episode {
             run_id: format!("run-{}", k / 10),
             method: "bee".into(),
             domain: spec.domain.clone(),
-            task: if k % 3 == 0 {
+            task: if k.is_multiple_of(3) {
                 "open the drawer".into()
             } else {
                 "explore the drawer ✓".into()
