@@ -76,6 +76,11 @@ impl Replay {
         self.episodes.is_empty()
     }
 
+    /// Most episodes held at once.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
     /// Episodes ever pushed.
     pub fn total_pushed(&self) -> usize {
         self.total

@@ -1,11 +1,9 @@
-//! `beed`, the BEE collection daemon: it runs exploration *runs* on a simulator or a real Panda,
-//! commits every episode crash-safely into versioned datasets, and serves them over HTTP.
-//! This binary owns the collection loop, run lifecycle and persistence, the HTTP API and the
-//! Panda backend; the algorithm lives in `bee`, the environments in `sim`, the files in `schema`.
+//! The `beed` command line: `collect`, `doctor`, `bench`.
 
-mod doctor;
-
-use clap::{Parser, Subcommand};
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+use daemon::collect::{self, config::RunConfig, control::RunControl, RunEvent};
+use daemon::runs::{self, RunDir};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -20,6 +18,13 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run one collection run in the foreground, with a progress bar.
+    ///
+    /// Episodes are committed to DATA_DIR/datasets/<dataset>/ as they finish (a version is cut
+    /// every `version_every` episodes and at the end); models, metrics.csv and interaction.png go
+    /// to DATA_DIR/runs/<run-id>/. Ctrl-C stops after the episode in flight; `--resume <run-id>`
+    /// continues a stopped or interrupted run.
+    Collect(Box<CollectArgs>),
     /// Check the installation: libtorch (and CUDA), headless MuJoCo rendering, versions, paths.
     ///
     /// Every failed check prints how to fix it; the exit code is non-zero if any check failed.
@@ -28,18 +33,234 @@ enum Command {
         #[arg(long, default_value = "data/doctor")]
         out: PathBuf,
     },
+    /// Benchmarks that print their figures (never run in CI).
+    Bench {
+        #[command(subcommand)]
+        what: BenchCommand,
+    },
+}
+
+#[derive(Args)]
+struct CollectArgs {
+    /// Data folder (datasets/ and runs/ live under it).
+    #[arg(long, default_value = "data")]
+    data_dir: PathBuf,
+    /// A run.toml with any of the fields below (flags given here override it).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Continue the run with this id from its last checkpoint (other flags are ignored).
+    #[arg(long, value_name = "RUN_ID")]
+    resume: Option<String>,
+    /// Domain: blocks, door or drawer.
+    #[arg(long)]
+    domain: Option<String>,
+    /// Target block(s) of the blocks domain: pink, green, blue, or two comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    target: Option<Vec<String>>,
+    /// Exploration method: bee, disagreement, smm or random.
+    #[arg(long)]
+    method: Option<String>,
+    /// Preset of model sizes and schedule: paper (default) or tiny (tests and demos).
+    #[arg(long)]
+    preset: Option<String>,
+    /// Episodes to collect (paper: 300+ in sim for the interaction figure).
+    #[arg(long)]
+    episodes: Option<usize>,
+    /// Seed of everything that can be seeded.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Dataset name under DATA_DIR/datasets/ (default <domain>-<method>).
+    #[arg(long)]
+    dataset: Option<String>,
+    /// Number of generated example images (paper: 100).
+    #[arg(long)]
+    examples: Option<usize>,
+    /// Use the PNG files in this folder as examples instead of generating them.
+    #[arg(long)]
+    examples_dir: Option<PathBuf>,
+    /// Model updates after each episode (paper: 20).
+    #[arg(long)]
+    updates: Option<usize>,
+    /// Run id (default: <unix time>-<domain>-<method>-s<seed>).
+    #[arg(long)]
+    run_id: Option<String>,
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// One BEE episode's compute (5 plans of 1000×10 + 20 updates), paper models, random data.
+    Episode {
+        /// libtorch threads (0 = every core; match it when comparing with PyTorch).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Measured episodes after one warm-up; the medians are printed.
+        #[arg(long, default_value_t = 5)]
+        episodes: usize,
+    },
+}
+
+fn build_config(a: &CollectArgs) -> Result<RunConfig> {
+    let mut cfg = match &a.config {
+        Some(p) => RunConfig::from_toml(
+            &std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+        )
+        .with_context(|| format!("in {}", p.display()))?,
+        None => RunConfig::default(),
+    };
+    if let Some(v) = &a.domain {
+        cfg.domain = v.clone();
+    }
+    if let Some(t) = &a.target {
+        cfg.sim.blocks.targets = t.iter().map(|s| s.parse_color()).collect::<Result<_>>()?;
+    }
+    if let Some(v) = &a.method {
+        cfg.method = v.parse().map_err(anyhow::Error::msg)?;
+    }
+    if let Some(v) = &a.preset {
+        cfg.preset = toml::Value::String(v.clone())
+            .try_into()
+            .map_err(|_| anyhow::anyhow!("unknown preset '{v}': use paper or tiny"))?;
+    }
+    if let Some(v) = a.episodes {
+        cfg.episodes = v;
+    }
+    if let Some(v) = a.seed {
+        cfg.seed = v;
+    }
+    if let Some(v) = &a.dataset {
+        cfg.dataset = v.clone();
+    }
+    if let Some(v) = a.examples {
+        cfg.examples = v;
+    }
+    if let Some(v) = &a.examples_dir {
+        cfg.examples_dir = Some(v.clone());
+    }
+    if let Some(v) = a.updates {
+        cfg.bee
+            .insert("updates_per_episode".into(), toml::Value::Integer(v as i64));
+    }
+    if let Some(v) = &a.run_id {
+        cfg.run_id = v.clone();
+    }
+    cfg.resolve(runs::now_unix())?;
+    Ok(cfg)
+}
+
+trait ParseColor {
+    fn parse_color(&self) -> Result<sim::BlockColor>;
+}
+
+impl ParseColor for String {
+    fn parse_color(&self) -> Result<sim::BlockColor> {
+        toml::Value::String(self.trim().to_string())
+            .try_into()
+            .map_err(|_| anyhow::anyhow!("unknown target '{self}': use pink, green or blue"))
+    }
+}
+
+fn collect_cmd(a: CollectArgs) -> Result<()> {
+    let run = match &a.resume {
+        Some(id) => {
+            let run = RunDir::new(&a.data_dir, id);
+            run.config()
+                .with_context(|| format!("no run '{id}' in {}", a.data_dir.display()))?;
+            run
+        }
+        None => RunDir::create(&a.data_dir, &build_config(&a)?)?,
+    };
+    let cfg = run.config()?;
+    let control = std::sync::Arc::new(RunControl::default());
+    let c2 = control.clone();
+    ctrlc_stop(move || c2.request_stop(collect::control::StopMode::Finish));
+    let bar = indicatif::ProgressBar::new(cfg.episodes as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} episodes  {msg}  eta {eta}",
+        )
+        .expect("template"),
+    );
+    println!(
+        "run {}  ({} on {}, {} episodes) → dataset '{}'",
+        cfg.run_id,
+        cfg.method.as_str(),
+        cfg.domain,
+        cfg.episodes,
+        cfg.dataset
+    );
+    let mut on_event = |ev: &RunEvent| match ev {
+        RunEvent::Started { episode, .. } => bar.set_position(*episode as u64),
+        RunEvent::Episode(r) => {
+            bar.set_position(r.episode as u64 + 1);
+            bar.set_message(format!(
+                "interaction(last 100) {:.2}  plan {:.1}s train {:.1}s",
+                r.interaction_rate_100, r.plan_s, r.train_s
+            ));
+        }
+        RunEvent::Version {
+            version,
+            new_episodes,
+        } => bar.println(format!(
+            "cut dataset version {version} (+{new_episodes} episodes)"
+        )),
+    };
+    let state = collect::run(&a.data_dir, &run, &control, &mut on_event)?;
+    bar.finish();
+    println!(
+        "run {}: {:?}, {} of {} episodes, dataset '{}' version {}\n  metrics: {}\n  plot:    {}",
+        state.run_id,
+        state.status,
+        state.episodes_done,
+        state.episodes_total,
+        state.dataset,
+        state.last_version.as_deref().unwrap_or("-"),
+        run.metrics_csv().display(),
+        run.plot().display()
+    );
+    Ok(())
+}
+
+/// Calls `f` on the first SIGINT/SIGTERM; a second one exits at once.
+fn ctrlc_stop(f: impl Fn() + Send + 'static) {
+    let mut signals = signal_hook::iterator::Signals::new([
+        signal_hook::consts::SIGINT,
+        signal_hook::consts::SIGTERM,
+    ])
+    .expect("signal handler");
+    std::thread::spawn(move || {
+        let mut n = 0;
+        for _ in signals.forever() {
+            n += 1;
+            if n > 1 {
+                std::process::exit(130);
+            }
+            eprintln!("stopping after the episode in flight (press Ctrl-C again to quit now)");
+            f();
+        }
+    });
 }
 
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
         )
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
-    match cli.command {
-        Command::Doctor { out } => doctor::run(&out),
+    let res = match cli.command {
+        Command::Doctor { out } => return daemon::doctor::run(&out),
+        Command::Collect(a) => collect_cmd(*a),
+        Command::Bench {
+            what: BenchCommand::Episode { threads, episodes },
+        } => daemon::bench::episode(threads, episodes),
+    };
+    match res {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
     }
 }

@@ -1,0 +1,132 @@
+//! One episode of collection: reset, plan every `replan_every` steps, step the env, track the
+//! interaction metric, and assemble the `schema::Episode` plus the frames the replay buffer needs.
+
+use crate::collect::control::{RunControl, StopMode};
+use anyhow::{anyhow, Result};
+use bee::Explorer;
+use schema::{Episode, EpisodeMeta, Step};
+use sim::{Env, TabletopEnv};
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+/// What one episode produced.
+pub struct Collected {
+    /// The episode to commit.
+    pub episode: Episode,
+    /// `T + 1` frames (every observation, including the last) for the replay buffer.
+    pub frames: Vec<u8>,
+    /// `T` actions, row-major.
+    pub actions: Vec<f32>,
+    /// Whether the target was interacted with.
+    pub interaction: bool,
+    /// Largest progress towards the interaction threshold, metres.
+    pub progress_m: f32,
+    /// Seconds spent planning.
+    pub plan_s: f64,
+    /// Seconds spent stepping and rendering.
+    pub step_s: f64,
+}
+
+/// Who collects: the identity written into each episode.
+pub struct EpisodeIdentity<'a> {
+    /// Run id.
+    pub run_id: &'a str,
+    /// Method name.
+    pub method: &'a str,
+    /// Task text.
+    pub task: &'a str,
+    /// Index of the episode in the run.
+    pub index: u64,
+    /// Env reset seed.
+    pub seed: u64,
+}
+
+/// Runs one episode of `length` steps; `None` when an abandon was requested mid-episode.
+pub fn collect(
+    env: &mut TabletopEnv,
+    explorer: &mut Explorer,
+    id: &EpisodeIdentity,
+    length: usize,
+    control: &RunControl,
+) -> Result<Option<Collected>> {
+    let spec = env.spec();
+    let fps = spec.fps as f32;
+    let replan = explorer.config().replan_every;
+    let a_dim = spec.action_dim();
+    let start_unix_ns = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
+    let t0 = Instant::now();
+    let mut obs = env.reset(id.seed).map_err(|e| anyhow!("env reset: {e}"))?;
+    let mut tracker = env.interaction_tracker();
+    let mut step_s = t0.elapsed().as_secs_f64();
+    let mut plan_s = 0.0;
+    let mut frames = Vec::with_capacity((length + 1) * obs.image.len());
+    let mut actions = Vec::with_capacity(length * a_dim);
+    let mut steps = Vec::with_capacity(length);
+    let mut plan: Vec<f32> = Vec::new();
+    for t in 0..length {
+        if control.mode() == Some(StopMode::Abandon) {
+            return Ok(None);
+        }
+        if t % replan == 0 {
+            let tp = Instant::now();
+            plan = explorer.plan(&obs.image, id.index as usize);
+            plan_s += tp.elapsed().as_secs_f64();
+        }
+        let k = t % replan;
+        let action = plan[k * a_dim..(k + 1) * a_dim].to_vec();
+        let ts = Instant::now();
+        let res = env
+            .step(&action)
+            .map_err(|e| anyhow!("env step {t}: {e}"))?;
+        tracker.observe(&env.task_state());
+        step_s += ts.elapsed().as_secs_f64();
+        frames.extend_from_slice(&obs.image);
+        actions.extend_from_slice(&action);
+        let extras: BTreeMap<String, Vec<f32>> = res.extras.into_iter().collect();
+        steps.push(Step {
+            image: std::mem::take(&mut obs.image),
+            state: std::mem::take(&mut obs.state),
+            env_state: std::mem::take(&mut obs.env_state),
+            action,
+            reward: 0.0,
+            timestamp: t as f32 / fps,
+            extras,
+        });
+        obs = res.obs;
+    }
+    frames.extend_from_slice(&obs.image);
+    let tp = Instant::now();
+    for (s, r) in steps
+        .iter_mut()
+        .zip(explorer.transition_rewards(&frames, &actions))
+    {
+        s.reward = r;
+    }
+    plan_s += tp.elapsed().as_secs_f64();
+    let meta = EpisodeMeta {
+        uuid: uuid::Uuid::new_v5(
+            &uuid::Uuid::NAMESPACE_OID,
+            format!("beed/{}/{}", id.run_id, id.index).as_bytes(),
+        ),
+        run_id: id.run_id.to_string(),
+        method: id.method.to_string(),
+        domain: spec.domain.clone(),
+        task: id.task.to_string(),
+        seed: id.seed,
+        run_episode_index: id.index,
+        interaction: Some(tracker.interacted()),
+        truncation: None,
+        start_unix_ns,
+    };
+    Ok(Some(Collected {
+        episode: Episode { meta, steps },
+        frames,
+        actions,
+        interaction: tracker.interacted(),
+        progress_m: tracker.best_m(),
+        plan_s,
+        step_s,
+    }))
+}

@@ -1,0 +1,112 @@
+//! `metrics.csv`, one row per episode, and the interaction-rate plot drawn from it.
+
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::Path;
+
+/// One row of `metrics.csv`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRow {
+    /// Episode index in the run.
+    pub episode: usize,
+    /// 1 if the target was interacted with.
+    pub interaction: u8,
+    /// Largest progress towards the interaction threshold, metres.
+    pub progress_m: f32,
+    /// Mean exploration reward over the episode's transitions.
+    pub mean_reward: f32,
+    /// Mean VAE loss of the updates after the episode (empty if none).
+    pub vae_loss: Option<f64>,
+    /// Mean dynamics loss.
+    pub dynamics_loss: Option<f64>,
+    /// Mean discriminator / density loss.
+    pub reward_loss: Option<f64>,
+    /// Dynamics horizon used in training.
+    pub horizon: usize,
+    /// Seconds planning (and scoring rewards).
+    pub plan_s: f64,
+    /// Seconds stepping and rendering the env.
+    pub step_s: f64,
+    /// Seconds training.
+    pub train_s: f64,
+    /// Seconds committing the episode (and cutting a version, when one was cut).
+    pub commit_s: f64,
+    /// Seconds writing the checkpoint.
+    pub checkpoint_s: f64,
+    /// Interaction rate over the last 100 episodes, this one included.
+    pub interaction_rate_100: f64,
+}
+
+const HEADER: &str = "episode,interaction,progress_m,mean_reward,vae_loss,dynamics_loss,reward_loss,horizon,plan_s,step_s,train_s,commit_s,checkpoint_s,interaction_rate_100";
+
+/// Reads the rows with `episode < keep` and rewrites the file with only those (a crash between
+/// appending a row and checkpointing leaves rows the resumed run will write again).
+pub fn load_and_truncate(path: &Path, keep: usize) -> Result<Vec<EpisodeRow>> {
+    let mut rows = Vec::new();
+    if path.exists() {
+        let mut rd =
+            csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+        for r in rd.deserialize::<EpisodeRow>() {
+            match r {
+                Ok(r) if r.episode < keep => rows.push(r),
+                Ok(_) => {}
+                // A torn last line from a crash: stop there.
+                Err(_) => break,
+            }
+        }
+    }
+    let mut out = String::from(HEADER);
+    out.push('\n');
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(Vec::new());
+    for r in &rows {
+        w.serialize(r)?;
+    }
+    out.push_str(std::str::from_utf8(&w.into_inner()?)?);
+    crate::runs::write_atomic(path, out.as_bytes())?;
+    Ok(rows)
+}
+
+/// Appends one row.
+pub fn append(path: &Path, row: &EpisodeRow) -> Result<()> {
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(Vec::new());
+    w.serialize(row)?;
+    let mut f = std::fs::OpenOptions::new()
+        .append(true)
+        .create(true)
+        .open(path)?;
+    f.write_all(&w.into_inner()?)?;
+    f.sync_data()?;
+    Ok(())
+}
+
+/// Interaction rate over the last 100 rows.
+pub fn rate_100(rows: &[EpisodeRow]) -> f64 {
+    let tail = &rows[rows.len().saturating_sub(100)..];
+    if tail.is_empty() {
+        0.0
+    } else {
+        tail.iter().map(|r| r.interaction as f64).sum::<f64>() / tail.len() as f64
+    }
+}
+
+/// Draws the interaction rate over the last 100 episodes against the episode count.
+pub fn plot(path: &Path, label: &str, rows: &[EpisodeRow]) -> Result<()> {
+    let v: Vec<f64> = rows.iter().map(|r| r.interaction as f64).collect();
+    let series = plot::Series {
+        label: label.to_string(),
+        points: plot::rolling_mean(&v, 100),
+    };
+    let chart = plot::Chart {
+        title: "Interaction with the target (last 100 episodes)",
+        x_label: "episodes collected",
+        y_label: "interaction rate",
+        y_range: Some((0.0, 1.0)),
+        log_y: false,
+    };
+    plot::line_chart(path, &chart, &[series]).map_err(|e| anyhow::anyhow!("{e}"))
+}

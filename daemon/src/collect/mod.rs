@@ -1,0 +1,345 @@
+//! The collection loop: drive an env with an explorer, commit every episode through `schema`,
+//! train between episodes, checkpoint, and resume where a run stopped.
+//!
+//! Per episode `i`: reseed (so a resumed run repeats what an uninterrupted one would do), collect,
+//! commit (idempotent: the episode uuid is derived from run id and index), cut a version every
+//! `version_every` episodes, train, checkpoint (atomic folder swap), append a metrics row, and
+//! save the run state. A crash anywhere loses at most the episode in flight.
+
+pub mod config;
+pub mod control;
+pub mod episode;
+pub mod examples;
+pub mod metrics;
+
+use crate::runs::{now_unix, RunDir, RunState, RunStatus};
+use anyhow::{anyhow, Context, Result};
+use bee::{EpisodeData, Explorer, Replay};
+use control::{RunControl, StopMode};
+use metrics::EpisodeRow;
+use schema::{Dataset, DatasetReader, Provenance, VersionSel, Writer, WriterInfo};
+use sim::Env;
+use std::path::Path;
+use std::time::Instant;
+
+/// What the loop reports while it runs.
+#[derive(Clone, Debug, serde::Serialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum RunEvent {
+    /// The run (re)started at `episode`.
+    Started {
+        /// First episode index this session collects.
+        episode: usize,
+        /// Episodes asked for.
+        total: usize,
+    },
+    /// An episode was committed and trained on.
+    Episode(EpisodeRow),
+    /// A dataset version was cut.
+    Version {
+        /// The version id.
+        version: String,
+        /// Episodes it added.
+        new_episodes: u64,
+    },
+}
+
+fn checkpoint_meta(dir: &Path) -> Option<usize> {
+    let text = std::fs::read_to_string(dir.join("meta.json")).ok()?;
+    serde_json::from_str::<serde_json::Value>(&text)
+        .ok()?
+        .get("episodes_done")?
+        .as_u64()
+        .map(|v| v as usize)
+}
+
+/// Writes the explorer into `checkpoint.tmp/`, then swaps it in for `checkpoint/`.
+fn save_checkpoint(run: &RunDir, explorer: &Explorer, episodes_done: usize) -> Result<()> {
+    let dir = run.checkpoint();
+    let tmp = dir.with_extension("tmp");
+    let old = dir.with_extension("old");
+    let _ = std::fs::remove_dir_all(&tmp);
+    explorer.save(&tmp)?;
+    let meta = serde_json::json!({ "episodes_done": episodes_done });
+    crate::runs::write_atomic(&tmp.join("meta.json"), meta.to_string().as_bytes())?;
+    for e in std::fs::read_dir(&tmp)? {
+        std::fs::File::open(e?.path())?.sync_all()?;
+    }
+    let _ = std::fs::remove_dir_all(&old);
+    if dir.exists() {
+        std::fs::rename(&dir, &old)?;
+    }
+    std::fs::rename(&tmp, &dir)?;
+    std::fs::File::open(&run.path)?.sync_all()?;
+    let _ = std::fs::remove_dir_all(&old);
+    Ok(())
+}
+
+/// Finds the newest complete checkpoint (a crash during the swap leaves `checkpoint.old`).
+fn find_checkpoint(run: &RunDir) -> Option<(std::path::PathBuf, usize)> {
+    let dir = run.checkpoint();
+    [dir.clone(), dir.with_extension("old")]
+        .into_iter()
+        .find_map(|d| checkpoint_meta(&d).map(|n| (d, n)))
+}
+
+/// Refills the replay buffer from the dataset with this run's episodes before `before`.
+fn rebuild_replay(
+    writer: &mut Writer,
+    data_dir: &Path,
+    dataset: &str,
+    run_id: &str,
+    before: usize,
+    replay: &mut Replay,
+) -> Result<()> {
+    if writer.pending_count() > 0 {
+        writer.cut_version(provenance(run_id, "resume", serde_json::Value::Null, None))?;
+    }
+    if writer.current_version().is_none() {
+        return Ok(());
+    }
+    let reader = DatasetReader::open(data_dir, dataset, VersionSel::Current)?;
+    let mine: Vec<_> = reader
+        .episodes()
+        .iter()
+        .filter(|e| e.meta.run_id == run_id && (e.meta.run_episode_index as usize) < before)
+        .collect();
+    let skip = mine.len().saturating_sub(replay.capacity());
+    for e in &mine[skip..] {
+        let steps = reader.episode_steps(e.episode_index)?;
+        if steps.len() < 2 {
+            continue;
+        }
+        // The dataset keeps the observation before each action, not the one after the last:
+        // T frames give T − 1 complete transitions.
+        let frames = steps.iter().flat_map(|s| s.image.iter().copied()).collect();
+        let actions = steps[..steps.len() - 1]
+            .iter()
+            .flat_map(|s| s.action.iter().copied())
+            .collect();
+        replay.push(EpisodeData { frames, actions });
+    }
+    Ok(())
+}
+
+fn provenance(
+    run_id: &str,
+    reason: &str,
+    config: serde_json::Value,
+    seed: Option<u64>,
+) -> Provenance {
+    Provenance {
+        run_id: Some(run_id.to_string()),
+        config,
+        seed,
+        git_rev: Some(env!("BEED_GIT_REV").to_string()),
+        reason: reason.to_string(),
+    }
+}
+
+/// Runs (or resumes) the run in `run`, until it has every episode or is asked to stop.
+/// `on_event` sees progress. Returns the final state, which is also saved in the run folder.
+pub fn run(
+    data_dir: &Path,
+    run: &RunDir,
+    control: &RunControl,
+    on_event: &mut dyn FnMut(&RunEvent),
+) -> Result<RunState> {
+    let cfg = run.config()?;
+    let mut state = run.state()?.unwrap_or(RunState {
+        run_id: cfg.run_id.clone(),
+        status: RunStatus::Pending,
+        episodes_done: 0,
+        episodes_total: cfg.episodes,
+        dataset: cfg.dataset.clone(),
+        error: None,
+        interaction_rate_100: None,
+        last_version: None,
+        updated_unix: now_unix(),
+    });
+    match run_inner(data_dir, run, &cfg, control, on_event, &mut state) {
+        Ok(()) => Ok(state),
+        Err(e) => {
+            state.status = RunStatus::Failed;
+            state.error = Some(format!("{e:#}"));
+            state.updated_unix = now_unix();
+            let _ = run.save_state(&state);
+            Err(e)
+        }
+    }
+}
+
+fn run_inner(
+    data_dir: &Path,
+    run: &RunDir,
+    cfg: &config::RunConfig,
+    control: &RunControl,
+    on_event: &mut dyn FnMut(&RunEvent),
+    state: &mut RunState,
+) -> Result<()> {
+    let bee_cfg = cfg.bee_config()?;
+    bee::set_torch_threads(bee_cfg.torch_threads);
+    let mut env = sim::make_env(&cfg.domain, &cfg.sim).map_err(|e| anyhow!("{e}"))?;
+    let spec = env.spec();
+    let (h, w) = (spec.image.height as usize, spec.image.width as usize);
+    let mut writer = Dataset::create_or_open(
+        data_dir,
+        &cfg.dataset,
+        &spec,
+        WriterInfo::new("beed", env!("CARGO_PKG_VERSION")),
+    )
+    .with_context(|| format!("opening dataset '{}'", cfg.dataset))?;
+    let ex = examples::for_run(
+        &mut env,
+        &run.examples(),
+        cfg.examples_dir.as_deref(),
+        cfg.examples,
+        cfg.seed,
+    )?;
+    let recent = bee_cfg.recent_episodes;
+    let mut explorer = Explorer::new(bee_cfg, (h, w), spec.action_dim(), ex.frames, cfg.seed)?;
+    let start = match find_checkpoint(run) {
+        Some((dir, n)) => {
+            explorer
+                .load(&dir)
+                .with_context(|| format!("restoring the checkpoint in {}", dir.display()))?;
+            n
+        }
+        None => 0,
+    };
+    let mut replay = Replay::new(recent, h * w * 3, spec.action_dim());
+    if start > 0 {
+        rebuild_replay(
+            &mut writer,
+            data_dir,
+            &cfg.dataset,
+            &cfg.run_id,
+            start,
+            &mut replay,
+        )?;
+    }
+    let mut rows = metrics::load_and_truncate(&run.metrics_csv(), start)?;
+    let config_json = serde_json::to_value(cfg)?;
+    state.status = RunStatus::Running;
+    state.episodes_done = start;
+    state.error = None;
+    state.updated_unix = now_unix();
+    run.save_state(state)?;
+    on_event(&RunEvent::Started {
+        episode: start,
+        total: cfg.episodes,
+    });
+    tracing::info!(run = %cfg.run_id, start, total = cfg.episodes, "collecting");
+
+    let mut stop = None;
+    for i in start..cfg.episodes {
+        if let Some(m) = control.mode() {
+            stop = Some(m);
+            break;
+        }
+        explorer.begin_episode(i as u64);
+        let id = episode::EpisodeIdentity {
+            run_id: &cfg.run_id,
+            method: cfg.method.as_str(),
+            task: &cfg.task,
+            index: i as u64,
+            seed: cfg.seed.wrapping_add(i as u64),
+        };
+        let Some(c) = episode::collect(&mut env, &mut explorer, &id, cfg.episode_length, control)?
+        else {
+            stop = Some(StopMode::Abandon);
+            break;
+        };
+        let tc = Instant::now();
+        writer
+            .commit_episode(&c.episode)
+            .context("committing the episode")?;
+        if (i + 1) % cfg.version_every == 0 {
+            let cut = writer.cut_version(provenance(
+                &cfg.run_id,
+                &format!("every {} episodes", cfg.version_every),
+                config_json.clone(),
+                Some(cfg.seed),
+            ))?;
+            state.last_version = Some(cut.version.to_string());
+            on_event(&RunEvent::Version {
+                version: cut.version.to_string(),
+                new_episodes: cut.new_episodes,
+            });
+        }
+        let commit_s = tc.elapsed().as_secs_f64();
+        let mean_reward =
+            c.episode.steps.iter().map(|s| s.reward).sum::<f32>() / c.episode.len() as f32;
+        replay.push(EpisodeData {
+            frames: c.frames,
+            actions: c.actions,
+        });
+        let tt = Instant::now();
+        let stats = explorer.train(&replay, i + 1);
+        let train_s = tt.elapsed().as_secs_f64();
+        let tk = Instant::now();
+        save_checkpoint(run, &explorer, i + 1)?;
+        let checkpoint_s = tk.elapsed().as_secs_f64();
+        let mut row = EpisodeRow {
+            episode: i,
+            interaction: c.interaction as u8,
+            progress_m: c.progress_m,
+            mean_reward,
+            vae_loss: stats.vae_loss,
+            dynamics_loss: stats.dynamics_loss,
+            reward_loss: stats.reward_loss,
+            horizon: stats.horizon,
+            plan_s: c.plan_s,
+            step_s: c.step_s,
+            train_s,
+            commit_s,
+            checkpoint_s,
+            interaction_rate_100: 0.0,
+        };
+        rows.push(row.clone());
+        row.interaction_rate_100 = metrics::rate_100(&rows);
+        *rows.last_mut().expect("just pushed") = row.clone();
+        metrics::append(&run.metrics_csv(), &row)?;
+        if (i + 1) % 10 == 0 {
+            metrics::plot(
+                &run.plot(),
+                &format!("{} ({})", cfg.method.as_str(), cfg.domain),
+                &rows,
+            )?;
+        }
+        state.episodes_done = i + 1;
+        state.interaction_rate_100 = Some(row.interaction_rate_100);
+        state.updated_unix = now_unix();
+        run.save_state(state)?;
+        on_event(&RunEvent::Episode(row));
+    }
+    let reason = match stop {
+        Some(_) => "stop",
+        None => "end of run",
+    };
+    let cut = writer.cut_version(provenance(&cfg.run_id, reason, config_json, Some(cfg.seed)))?;
+    if cut.created {
+        on_event(&RunEvent::Version {
+            version: cut.version.to_string(),
+            new_episodes: cut.new_episodes,
+        });
+    }
+    if writer.current_version().is_some() {
+        state.last_version = writer.current_version().map(|v| v.to_string());
+    }
+    if !rows.is_empty() {
+        metrics::plot(
+            &run.plot(),
+            &format!("{} ({})", cfg.method.as_str(), cfg.domain),
+            &rows,
+        )?;
+    }
+    state.status = if state.episodes_done >= cfg.episodes {
+        RunStatus::Finished
+    } else {
+        RunStatus::Stopped
+    };
+    state.updated_unix = now_unix();
+    run.save_state(state)?;
+    Ok(())
+}

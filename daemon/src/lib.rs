@@ -1,0 +1,9 @@
+//! `beed`, the BEE collection daemon: it runs exploration *runs* on a simulator or a real Panda,
+//! commits every episode crash-safely into versioned datasets, and serves them over HTTP.
+//! This crate owns the collection loop, run lifecycle and persistence, the HTTP API and the
+//! Panda backend; the algorithm lives in `bee`, the environments in `sim`, the files in `schema`.
+
+pub mod bench;
+pub mod collect;
+pub mod doctor;
+pub mod runs;
