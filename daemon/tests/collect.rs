@@ -1,0 +1,203 @@
+//! Real collection runs with the `tiny` preset: real MuJoCo, real libtorch, real files.
+
+use daemon::collect::{self, config::RunConfig, control::RunControl};
+use daemon::runs::{RunDir, RunStatus};
+use schema::{DatasetReader, VersionSel};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn tiny(domain: &str, method: &str, episodes: usize) -> RunConfig {
+    let mut cfg = RunConfig {
+        domain: domain.into(),
+        method: method.parse().unwrap(),
+        preset: bee::Preset::Tiny,
+        episodes,
+        episode_length: 12,
+        examples: 6,
+        version_every: 2,
+        run_id: format!("t-{domain}-{method}"),
+        ..RunConfig::default()
+    };
+    cfg.resolve(0).unwrap();
+    cfg
+}
+
+#[test]
+fn every_method_on_every_domain_collects_a_dataset_that_verifies() {
+    let data = tempfile::tempdir().unwrap();
+    for domain in ["blocks", "door", "drawer"] {
+        for method in ["bee", "disagreement", "smm", "random"] {
+            let cfg = tiny(domain, method, 3);
+            let run = RunDir::create(data.path(), &cfg).unwrap();
+            let state =
+                collect::run(data.path(), &run, &RunControl::default(), &mut |_| {}).unwrap();
+            assert_eq!(state.status, RunStatus::Finished, "{domain}/{method}");
+            assert_eq!(state.episodes_done, 3);
+            let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
+            r.verify().unwrap();
+            assert_eq!(r.episodes().len(), 3, "{domain}/{method}");
+            assert_eq!(r.total_frames(), 36);
+            for (i, e) in r.episodes().iter().enumerate() {
+                assert_eq!(e.meta.method, method);
+                assert_eq!(e.meta.run_episode_index, i as u64);
+                assert!(
+                    e.meta.interaction.is_some(),
+                    "sim episodes carry the interaction flag"
+                );
+                let steps = r.episode_steps(e.episode_index).unwrap();
+                assert!(steps
+                    .iter()
+                    .all(|s| s.reward.is_finite()
+                        && s.action.iter().all(|a| (-1.0..=1.0).contains(a))));
+            }
+            // Every episode has a metrics row; the plot exists.
+            let csv = std::fs::read_to_string(run.metrics_csv()).unwrap();
+            assert_eq!(csv.lines().count(), 1 + 3, "{csv}");
+            assert!(run.plot().exists());
+            // Models trained (except Random): the checkpoint holds the VAE.
+            assert!(run.checkpoint().join("meta.json").exists());
+        }
+    }
+}
+
+#[test]
+fn a_stopped_run_commits_what_is_complete_and_resumes() {
+    let data = tempfile::tempdir().unwrap();
+    let cfg = tiny("blocks", "bee", 4);
+    let run = RunDir::create(data.path(), &cfg).unwrap();
+    let control = RunControl::default();
+    let mut seen = 0;
+    let state = collect::run(data.path(), &run, &control, &mut |ev| {
+        if let collect::RunEvent::Episode(_) = ev {
+            seen += 1;
+            if seen == 2 {
+                control.request_stop(collect::control::StopMode::Finish);
+            }
+        }
+    })
+    .unwrap();
+    assert_eq!(state.status, RunStatus::Stopped);
+    assert_eq!(state.episodes_done, 2);
+    let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
+    assert_eq!(
+        r.episodes().len(),
+        2,
+        "the stop cut a version with both episodes"
+    );
+    let state = collect::run(data.path(), &run, &RunControl::default(), &mut |_| {}).unwrap();
+    assert_eq!(state.status, RunStatus::Finished);
+    let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
+    let idx: Vec<u64> = r
+        .episodes()
+        .iter()
+        .map(|e| e.meta.run_episode_index)
+        .collect();
+    assert_eq!(idx, [0, 1, 2, 3]);
+}
+
+fn beed(data: &std::path::Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_beed"));
+    c.arg("collect").arg("--data-dir").arg(data);
+    c
+}
+
+#[test]
+fn a_killed_run_resumes_with_no_duplicate_or_lost_episode() {
+    let data = tempfile::tempdir().unwrap();
+    let total = 8;
+    let mut child = beed(data.path())
+        .args([
+            "--domain",
+            "drawer",
+            "--method",
+            "bee",
+            "--preset",
+            "tiny",
+            "--examples",
+            "6",
+            "--run-id",
+            "k",
+        ])
+        .args(["--episodes", &total.to_string()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill -9 in the middle of the run, once a few episodes are in.
+    let run = RunDir::new(data.path(), "k");
+    let t0 = Instant::now();
+    loop {
+        let done = run.state().ok().flatten().map_or(0, |s| s.episodes_done);
+        if done >= 3 {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "the run made no progress"
+        );
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before it could be killed"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(150));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let before = run.state().unwrap().unwrap().episodes_done;
+    assert!(before < total, "killed too late to test anything");
+
+    let out = beed(data.path()).args(["--resume", "k"]).output().unwrap();
+    assert!(
+        out.status.success(),
+        "resume failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let state = run.state().unwrap().unwrap();
+    assert_eq!(state.status, RunStatus::Finished);
+    assert_eq!(state.episodes_done, total);
+    let r = DatasetReader::open(data.path(), "drawer-bee", VersionSel::Current).unwrap();
+    r.verify().unwrap();
+    let idx: Vec<u64> = r
+        .episodes()
+        .iter()
+        .map(|e| e.meta.run_episode_index)
+        .collect();
+    assert_eq!(
+        idx,
+        (0..total as u64).collect::<Vec<_>>(),
+        "each episode exactly once, in order"
+    );
+    let csv = std::fs::read_to_string(run.metrics_csv()).unwrap();
+    let eps: Vec<&str> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    assert_eq!(
+        eps,
+        (0..total).map(|i| i.to_string()).collect::<Vec<_>>(),
+        "metrics rows without duplicates"
+    );
+}
+
+#[test]
+fn bad_arguments_get_clear_errors() {
+    let data = tempfile::tempdir().unwrap();
+    let out = beed(data.path())
+        .args(["--method", "curiosity"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown method 'curiosity'"));
+    let out = beed(data.path())
+        .args(["--domain", "kitchen"])
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown domain 'kitchen'"));
+    let out = beed(data.path())
+        .args(["--resume", "nope"])
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no run 'nope'"));
+}
