@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# The README's first command: set everything up, build beed, and run the main job.
-# (Until the collector lands, the main job is `beed doctor`: an installation check that loads
-# libtorch, renders a MuJoCo frame headless into ./data/doctor/ and prints versions and paths.)
+# The README's first command: set everything up, build beed, check the installation
+# (`beed doctor`), and run the main job: a short simulated BEE collection (blocks domain, pink
+# target, `tiny` preset) into ./data (override with BEED_DATA_DIR), whose dataset it then lists.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -9,6 +9,13 @@ bash scripts/setup.sh "$@"
 . scripts/env.sh
 echo "==> building beed (release; the first build takes a few minutes)"
 cargo build --release --locked -p daemon --bin beed
-echo "==> beed doctor"
 target_dir="${CARGO_TARGET_DIR:-$root/target}"
-"$target_dir/release/beed" doctor --out "${BEED_DATA_DIR:-$root/data}/doctor"
+beed="$target_dir/release/beed"
+data="${BEED_DATA_DIR:-$root/data}"
+echo "==> beed doctor"
+"$beed" doctor --out "$data/doctor"
+echo "==> beed collect: 12 episodes of BEE on the blocks domain (tiny models, about a minute)"
+"$beed" collect --data-dir "$data" --domain blocks --target pink --method bee --preset tiny \
+  --episodes 12 --examples 20 --dataset quickstart-blocks-bee --run-id "quickstart-$(date +%s)"
+echo "==> the dataset"
+ls -R "$data/datasets/quickstart-blocks-bee/versions" | head -20
