@@ -5,5 +5,6 @@
 
 pub mod bench;
 pub mod collect;
+pub mod compare;
 pub mod doctor;
 pub mod runs;

@@ -33,6 +33,19 @@ enum Command {
         #[arg(long, default_value = "data/doctor")]
         out: PathBuf,
     },
+    /// Compare runs: one PNG with each run's interaction rate over its last 100 episodes (the
+    /// paper's figure) and a Markdown table of the final rates.
+    Compare {
+        /// Data folder holding the runs.
+        #[arg(long, default_value = "data")]
+        data_dir: PathBuf,
+        /// Output PNG.
+        #[arg(long, default_value = "interaction-comparison.png")]
+        out: PathBuf,
+        /// Run ids to compare.
+        #[arg(required = true)]
+        runs: Vec<String>,
+    },
     /// Benchmarks that print their figures (never run in CI).
     Bench {
         #[command(subcommand)]
@@ -252,6 +265,14 @@ fn main() -> ExitCode {
     let res = match cli.command {
         Command::Doctor { out } => return daemon::doctor::run(&out),
         Command::Collect(a) => collect_cmd(*a),
+        Command::Compare {
+            data_dir,
+            out,
+            runs,
+        } => daemon::compare::compare(&data_dir, &runs, &out).map(|s| {
+            print!("{}", daemon::compare::markdown(&s));
+            println!("plot: {}", out.display());
+        }),
         Command::Bench {
             what: BenchCommand::Episode { threads, episodes },
         } => daemon::bench::episode(threads, episodes),
