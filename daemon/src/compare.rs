@@ -28,11 +28,10 @@ pub fn compare(data_dir: &Path, run_ids: &[String], out: &Path) -> Result<Vec<Su
         let run = RunDir::new(data_dir, id);
         let cfg = run.config().with_context(|| format!("run '{id}'"))?;
         let rows: Vec<EpisodeRow> = read_rows(&run.metrics_csv())?;
-        let v: Vec<f64> = rows.iter().map(|r| r.interaction as f64).collect();
-        series.push(plot::Series {
-            label: format!("{} ({id})", cfg.method.as_str()),
-            points: plot::rolling_mean(&v, 100),
-        });
+        series.push(metrics::rate_series(
+            &format!("{} ({id})", cfg.method.as_str()),
+            &rows,
+        ));
         sums.push(Summary {
             run_id: id.clone(),
             method: cfg.method.as_str().to_string(),
@@ -41,14 +40,7 @@ pub fn compare(data_dir: &Path, run_ids: &[String], out: &Path) -> Result<Vec<Su
             interactions: rows.iter().filter(|r| r.interaction == 1).count(),
         });
     }
-    let chart = plot::Chart {
-        title: "Interaction with the target (rate over the last 100 episodes)",
-        x_label: "episodes collected",
-        y_label: "interaction rate",
-        y_range: Some((0.0, 1.0)),
-        log_y: false,
-    };
-    plot::line_chart(out, &chart, &series).map_err(|e| anyhow::anyhow!("{e}"))?;
+    metrics::plot_series(out, &series)?;
     Ok(sums)
 }
 

@@ -292,35 +292,33 @@ impl Explorer {
             let every = self.cfg.method == Method::Smm
                 || self.cfg.discriminator_schedule == DiscriminatorSchedule::EveryUpdate;
             if every {
-                let mut ctx = UpdateCtx {
-                    world: &self.world,
-                    replay,
-                    examples: &self.examples,
-                    cfg: &self.cfg,
-                    rng: &mut self.rng,
-                };
-                if let Some(l) = self.reward.update(&mut ctx) {
-                    rew.push(l);
-                }
+                rew.extend(self.reward_update(replay, false));
             }
         }
         if self.cfg.discriminator_schedule == DiscriminatorSchedule::PerEpisode {
-            let mut ctx = UpdateCtx {
-                world: &self.world,
-                replay,
-                examples: &self.examples,
-                cfg: &self.cfg,
-                rng: &mut self.rng,
-            };
-            if let Some(l) = self.reward.update_per_episode(&mut ctx) {
-                rew.push(l);
-            }
+            rew.extend(self.reward_update(replay, true));
         }
         let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
         stats.vae_loss = mean(&vae);
         stats.dynamics_loss = mean(&dyn_);
         stats.reward_loss = mean(&rew);
         stats
+    }
+
+    /// One reward-model update: the per-update one, or with `per_episode` the end-of-episode one.
+    fn reward_update(&mut self, replay: &Replay, per_episode: bool) -> Option<f64> {
+        let mut ctx = UpdateCtx {
+            world: &self.world,
+            replay,
+            examples: &self.examples,
+            cfg: &self.cfg,
+            rng: &mut self.rng,
+        };
+        if per_episode {
+            self.reward.update_per_episode(&mut ctx)
+        } else {
+            self.reward.update(&mut ctx)
+        }
     }
 
     /// Writes every model's variables and optimizer state into `dir` (created if needed).

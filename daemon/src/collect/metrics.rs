@@ -94,19 +94,28 @@ pub fn rate_100(rows: &[EpisodeRow]) -> f64 {
     }
 }
 
-/// Draws the interaction rate over the last 100 episodes against the episode count.
-pub fn plot(path: &Path, label: &str, rows: &[EpisodeRow]) -> Result<()> {
+/// The rolling interaction rate of a run over its last 100 episodes, as a plot series.
+pub fn rate_series(label: &str, rows: &[EpisodeRow]) -> plot::Series {
     let v: Vec<f64> = rows.iter().map(|r| r.interaction as f64).collect();
-    let series = plot::Series {
+    plot::Series {
         label: label.to_string(),
         points: plot::rolling_mean(&v, 100),
-    };
+    }
+}
+
+/// Draws one run's interaction rate over the last 100 episodes against the episode count.
+pub fn plot(path: &Path, label: &str, rows: &[EpisodeRow]) -> Result<()> {
+    plot_series(path, &[rate_series(label, rows)])
+}
+
+/// Draws several runs' rolling interaction rates on one chart (the paper's figure).
+pub fn plot_series(path: &Path, series: &[plot::Series]) -> Result<()> {
     let chart = plot::Chart {
-        title: "Interaction with the target (last 100 episodes)",
+        title: "Interaction with the target (rate over the last 100 episodes)",
         x_label: "episodes collected",
         y_label: "interaction rate",
         y_range: Some((0.0, 1.0)),
         log_y: false,
     };
-    plot::line_chart(path, &chart, &[series]).map_err(|e| anyhow::anyhow!("{e}"))
+    plot::line_chart(path, &chart, series).map_err(|e| anyhow::anyhow!("{e}"))
 }
