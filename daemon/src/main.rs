@@ -1,4 +1,4 @@
-//! The `beed` command line: `collect`, `doctor`, `bench`.
+//! The `beed` command line: `serve`, `collect`, `doctor`, `bench`.
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
@@ -18,6 +18,11 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Serve the HTTP API: start, watch and stop runs; pull datasets (see the README).
+    ///
+    /// Prints `beed serve: listening on http://ADDR` once bound. SIGTERM or Ctrl-C stops every
+    /// run after its episode in flight (a second one abandons it), then exits.
+    Serve(ServeArgs),
     /// Run one collection run in the foreground, with a progress bar.
     ///
     /// Episodes are committed to DATA_DIR/datasets/<dataset>/ as they finish (a version is cut
@@ -99,6 +104,22 @@ struct CollectArgs {
     run_id: Option<String>,
 }
 
+#[derive(Args)]
+struct ServeArgs {
+    /// Data folder (datasets/, runs/ and example-sets/ live under it).
+    #[arg(long, default_value = "data")]
+    data_dir: PathBuf,
+    /// Address to listen on (loopback by default; port 0 picks a free port).
+    #[arg(long, default_value = "127.0.0.1:7878")]
+    listen: std::net::SocketAddr,
+    /// File holding a bearer token; when given, mutating routes require it.
+    #[arg(long)]
+    token_file: Option<PathBuf>,
+    /// daemon.toml with the daemon's settings (defaults: README, "HTTP API").
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
 #[derive(Subcommand)]
 enum BenchCommand {
     /// One BEE episode's compute (5 plans of 1000×10 + 20 updates), paper models, random data.
@@ -156,6 +177,7 @@ fn build_config(a: &CollectArgs) -> Result<RunConfig> {
     if let Some(v) = &a.run_id {
         cfg.run_id = v.clone();
     }
+    cfg.resolve_example_set(&a.data_dir)?;
     cfg.resolve(runs::now_unix())?;
     Ok(cfg)
 }
@@ -265,6 +287,12 @@ fn main() -> ExitCode {
     let res = match cli.command {
         Command::Doctor { out } => return daemon::doctor::run(&out),
         Command::Collect(a) => collect_cmd(*a),
+        Command::Serve(a) => daemon::server::serve(daemon::server::ServeOptions {
+            data_dir: a.data_dir,
+            listen: a.listen,
+            token_file: a.token_file,
+            config: a.config,
+        }),
         Command::Compare {
             data_dir,
             out,

@@ -33,6 +33,9 @@ pub struct RunConfig {
     pub examples: usize,
     /// A folder of PNG example images to use instead of generated ones.
     pub examples_dir: Option<PathBuf>,
+    /// An example set stored by `beed serve` (`POST /v1/example-sets`), by id; it stands for
+    /// `examples_dir = <data dir>/example-sets/<id>` (see [`RunConfig::resolve_example_set`]).
+    pub example_set: Option<String>,
     /// Cut a dataset version every this many episodes (and at the end).
     pub version_every: usize,
     /// Simulator settings (image size, control rate, domain parameters).
@@ -55,6 +58,7 @@ impl Default for RunConfig {
             task: String::new(),
             examples: 100,
             examples_dir: None,
+            example_set: None,
             version_every: 100,
             sim: SimConfig::default(),
             bee: toml::Table::new(),
@@ -85,6 +89,25 @@ impl RunConfig {
         cfg.validate()
             .map_err(|e| anyhow::anyhow!("invalid [bee] settings: {e}"))?;
         Ok(cfg)
+    }
+
+    /// Points `examples_dir` at the stored example set named by `example_set`, if any.
+    pub fn resolve_example_set(&mut self, data_dir: &std::path::Path) -> Result<()> {
+        let Some(id) = &self.example_set else {
+            return Ok(());
+        };
+        if id.is_empty() || id.contains(['/', '\\']) || id.starts_with('.') {
+            bail!("example_set '{id}' is not an example set id");
+        }
+        let dir = data_dir.join("example-sets").join(id);
+        if !dir.join("set.json").is_file() {
+            bail!(
+                "no example set '{id}' in {}: upload one with POST /v1/example-sets",
+                data_dir.display()
+            );
+        }
+        self.examples_dir = Some(dir);
+        Ok(())
     }
 
     /// Fills the derived defaults (dataset name, task text, run id) and checks the values.

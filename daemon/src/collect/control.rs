@@ -1,6 +1,10 @@
 //! How a running collection is told to stop, from another thread (HTTP handler, signal).
 
 use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::OnceLock;
+
+/// A check the loop runs before each episode (the daemon's free-space check).
+type Preflight = Box<dyn Fn() -> Result<(), String> + Send + Sync>;
 
 /// How to stop.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -12,9 +16,19 @@ pub enum StopMode {
 }
 
 /// A stop request shared between the collection thread and its controllers.
-#[derive(Debug, Default)]
+#[derive(Default)]
 pub struct RunControl {
     mode: AtomicU8,
+    preflight: OnceLock<Preflight>,
+}
+
+impl std::fmt::Debug for RunControl {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RunControl")
+            .field("mode", &self.mode())
+            .field("preflight", &self.preflight.get().is_some())
+            .finish()
+    }
 }
 
 impl RunControl {
@@ -34,5 +48,16 @@ impl RunControl {
             1 => Some(StopMode::Finish),
             _ => Some(StopMode::Abandon),
         }
+    }
+
+    /// Installs a check run before every episode; an `Err` fails the run with that message
+    /// (`beed serve` uses it to keep a free-space reserve). Only the first call has an effect.
+    pub fn set_preflight(&self, f: impl Fn() -> Result<(), String> + Send + Sync + 'static) {
+        let _ = self.preflight.set(Box::new(f));
+    }
+
+    /// Runs the installed check (Ok when there is none).
+    pub fn preflight(&self) -> Result<(), String> {
+        self.preflight.get().map_or(Ok(()), |f| f())
     }
 }

@@ -237,6 +237,11 @@ fn run_inner(
             stop = Some(m);
             break;
         }
+        // E.g. the daemon's free-space reserve: failing here, between episodes, leaves every
+        // committed episode intact (the next open of the dataset publishes any not yet cut).
+        control
+            .preflight()
+            .map_err(|e| anyhow!("before episode {i}: {e}"))?;
         explorer.begin_episode(i as u64);
         let id = episode::EpisodeIdentity {
             run_id: &cfg.run_id,
