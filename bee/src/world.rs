@@ -106,7 +106,7 @@ impl WorldModel {
         f64::try_from(&loss.total).unwrap_or(f64::NAN)
     }
 
-    /// One step of every dynamics model, each on its own batch of `n` sequences of horizon `h`.
+    /// One step of every dynamics model on one batch of `n` sequences of horizon `h`.
     pub fn dynamics_step(
         &mut self,
         replay: &Replay,
@@ -114,15 +114,17 @@ impl WorldModel {
         h: usize,
         rng: &mut impl Rng,
     ) -> Option<f64> {
+        // One batch, encoded once, for every model of the ensemble (as Plan2Explore does): the
+        // members differ by their initialisation; encoding 32×(H+1) frames dominates the cost.
+        let batch = replay.sample_sequences(n, h, rng)?;
+        let z = self
+            .embed(&batch.frames, n * (h + 1))
+            .view([n as i64, (h + 1) as i64, -1]);
+        let a = Tensor::from_slice(&batch.actions)
+            .view([n as i64, h as i64, self.action_dim as i64])
+            .to_device(self.device);
         let mut total = 0.0;
         for i in 0..self.dynamics.len() {
-            let batch = replay.sample_sequences(n, h, rng)?;
-            let z = self
-                .embed(&batch.frames, n * (h + 1))
-                .view([n as i64, (h + 1) as i64, -1]);
-            let a = Tensor::from_slice(&batch.actions)
-                .view([n as i64, h as i64, self.action_dim as i64])
-                .to_device(self.device);
             let d = &mut self.dynamics[i];
             let loss = d.net.loss(&z, &a);
             d.opt.backward_step(&loss);
