@@ -1,8 +1,12 @@
 //! End-to-end tests of the whole system: they start a real `beed` on loopback, drive it over
 //! HTTP and check the datasets it writes on disk. The tests live in `tests/tests/`; this library
-//! holds their shared helpers.
+//! holds their shared helpers: [`Daemon`] (a `beed serve` child on 127.0.0.1 with a free port),
+//! a small HTTP client, bounded waiting, and tiny run configs.
 
-use std::path::PathBuf;
+use std::io::{BufRead, BufReader, Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
 
 /// Path of a binary built from this workspace (`beed`, `bee-offline`) next to the test executable.
 ///
@@ -16,4 +20,334 @@ pub fn workspace_bin(name: &str) -> PathBuf {
         .and_then(|d| d.parent())
         .expect("target/<profile>");
     profile_dir.join(name)
+}
+
+/// A response: status, headers we look at, body.
+#[derive(Debug)]
+pub struct Resp {
+    /// HTTP status.
+    pub status: u16,
+    /// Body bytes.
+    pub body: Vec<u8>,
+    /// `X-Sha256`, when sent.
+    pub sha256: Option<String>,
+    /// `Content-Type`.
+    pub content_type: String,
+}
+
+impl Resp {
+    /// The body as JSON (panics with the body when it is not).
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::from_slice(&self.body).unwrap_or_else(|e| {
+            panic!(
+                "not JSON ({e}): {} {}",
+                self.status,
+                String::from_utf8_lossy(&self.body)
+            )
+        })
+    }
+
+    /// The body as text.
+    pub fn text(&self) -> String {
+        String::from_utf8_lossy(&self.body).into_owned()
+    }
+}
+
+/// A running `beed serve` on 127.0.0.1 (killed when dropped).
+pub struct Daemon {
+    /// The child process.
+    pub child: Child,
+    /// `http://127.0.0.1:PORT`.
+    pub base: String,
+    /// `127.0.0.1:PORT`.
+    pub addr: String,
+    /// The data folder.
+    pub data_dir: PathBuf,
+    /// Its stderr log file.
+    pub log: PathBuf,
+    agent: ureq::Agent,
+    token: Option<String>,
+}
+
+impl Daemon {
+    /// Starts `beed serve --data-dir DATA --listen 127.0.0.1:0 ARGS` and waits (≤ 60 s) for the
+    /// address it prints.
+    pub fn start(data_dir: &Path, args: &[&str]) -> Daemon {
+        let log = data_dir.with_extension(format!(
+            "{}.log",
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .unwrap()
+                .as_nanos()
+        ));
+        let mut child = Command::new(workspace_bin("beed"))
+            .arg("serve")
+            .arg("--data-dir")
+            .arg(data_dir)
+            .args(["--listen", "127.0.0.1:0"])
+            .args(args)
+            .env("LP_NUM_THREADS", "0")
+            .env("MUJOCO_GL", "egl")
+            .env(
+                "RUST_LOG",
+                std::env::var("RUST_LOG").unwrap_or_else(|_| "info".into()),
+            )
+            .stdout(Stdio::piped())
+            .stderr(std::fs::File::create(&log).expect("log file"))
+            .spawn()
+            .expect("starting beed serve (run `cargo build --release --bins` first)");
+        let stdout = child.stdout.take().expect("stdout");
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut lines = BufReader::new(stdout).lines();
+            if let Some(Ok(l)) = lines.next() {
+                let _ = tx.send(l);
+            }
+            // Keep draining so the daemon never blocks on a full pipe.
+            for _ in lines {}
+        });
+        let line = match rx.recv_timeout(Duration::from_secs(60)) {
+            Ok(l) => l,
+            Err(_) => {
+                let _ = child.kill();
+                panic!(
+                    "beed serve printed no address; log:\n{}",
+                    std::fs::read_to_string(&log).unwrap_or_default()
+                );
+            }
+        };
+        let base = line
+            .split_whitespace()
+            .find(|w| w.starts_with("http://"))
+            .unwrap_or_else(|| panic!("no address in {line:?}"))
+            .to_string();
+        assert!(
+            base.starts_with("http://127.0.0.1:"),
+            "not loopback: {base}"
+        );
+        Daemon {
+            child,
+            addr: base.trim_start_matches("http://").to_string(),
+            base,
+            data_dir: data_dir.to_path_buf(),
+            log,
+            agent: ureq::AgentBuilder::new()
+                .timeout(Duration::from_secs(120))
+                .build(),
+            token: None,
+        }
+    }
+
+    /// Sends this bearer token with every request from now on.
+    pub fn with_token(mut self, t: Option<&str>) -> Self {
+        self.token = t.map(str::to_string);
+        self
+    }
+
+    /// Sends a request; any status comes back as a [`Resp`].
+    pub fn request(&self, method: &str, path: &str, body: Option<(&str, &[u8])>) -> Resp {
+        let mut req = self.agent.request(method, &format!("{}{path}", self.base));
+        if let Some(t) = &self.token {
+            req = req.set("Authorization", &format!("Bearer {t}"));
+        }
+        let res = match body {
+            Some((ctype, b)) => req.set("Content-Type", ctype).send_bytes(b),
+            None => req.call(),
+        };
+        let r = match res {
+            Ok(r) => r,
+            Err(ureq::Error::Status(_, r)) => r,
+            Err(e) => panic!("{method} {path}: {e}"),
+        };
+        let status = r.status();
+        let sha256 = r.header("x-sha256").map(str::to_string);
+        let content_type = r.header("content-type").unwrap_or("").to_string();
+        let mut body = Vec::new();
+        r.into_reader()
+            .take(1 << 30)
+            .read_to_end(&mut body)
+            .expect("reading the body");
+        Resp {
+            status,
+            body,
+            sha256,
+            content_type,
+        }
+    }
+
+    /// GET.
+    pub fn get(&self, path: &str) -> Resp {
+        self.request("GET", path, None)
+    }
+
+    /// POST a JSON body.
+    pub fn post_json(&self, path: &str, body: &serde_json::Value) -> Resp {
+        self.request(
+            "POST",
+            path,
+            Some(("application/json", body.to_string().as_bytes())),
+        )
+    }
+
+    /// POST with no body.
+    pub fn post(&self, path: &str) -> Resp {
+        self.request("POST", path, Some(("application/json", b"")))
+    }
+
+    /// Opens the run's event stream; returns a reader of `(event, data)` pairs.
+    pub fn events(&self, run: &str) -> EventStream {
+        let r = self
+            .agent
+            .get(&format!("{}/v1/runs/{run}/events", self.base))
+            .call()
+            .expect("events");
+        assert!(r
+            .header("content-type")
+            .unwrap_or("")
+            .starts_with("text/event-stream"));
+        EventStream {
+            lines: Box::new(BufReader::new(r.into_reader())),
+        }
+    }
+
+    /// Polls the run's status until `pred` holds (at most `secs` seconds; panics after).
+    pub fn wait_run(
+        &self,
+        run: &str,
+        secs: u64,
+        pred: impl Fn(&serde_json::Value) -> bool,
+    ) -> serde_json::Value {
+        let t0 = Instant::now();
+        loop {
+            let v = self.get(&format!("/v1/runs/{run}")).json();
+            if pred(&v) {
+                return v;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(secs),
+                "run {run} did not get there in {secs} s: {v}"
+            );
+            std::thread::sleep(Duration::from_millis(200));
+        }
+    }
+
+    /// Sends SIGTERM and waits (≤ `secs`) for the exit; returns whether it exited with 0.
+    pub fn terminate(&mut self, secs: u64) -> bool {
+        let _ = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status();
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(secs) {
+            if let Ok(Some(st)) = self.child.try_wait() {
+                return st.success();
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        panic!("beed serve did not exit within {secs} s of SIGTERM");
+    }
+
+    /// `kill -9`.
+    pub fn kill9(&mut self) {
+        self.child.kill().expect("kill -9");
+        let _ = self.child.wait();
+    }
+
+    /// Sends raw request bytes (for paths an HTTP client would normalise) and returns the status.
+    pub fn raw_status(&self, request_line_path: &str) -> (u16, String) {
+        let mut s = std::net::TcpStream::connect(&self.addr).expect("connect");
+        s.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
+        write!(
+            s,
+            "GET {request_line_path} HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n\r\n",
+            self.addr
+        )
+        .unwrap();
+        let mut out = String::new();
+        let _ = s.take(1 << 20).read_to_string(&mut out);
+        let status = out
+            .split_whitespace()
+            .nth(1)
+            .and_then(|c| c.parse().ok())
+            .unwrap_or(0);
+        (status, out)
+    }
+
+    /// The daemon's log so far.
+    pub fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Server-sent events, read line by line.
+pub struct EventStream {
+    lines: Box<dyn BufRead + Send>,
+}
+
+impl EventStream {
+    /// The next `(event name, JSON data)`; `None` when the stream ends.
+    pub fn next_event(&mut self) -> Option<(String, serde_json::Value)> {
+        let (mut name, mut data) = (String::new(), String::new());
+        loop {
+            let mut line = String::new();
+            if self.lines.read_line(&mut line).ok()? == 0 {
+                return None;
+            }
+            let line = line.trim_end_matches(['\r', '\n']);
+            if line.is_empty() {
+                if !data.is_empty() {
+                    return Some((
+                        name,
+                        serde_json::from_str(&data).expect("event data is JSON"),
+                    ));
+                }
+                continue;
+            }
+            if let Some(v) = line.strip_prefix("event:") {
+                name = v.trim().to_string();
+            } else if let Some(v) = line.strip_prefix("data:") {
+                data.push_str(v.trim_start());
+            }
+        }
+    }
+}
+
+/// A `tiny` run config: small models, short episodes, few examples.
+pub fn tiny_run(run_id: &str, dataset: &str, episodes: usize) -> serde_json::Value {
+    serde_json::json!({
+        "run_id": run_id,
+        "dataset": dataset,
+        "domain": "blocks",
+        "method": "bee",
+        "preset": "tiny",
+        "episodes": episodes,
+        "episode_length": 10,
+        "examples": 4,
+        "version_every": 2,
+    })
+}
+
+/// Lower-case hex sha256.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// The `p`-th percentile (0–100) of `v` (sorted in place), nearest rank.
+pub fn percentile(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let rank = ((p / 100.0) * v.len() as f64).ceil() as usize;
+    v[rank.clamp(1, v.len()) - 1]
 }
