@@ -322,12 +322,17 @@ fn run_inner(
         Some(_) => "stop",
         None => "end of run",
     };
-    let cut = writer.cut_version(provenance(&cfg.run_id, reason, config_json, Some(cfg.seed)))?;
-    if cut.created {
-        on_event(&RunEvent::Version {
-            version: cut.version.to_string(),
-            new_episodes: cut.new_episodes,
-        });
+    // A run stopped before its first episode into a new dataset has nothing to publish: that
+    // is a stop, not a failure (cut_version would fail with `Empty`).
+    if writer.episode_count() > 0 {
+        let cut =
+            writer.cut_version(provenance(&cfg.run_id, reason, config_json, Some(cfg.seed)))?;
+        if cut.created {
+            on_event(&RunEvent::Version {
+                version: cut.version.to_string(),
+                new_episodes: cut.new_episodes,
+            });
+        }
     }
     if writer.current_version().is_some() {
         state.last_version = writer.current_version().map(|v| v.to_string());
