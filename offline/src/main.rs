@@ -2,20 +2,20 @@
 //! `schema`'s reader (pinned to a version), trains SV2P video prediction and reward classifiers on
 //! them, and measures visual-foresight success on `sim`'s downstream tasks with `bee`'s CEM planner.
 
+mod cli;
+
 use clap::Parser;
 
-/// bee-offline: train models on collected BEE datasets and evaluate them downstream.
-///
-/// The training and evaluation commands arrive with the offline issue; today this binary only
-/// reports its version.
-#[derive(Parser)]
-#[command(version, about, long_about = None)]
-struct Cli {}
-
 fn main() {
-    let _cli = Cli::parse();
-    println!(
-        "bee-offline {}: no commands yet (see `bee-offline --help`)",
-        env!("CARGO_PKG_VERSION")
-    );
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let args = cli::Cli::parse();
+    if let Err(e) = cli::run(args) {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
 }
