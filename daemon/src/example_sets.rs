@@ -1,6 +1,6 @@
 //! Example sets stored by `beed serve` under `<data dir>/example-sets/<id>/`: the processed
 //! images `NNN.png` (exactly the camera size, what a run loads through `examples_dir`),
-//! `set.json` (what they are and where they came from) and `preview.png` (a contact sheet).
+//! `set.json` (what they are and where they came from) and `preview/contact-sheet.png`.
 //!
 //! Uploaded photos go through [`fit_to_camera`], the centre crop to the camera's aspect ratio and
 //! area-average resize that camera frames get, so examples and observations match.
@@ -206,12 +206,17 @@ pub fn set_dir(data_dir: &Path, id: &str) -> PathBuf {
     data_dir.join("example-sets").join(id)
 }
 
+/// The contact sheet of the set in folder `dir`.
+pub fn preview_path(dir: &Path) -> PathBuf {
+    dir.join("preview").join("contact-sheet.png")
+}
+
 /// A new set id.
 pub fn new_id() -> String {
     format!("es-{}", &uuid::Uuid::new_v4().simple().to_string()[..12])
 }
 
-/// Writes a set (images, `set.json`, `preview.png`) into a temporary folder and renames it into
+/// Writes a set (images, `set.json`, the contact sheet) into a temporary folder and renames it into
 /// place, so a set is either complete or absent.
 pub fn store(data_dir: &Path, set: &ExampleSet, info: &SetInfo) -> Result<(), SetError> {
     let inner = || -> anyhow::Result<()> {
@@ -222,8 +227,10 @@ pub fn store(data_dir: &Path, set: &ExampleSet, info: &SetInfo) -> Result<(), Se
         let (w, h) = (info.width as usize, info.height as usize);
         examples::save(set, &tmp, w, h)?;
         let sheet = contact_sheet(&set.frames, w, h);
+        // In a subfolder: a run loads every *.png of the set's folder as an example.
+        std::fs::create_dir_all(tmp.join("preview"))?;
         std::fs::write(
-            tmp.join("preview.png"),
+            preview_path(&tmp),
             schema::image::encode_png(&sheet.0, sheet.1, sheet.2)?,
         )?;
         crate::runs::write_atomic(&tmp.join("set.json"), &serde_json::to_vec_pretty(info)?)?;

@@ -57,16 +57,28 @@ impl Resp {
 pub struct Daemon {
     /// The child process.
     pub child: Child,
-    /// `http://127.0.0.1:PORT`.
-    pub base: String,
     /// `127.0.0.1:PORT`.
     pub addr: String,
     /// The data folder.
     pub data_dir: PathBuf,
     /// Its stderr log file.
     pub log: PathBuf,
+    client: Client,
+}
+
+/// An HTTP client of one daemon, optionally sending a bearer token.
+#[derive(Clone)]
+pub struct Client {
+    base: String,
     agent: ureq::Agent,
     token: Option<String>,
+}
+
+impl std::ops::Deref for Daemon {
+    type Target = Client;
+    fn deref(&self) -> &Client {
+        &self.client
+    }
 }
 
 impl Daemon {
@@ -128,22 +140,80 @@ impl Daemon {
         Daemon {
             child,
             addr: base.trim_start_matches("http://").to_string(),
-            base,
             data_dir: data_dir.to_path_buf(),
             log,
-            agent: ureq::AgentBuilder::new()
-                .timeout(Duration::from_secs(120))
-                .build(),
-            token: None,
+            client: Client {
+                base,
+                agent: ureq::AgentBuilder::new()
+                    .timeout(Duration::from_secs(120))
+                    .build(),
+                token: None,
+            },
         }
     }
 
-    /// Sends this bearer token with every request from now on.
-    pub fn with_token(mut self, t: Option<&str>) -> Self {
-        self.token = t.map(str::to_string);
-        self
+    /// A client of the same daemon that sends `token` (it does not own the process).
+    pub fn client(&self, token: Option<&str>) -> Client {
+        Client {
+            base: self.base.clone(),
+            agent: self.agent.clone(),
+            token: token.map(str::to_string),
+        }
     }
 
+    /// Sends SIGTERM and waits (≤ `secs`) for the exit; returns whether it exited with 0.
+    pub fn terminate(&mut self, secs: u64) -> bool {
+        let _ = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status();
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(secs) {
+            if let Ok(Some(st)) = self.child.try_wait() {
+                return st.success();
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        panic!("beed serve did not exit within {secs} s of SIGTERM");
+    }
+
+    /// `kill -9`.
+    pub fn kill9(&mut self) {
+        self.child.kill().expect("kill -9");
+        let _ = self.child.wait();
+    }
+
+    /// Sends raw request bytes (for paths an HTTP client would normalise) and returns the status.
+    pub fn raw_status(&self, request_line_path: &str) -> (u16, String) {
+        self.raw_request(&format!(
+            "GET {request_line_path} HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n\r\n",
+            self.addr
+        ))
+    }
+
+    /// Sends `head` (request line and headers, nothing else) and returns the status and the
+    /// whole response text.
+    pub fn raw_request(&self, head: &str) -> (u16, String) {
+        let mut s = std::net::TcpStream::connect(&self.addr).expect("connect");
+        s.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
+        s.write_all(head.as_bytes()).unwrap();
+        let mut out = Vec::new();
+        let _ = s.take(1 << 20).read_to_end(&mut out);
+        let out = String::from_utf8_lossy(&out).into_owned();
+        let status = out
+            .split_whitespace()
+            .nth(1)
+            .and_then(|c| c.parse().ok())
+            .unwrap_or(0);
+        (status, out)
+    }
+
+    /// The daemon's log so far.
+    pub fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+}
+
+impl Client {
     /// Sends a request; any status comes back as a [`Resp`].
     pub fn request(&self, method: &str, path: &str, body: Option<(&str, &[u8])>) -> Resp {
         let mut req = self.agent.request(method, &format!("{}{path}", self.base));
@@ -229,52 +299,6 @@ impl Daemon {
             );
             std::thread::sleep(Duration::from_millis(200));
         }
-    }
-
-    /// Sends SIGTERM and waits (≤ `secs`) for the exit; returns whether it exited with 0.
-    pub fn terminate(&mut self, secs: u64) -> bool {
-        let _ = Command::new("kill")
-            .args(["-TERM", &self.child.id().to_string()])
-            .status();
-        let t0 = Instant::now();
-        while t0.elapsed() < Duration::from_secs(secs) {
-            if let Ok(Some(st)) = self.child.try_wait() {
-                return st.success();
-            }
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        panic!("beed serve did not exit within {secs} s of SIGTERM");
-    }
-
-    /// `kill -9`.
-    pub fn kill9(&mut self) {
-        self.child.kill().expect("kill -9");
-        let _ = self.child.wait();
-    }
-
-    /// Sends raw request bytes (for paths an HTTP client would normalise) and returns the status.
-    pub fn raw_status(&self, request_line_path: &str) -> (u16, String) {
-        let mut s = std::net::TcpStream::connect(&self.addr).expect("connect");
-        s.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
-        write!(
-            s,
-            "GET {request_line_path} HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n\r\n",
-            self.addr
-        )
-        .unwrap();
-        let mut out = String::new();
-        let _ = s.take(1 << 20).read_to_string(&mut out);
-        let status = out
-            .split_whitespace()
-            .nth(1)
-            .and_then(|c| c.parse().ok())
-            .unwrap_or(0);
-        (status, out)
-    }
-
-    /// The daemon's log so far.
-    pub fn log_text(&self) -> String {
-        std::fs::read_to_string(&self.log).unwrap_or_default()
     }
 }
 

@@ -58,6 +58,21 @@ pub async fn create(
         .and_then(|v| v.to_str().ok())
         .unwrap_or("")
         .to_string();
+    // Refuse an announced oversize body before reading it: with `Expect: 100-continue` (curl
+    // sends it for large uploads) the client then never sends the body at all.
+    let limit = st
+        .registry
+        .config()
+        .upload_limit_mib
+        .saturating_mul(1 << 20);
+    let announced = req
+        .headers()
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok());
+    if announced.is_some_and(|n| n > limit) {
+        return Err(too_large());
+    }
     let data = st.registry.data_dir().to_path_buf();
     let max = st.registry.config().max_examples_per_set;
     let info = if ctype.starts_with("multipart/form-data") {
@@ -160,12 +175,20 @@ pub async fn create(
 
 fn multipart_error(e: axum::extract::multipart::MultipartError) -> ApiError {
     let status = e.status();
-    let msg = if status == StatusCode::PAYLOAD_TOO_LARGE {
-        "the upload is larger than upload_limit_mib in daemon.toml".to_string()
-    } else {
-        format!("malformed multipart body: {}", e.body_text())
-    };
-    ApiError::new(status, msg)
+    if status == StatusCode::PAYLOAD_TOO_LARGE {
+        return too_large();
+    }
+    ApiError::new(
+        status,
+        format!("malformed multipart body: {}", e.body_text()),
+    )
+}
+
+fn too_large() -> ApiError {
+    ApiError::new(
+        StatusCode::PAYLOAD_TOO_LARGE,
+        "the upload is larger than upload_limit_mib in daemon.toml: send fewer or smaller images",
+    )
 }
 
 fn set_info(st: &AppState, id: &str) -> Result<SetInfo, ApiError> {
@@ -191,8 +214,11 @@ pub async fn preview(
 ) -> Result<impl IntoResponse, ApiError> {
     let bytes = blocking(move || {
         set_info(&st, &id)?;
-        std::fs::read(sets::set_dir(st.registry.data_dir(), &id).join("preview.png"))
-            .map_err(ApiError::internal)
+        std::fs::read(sets::preview_path(&sets::set_dir(
+            st.registry.data_dir(),
+            &id,
+        )))
+        .map_err(ApiError::internal)
     })
     .await?;
     Ok(([(header::CONTENT_TYPE, "image/png")], bytes))
