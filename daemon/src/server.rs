@@ -8,6 +8,7 @@ use crate::registry::Registry;
 use crate::serve_config::DaemonConfig;
 use crate::storage::{self, Downloads};
 use anyhow::{bail, Context, Result};
+use axum::serve::ListenerExt;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -92,6 +93,10 @@ pub fn serve(opts: ServeOptions) -> Result<()> {
         use std::io::Write;
         let _ = std::io::stdout().flush();
         let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+        // Without TCP_NODELAY, small responses wait on delayed ACKs (~40 ms per request).
+        let listener = listener.tap_io(|tcp| {
+            let _ = tcp.set_nodelay(true);
+        });
         let server = tokio::spawn(async move {
             axum::serve(listener, router)
                 .with_graceful_shutdown(async {

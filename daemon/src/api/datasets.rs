@@ -260,10 +260,12 @@ pub async fn file(
     })
     .await?;
     let stream =
-        tokio_util::io::ReaderStream::new(tokio::fs::File::from_std(file)).map(move |chunk| {
-            let _held = &guard;
-            chunk
-        });
+        tokio_util::io::ReaderStream::with_capacity(tokio::fs::File::from_std(file), 64 << 10).map(
+            move |chunk| {
+                let _held = &guard;
+                chunk
+            },
+        );
     let mut resp = Response::new(Body::from_stream(stream));
     let h = resp.headers_mut();
     h.insert(
