@@ -138,6 +138,10 @@ impl WorldModel {
     pub fn rollout(&self, z0: &Tensor, actions: &Tensor) -> Tensor {
         let m = actions.size()[0];
         let z = z0.expand([m, z0.size()[1]], false);
+        if let [d] = self.dynamics.as_slice() {
+            // A single model: no stacking copy of the whole rollout.
+            return d.net.rollout(&z, actions).unsqueeze(0);
+        }
         Tensor::stack(
             &self
                 .dynamics

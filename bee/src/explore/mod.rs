@@ -25,7 +25,11 @@ pub trait RewardModel {
     /// Score `[M]` of predicted latents `[K, M, T, L]` (K dynamics models): by default the state
     /// reward summed over the predicted steps t+1..t+T of the ensemble-mean prediction.
     fn trajectory_score(&self, preds: &Tensor) -> Tensor {
-        let p = preds.mean_dim([0i64].as_slice(), false, Kind::Float);
+        let p = if preds.size()[0] == 1 {
+            preds.select(0, 0)
+        } else {
+            preds.mean_dim([0i64].as_slice(), false, Kind::Float)
+        };
         let (m, t, l) = (p.size()[0], p.size()[1], p.size()[2]);
         let r = self
             .latent_reward(&p.view([m * t, l]))

@@ -73,7 +73,8 @@ impl SnLinear {
     /// Applies the layer; `train` runs the power iteration.
     pub fn forward(&self, x: &Tensor, train: bool) -> Tensor {
         let w = &self.weight / self.sigma(train);
-        x.matmul(&w.tr()) + &self.bias
+        // One fused op (matmul + bias), as torch.nn.functional.linear.
+        x.linear(&w, Some(&self.bias))
     }
 
     /// The exact largest singular value of the normalised weight (for tests and diagnostics).
