@@ -156,3 +156,55 @@ pub fn prune(
     }
     Ok(removed)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fake_dataset(versions: &[u64], current: u64) -> tempfile::TempDir {
+        let t = tempfile::tempdir().unwrap();
+        for v in versions {
+            let d = t.path().join("versions").join(VersionId(*v).to_string());
+            std::fs::create_dir_all(d.join("data")).unwrap();
+            std::fs::write(d.join("manifest.json"), b"{}").unwrap();
+        }
+        std::fs::write(t.path().join("CURRENT"), VersionId(current).to_string()).unwrap();
+        t
+    }
+
+    #[test]
+    fn prune_keeps_the_newest_current_and_held_versions() {
+        // CURRENT names v2 (as if v3..v5 were cut by another writer not yet published there).
+        let t = fake_dataset(&[1, 2, 3, 4, 5], 2);
+        let downloads = Arc::new(Downloads::default());
+        let held = downloads.hold("ds", VersionId(1));
+        let removed = prune(t.path(), "ds", 2, &downloads).unwrap();
+        assert_eq!(removed, vec![VersionId(3)]);
+        assert_eq!(
+            DatasetReader::versions(t.path()).unwrap(),
+            [1, 2, 4, 5].map(VersionId).to_vec()
+        );
+        // Once the download ends, the held version goes too.
+        drop(held);
+        assert_eq!(downloads.in_flight(), 0);
+        assert_eq!(
+            prune(t.path(), "ds", 2, &downloads).unwrap(),
+            vec![VersionId(1)]
+        );
+        // keep = 0 keeps everything; no `.pruning-*` leftovers remain.
+        assert!(prune(t.path(), "ds", 0, &downloads).unwrap().is_empty());
+        let names: Vec<String> = std::fs::read_dir(t.path().join("versions"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert!(names.iter().all(|n| !n.starts_with('.')), "{names:?}");
+    }
+
+    #[test]
+    fn the_reserve_check_names_the_setting() {
+        let t = tempfile::tempdir().unwrap();
+        assert!(check_reserve(t.path(), 0).is_ok());
+        let e = check_reserve(t.path(), u64::MAX).unwrap_err();
+        assert!(e.contains("free_space_reserve_mib"), "{e}");
+    }
+}

@@ -176,3 +176,34 @@ fn sigterm_stops_a_running_run_gracefully() {
         st["episodes_done"].as_u64().unwrap()
     );
 }
+
+#[test]
+fn retention_keeps_the_newest_versions_and_current() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("daemon.toml");
+    std::fs::write(&cfg, "keep_versions = 2\n").unwrap();
+    let d = Daemon::start(
+        &tmp.path().join("data"),
+        &["--config", cfg.to_str().unwrap()],
+    );
+    let mut run = tiny_run("ret", "ret-ds", 5);
+    run["version_every"] = serde_json::json!(1);
+    assert_eq!(d.post_json("/v1/runs", &run).status, 201);
+    let fin = d.wait_run("ret", 180, |v| v["active"] == false);
+    assert_eq!(fin["status"], "finished", "{fin}");
+    let ds = d.get("/v1/datasets/ret-ds").json();
+    let versions: Vec<&str> = ds["versions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    assert_eq!(versions, ["v000004", "v000005"], "{ds}");
+    assert_eq!(ds["current"], "v000005");
+    // The newest version is complete on its own (data files are hard links, not references).
+    let r =
+        schema::DatasetReader::open(&d.data_dir, "ret-ds", schema::VersionSel::Current).unwrap();
+    r.verify().unwrap();
+    assert_eq!(r.episodes().len(), 5);
+    assert_eq!(d.get("/v1/datasets/ret-ds/versions/v1").status, 404);
+}
