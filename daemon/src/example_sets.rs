@@ -285,6 +285,7 @@ mod tests {
         // Downscale 4×4 → 2×2 averages 2×2 blocks.
         let img: Vec<u8> = (0..16u8).flat_map(|i| [i * 10; 3]).collect();
         let out = fit_to_camera(&img, 4, 4, 2, 2);
-        assert_eq!(out[0], (0 + 10 + 40 + 50 + 2) / 4);
+        // Pixels 0, 1, 4, 5 hold 0, 10, 40, 50: their rounded mean.
+        assert_eq!(out[0], (10 + 40 + 50 + 2) / 4);
     }
 }

@@ -63,7 +63,7 @@ pub fn parse_run_config(body: &[u8], data_dir: &std::path::Path) -> Result<RunCo
         ("sim.image.width", cfg.sim.image.width),
         ("sim.image.height", cfg.sim.image.height),
     ] {
-        if v < 8 || v > MAX_IMAGE_SIDE {
+        if !(8..=MAX_IMAGE_SIDE).contains(&v) {
             return Err(ApiError::invalid(
                 f,
                 format!("{f} = {v} must be between 8 and {MAX_IMAGE_SIDE}"),
