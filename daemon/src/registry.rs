@@ -437,9 +437,10 @@ impl Registry {
             None => {
                 drop(act);
                 let v = self.view(id)?;
+                let status = serde_json::to_value(v.state.status).unwrap_or_default();
                 Err(RunError::Conflict(format!(
-                    "run '{id}' is not running (status {:?}): nothing to stop",
-                    v.state.status
+                    "run '{id}' is not running (status {}): nothing to stop",
+                    status.as_str().unwrap_or("?")
                 )))
             }
         }
