@@ -14,15 +14,30 @@ const DOWNLOAD_THREADS: usize = 2;
 const DOWNLOAD_ROUNDS: usize = 2_000;
 /// The load lasts until the run has collected this many more episodes (or a cap is hit).
 const EPISODES_UNDER_LOAD: u64 = 3;
-const TIME_CAP: Duration = Duration::from_secs(180);
+const TIME_CAP: Duration = Duration::from_secs(300);
 
 #[test]
 fn status_and_downloads_stay_fast_while_a_run_trains() {
     let tmp = tempfile::tempdir().unwrap();
     let mut d = Daemon::start(&tmp.path().join("data"), &[]);
-    let r = d.post_json("/v1/runs", &tiny_run("load", "load-ds", 10_000));
+    // BEED_LOAD_PRESET=paper measures under the paper's models (minutes; not run in CI).
+    let preset = std::env::var("BEED_LOAD_PRESET").unwrap_or_else(|_| "tiny".into());
+    let mut run = tiny_run("load", "load-ds", 10_000);
+    run["preset"] = preset.clone().into();
+    // Paper episodes take tens of seconds: allow more rounds (still bounded) to span one.
+    let (episodes_under_load, scale) = if preset == "tiny" {
+        (EPISODES_UNDER_LOAD, 1)
+    } else {
+        (1, 10)
+    };
+    if preset != "tiny" {
+        run["version_every"] = 1.into();
+        run["episode_length"] = 50.into();
+        run["examples"] = 20.into();
+    }
+    let r = d.post_json("/v1/runs", &run);
     assert_eq!(r.status, 201, "{}", r.text());
-    let before = d.wait_run("load", 180, |v| v["last_version"].is_string());
+    let before = d.wait_run("load", 900, |v| v["last_version"].is_string());
     let v = before["last_version"].as_str().unwrap().to_string();
     let manifest = d.get(&format!("/v1/datasets/load-ds/versions/{v}")).json();
     let file = manifest["files"]
@@ -47,7 +62,7 @@ fn status_and_downloads_stay_fast_while_a_run_trains() {
             let c = d.client(None);
             status_handles.push(s.spawn(move || {
                 let (mut st, mut he) = (Vec::new(), Vec::new());
-                for _ in 0..STATUS_ROUNDS {
+                for _ in 0..STATUS_ROUNDS * scale {
                     if t0.elapsed() > TIME_CAP || enough.load(Ordering::Relaxed) {
                         break;
                     }
@@ -55,7 +70,7 @@ fn status_and_downloads_stay_fast_while_a_run_trains() {
                     let r = c.get("/v1/runs/load");
                     st.push(t.elapsed().as_secs_f64() * 1e3);
                     assert_eq!(r.status, 200, "{}", r.text());
-                    if r.json()["episodes_done"].as_u64().unwrap() >= start_ep + EPISODES_UNDER_LOAD
+                    if r.json()["episodes_done"].as_u64().unwrap() >= start_ep + episodes_under_load
                     {
                         enough.store(true, Ordering::Relaxed);
                     }
@@ -74,7 +89,7 @@ fn status_and_downloads_stay_fast_while_a_run_trains() {
             dl_handles.push(s.spawn(move || {
                 let (mut fl, mut tl) = (Vec::new(), Vec::new());
                 let path = file["path"].as_str().unwrap();
-                for i in 0..DOWNLOAD_ROUNDS {
+                for i in 0..DOWNLOAD_ROUNDS * scale {
                     if t0.elapsed() > TIME_CAP || enough.load(Ordering::Relaxed) {
                         break;
                     }
@@ -118,7 +133,7 @@ fn status_and_downloads_stay_fast_while_a_run_trains() {
         )
     };
     println!(
-        "load: {STATUS_THREADS} status threads + {DOWNLOAD_THREADS} download threads for {secs:.1} s while run `load` (tiny, blocks, bee) collected {trained} episodes"
+        "load: {STATUS_THREADS} status threads + {DOWNLOAD_THREADS} download threads for {secs:.1} s while run `load` ({preset}, blocks, bee) collected {trained} episodes"
     );
     println!("  {}", line("GET /v1/runs/{id}", &mut status_lat));
     println!("  {}", line("GET /healthz", &mut health_lat));
@@ -129,11 +144,11 @@ fn status_and_downloads_stay_fast_while_a_run_trains() {
     );
     println!("  {}", line("GET .../{v}.tar", &mut tar_lat));
     assert!(
-        trained >= EPISODES_UNDER_LOAD,
+        trained >= episodes_under_load,
         "the run must keep collecting under load (cap hit after {secs:.0} s): {after}"
     );
     assert_eq!(d.post("/v1/runs/load/stop?mode=abandon").status, 202);
-    let fin = d.wait_run("load", 120, |v| v["active"] == false);
+    let fin = d.wait_run("load", 600, |v| v["active"] == false);
     assert_eq!(fin["status"], "stopped", "{fin}");
     assert!(d.terminate(60));
 }
