@@ -351,6 +351,16 @@ fn conflicts_get_409_with_the_reason() {
     assert_eq!(r.status, 409, "{}", r.text());
     assert!(r.text().contains("spaces differ"), "{}", r.text());
     assert!(!data.join("runs/f").exists());
+    // Another process (here: this test) holds a dataset's lock, as `beed collect` would.
+    let ext = schema::Dataset::dir(&data, "external");
+    std::fs::create_dir_all(&ext).unwrap();
+    let lock = std::fs::File::create(ext.join("LOCK")).unwrap();
+    lock.try_lock().unwrap();
+    let r = d.post_json("/v1/runs", &tiny_run("g", "external", 2));
+    assert_eq!(r.status, 409, "{}", r.text());
+    assert!(r.text().contains("another writer"), "{}", r.text());
+    assert!(!data.join("runs/g").exists());
+    drop(lock);
     // Nothing published was touched: every version of `shared` verifies.
     let dir = schema::Dataset::dir(&data, "shared");
     for v in schema::DatasetReader::versions(&dir).unwrap() {
