@@ -31,10 +31,105 @@ enum Cmd {
 enum TrainCmd {
     /// Train SV2P (action-conditioned stochastic video prediction) on a dataset version.
     Sv2p(TrainSv2p),
+    /// Train the reward classifier (success logit of a 64×64 frame), from PNG folders or from
+    /// dataset frames labelled by a sim task's success predicate.
+    Reward(TrainReward),
 }
 
 #[derive(Subcommand)]
-enum EvalCmd {}
+enum EvalCmd {
+    /// Visual-foresight control on a sim downstream task: CEM over SV2P rollouts, success rate
+    /// over N trials with a Wilson 95% interval, as foresight.md and foresight.csv.
+    Foresight(EvalForesight),
+}
+
+#[derive(Args)]
+struct TrainReward {
+    /// Folder of positive (task solved) 64×64 RGB PNGs; needs --negatives.
+    #[arg(long, requires = "negatives", conflicts_with_all = ["dataset", "task"])]
+    positives: Option<PathBuf>,
+    /// Folder of negative 64×64 RGB PNGs; needs --positives.
+    #[arg(long, requires = "positives")]
+    negatives: Option<PathBuf>,
+    /// Data folder of --dataset.
+    #[arg(long, default_value = "data")]
+    data_dir: PathBuf,
+    /// Label the frames of this dataset version (NAME or NAME@vN) with --task's success
+    /// predicate, judged on the recorded environment state from each episode's first frame.
+    #[arg(long, requires = "task")]
+    dataset: Option<String>,
+    /// Downstream task whose predicate labels the frames: open-drawer, blue-block-right,
+    /// green-block-left, door-5, door-3.
+    #[arg(long)]
+    task: Option<String>,
+    /// At most this many frames of the dataset, evenly spaced.
+    #[arg(long, default_value_t = 20_000)]
+    max_frames: usize,
+    /// Training iterations (balanced batches).
+    #[arg(long, default_value_t = 600)]
+    iterations: usize,
+    /// Checkpoint folder to write (model.safetensors, model.json, loss.csv, loss.png).
+    #[arg(long)]
+    out: PathBuf,
+    /// Overwrite an existing checkpoint in --out.
+    #[arg(long)]
+    force: bool,
+    /// Hide the progress bar.
+    #[arg(long)]
+    quiet: bool,
+    #[command(flatten)]
+    compute: ComputeArgs,
+}
+
+#[derive(Args)]
+struct EvalForesight {
+    /// SV2P checkpoint folder(s) from `train sv2p`; repeat to compare several in one table.
+    #[arg(long, required = true)]
+    model: Vec<PathBuf>,
+    /// Downstream task: open-drawer, blue-block-right, green-block-left, door-5, door-3.
+    #[arg(long)]
+    task: String,
+    /// Trials per model (paper: 1000).
+    #[arg(long, default_value_t = 20)]
+    trials: usize,
+    /// Planning cost: pixel (mean squared distance of the predicted last frame to the goal
+    /// image) or reward (the --reward classifier's success logit).
+    #[arg(long, default_value = "pixel")]
+    cost: String,
+    /// Reward classifier checkpoint folder (for --cost reward).
+    #[arg(long)]
+    reward: Option<PathBuf>,
+    /// Also run the same number of trials with uniformly random actions (a baseline row).
+    #[arg(long)]
+    random_baseline: bool,
+    /// Sequences CEM samples per iteration (paper: 200).
+    #[arg(long, default_value_t = 200)]
+    samples: usize,
+    /// CEM iterations (paper: 2).
+    #[arg(long, default_value_t = 2)]
+    iterations: usize,
+    /// Elites CEM refits to (paper: 40).
+    #[arg(long, default_value_t = 40)]
+    elites: usize,
+    /// Actions planned and executed per plan (paper: 10).
+    #[arg(long, default_value_t = 10)]
+    horizon: usize,
+    /// Plans per trial (paper: 5, so 50-step trials).
+    #[arg(long, default_value_t = 5)]
+    replans: usize,
+    /// Allow a model trained on another domain's data than the task's.
+    #[arg(long)]
+    allow_domain_mismatch: bool,
+    /// Folder for foresight.md, foresight.csv and trials.csv.
+    #[arg(long, default_value = "foresight")]
+    out: PathBuf,
+    /// libtorch threads (0 = all cores but one).
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Seed of trial t is seed + t (CEM samples and latents).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
 
 /// Where the data is and which version to read.
 #[derive(Args)]
@@ -98,7 +193,8 @@ struct TrainSv2p {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
         Cmd::Train(TrainCmd::Sv2p(a)) => train_sv2p_cmd(a),
-        Cmd::Eval(e) => match e {},
+        Cmd::Train(TrainCmd::Reward(a)) => train_reward_cmd(a),
+        Cmd::Eval(EvalCmd::Foresight(a)) => foresight_cmd(a),
     }
 }
 
@@ -159,6 +255,192 @@ fn train_sv2p_cmd(a: TrainSv2p) -> Result<()> {
         v.model,
         v.copy_last,
         v.windows,
+        a.out.display()
+    );
+    Ok(())
+}
+
+fn train_reward_cmd(a: TrainReward) -> Result<()> {
+    use offline::reward::{from_dataset, from_folders, save_reward, train_reward, RewardConfig};
+    refuse_overwrite(&a.out, a.force)?;
+    let threads = bee::set_torch_threads(a.compute.threads);
+    let device = bee::select_device(a.compute.device)?;
+    let (set, dref) = match (&a.positives, &a.negatives, &a.dataset, &a.task) {
+        (Some(p), Some(n), None, _) => (from_folders(p, n)?, None),
+        (None, None, Some(d), Some(t)) => {
+            let arg: DatasetArg = d.parse()?;
+            let r = arg.open(&a.data_dir)?;
+            let task = sim::DownstreamTask::by_name(t)?;
+            (
+                from_dataset(&r, &arg.name, &task, a.max_frames)?,
+                Some(DatasetRef::of(&arg.name, &r)),
+            )
+        }
+        _ => {
+            bail!("give either --positives DIR --negatives DIR, or --dataset NAME[@vN] --task TASK")
+        }
+    };
+    let (p, n) = set.counts();
+    eprintln!(
+        "training the reward classifier on {p} positives and {n} negatives ({})",
+        set.description
+    );
+    let cfg = RewardConfig {
+        iterations: a.iterations,
+        ..Default::default()
+    };
+    let t = train_reward(&set, &cfg, a.compute.seed, device, !a.quiet, threads)?;
+    save_reward(&a.out, &t, &cfg, &set, dref)?;
+    println!(
+        "trained in {:.1} s; balanced accuracy on every 10th frame of each class (held out) {:.3}; checkpoint {}",
+        t.info.seconds,
+        t.heldout_accuracy,
+        a.out.display()
+    );
+    Ok(())
+}
+
+fn foresight_cmd(a: EvalForesight) -> Result<()> {
+    use offline::foresight::{
+        csv, markdown, run_trial, Cost, EvalRow, ForesightConfig, Policy, SimTrial, TrialEnv,
+        TrialResult,
+    };
+    use offline::train::load_sv2p;
+    bee::set_torch_threads(a.threads);
+    let task = sim::DownstreamTask::by_name(&a.task)?;
+    let cfg = ForesightConfig {
+        cem: bee::planner::cem::CemConfig {
+            samples: a.samples,
+            horizon: a.horizon,
+            iterations: a.iterations,
+            elites: a.elites,
+            pick: bee::planner::cem::Pick::Best,
+        },
+        replans: a.replans,
+    };
+    if a.trials == 0 || a.samples == 0 || a.horizon == 0 || a.replans == 0 {
+        bail!("--trials, --samples, --horizon and --replans must be ≥ 1");
+    }
+    let reward = match (a.cost.as_str(), &a.reward) {
+        ("pixel", None) => None,
+        ("pixel", Some(_)) => bail!("--reward is only used with --cost reward"),
+        ("reward", Some(r)) => Some(offline::reward::load_reward(r, tch::Device::Cpu)?),
+        ("reward", None) => {
+            bail!("--cost reward needs --reward CKPT (from `bee-offline train reward`)")
+        }
+        (c, _) => bail!("unknown --cost '{c}': use pixel or reward"),
+    };
+    // Load every model first, so that a bad checkpoint fails before any trial runs.
+    let mut models = Vec::new();
+    for m in &a.model {
+        let (model, vs, meta) = load_sv2p(m, tch::Device::Cpu)?;
+        if let Some(d) = meta.dataset.as_ref().and_then(|d| d.domain.as_deref()) {
+            if d != task.domain && !a.allow_domain_mismatch {
+                bail!(
+                    "{} was trained on {d} data but task {} runs in the {} domain (pass \
+                     --allow-domain-mismatch to evaluate it anyway)",
+                    m.display(),
+                    task.name,
+                    task.domain
+                );
+            }
+        }
+        if meta.config.action_dim != sim::env::ACTION_DIM as i64 {
+            bail!(
+                "{} takes {}-D actions; the sim's are {}-D",
+                m.display(),
+                meta.config.action_dim,
+                sim::env::ACTION_DIM
+            );
+        }
+        models.push((m.clone(), model, vs, meta));
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let mut env = SimTrial::new(task.clone(), &sim::SimConfig::default())?;
+    let mut rows = Vec::new();
+    let mut trial_csv = String::from("policy,trial,seed,success,last_plan_score,seconds\n");
+    let total = (a.trials * (models.len() + a.random_baseline as usize)) as u64;
+    let bar = offline::train::progress_bar(true, total);
+    let mut record = |label: &str,
+                      dataset: &str,
+                      cost: &str,
+                      results: Vec<TrialResult>,
+                      trial_csv: &mut String| {
+        for r in &results {
+            *trial_csv += &format!(
+                "{label},{},{},{},{},{:.3}\n",
+                r.trial,
+                a.seed + r.trial as u64,
+                r.success,
+                r.last_plan_score.map(|s| s.to_string()).unwrap_or_default(),
+                r.seconds
+            );
+        }
+        rows.push(EvalRow::new(label, dataset, task.name, cost, &results));
+    };
+    for (path, model, _vs, meta) in &models {
+        let goal = offline::data::resize(
+            &bee::models::images_to_tensor(
+                &env.goal,
+                1,
+                env.image_size(),
+                env.image_size(),
+                tch::Device::Cpu,
+            ),
+            model.cfg.image_size,
+        )
+        .squeeze_dim(0);
+        let cost = match &reward {
+            Some((net, _, _)) => Cost::Reward(net),
+            None => Cost::Pixel(goal),
+        };
+        let policy = Policy::Foresight { model, cost };
+        let mut results = Vec::new();
+        for t in 0..a.trials {
+            results.push(run_trial(&mut env, &policy, &cfg, t, a.seed + t as u64)?);
+            let k = results.iter().filter(|r| r.success).count();
+            bar.set_message(format!("{}: {k}/{} solved", path.display(), results.len()));
+            bar.inc(1);
+        }
+        let ds = meta
+            .dataset
+            .as_ref()
+            .map(|d| format!("{}@{}", d.name, d.version))
+            .unwrap_or_default();
+        record(
+            &path.display().to_string(),
+            &ds,
+            &a.cost,
+            results,
+            &mut trial_csv,
+        );
+    }
+    if a.random_baseline {
+        let mut results = Vec::new();
+        for t in 0..a.trials {
+            results.push(run_trial(
+                &mut env,
+                &Policy::Random,
+                &cfg,
+                t,
+                a.seed + t as u64,
+            )?);
+            bar.inc(1);
+        }
+        record("random actions", "-", "-", results, &mut trial_csv);
+    }
+    bar.finish_and_clear();
+    let md = markdown(&rows);
+    let write = |name: &str, text: &str| -> Result<()> {
+        let p = a.out.join(name);
+        std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))
+    };
+    write("foresight.md", &md)?;
+    write("foresight.csv", &csv(&rows))?;
+    write("trials.csv", &trial_csv)?;
+    print!("{md}");
+    println!(
+        "tables: {}/foresight.md, foresight.csv, trials.csv",
         a.out.display()
     );
     Ok(())

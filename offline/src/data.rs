@@ -49,11 +49,11 @@ impl DatasetArg {
             Some(v) => VersionSel::Pinned(v.clone()),
             None => VersionSel::Current,
         };
-        DatasetReader::open(root, &self.name, sel).map_err(|source| OfflineError::Dataset {
+        DatasetReader::open(root, &self.name, sel).map_err(|err| OfflineError::Dataset {
             root: root.to_path_buf(),
             name: self.name.clone(),
             version: self.version.clone().unwrap_or_else(|| "CURRENT".into()),
-            source,
+            err,
         })
     }
 }
@@ -69,6 +69,9 @@ pub struct DatasetRef {
     pub episodes: u64,
     /// Frames in that version.
     pub frames: u64,
+    /// The env spec's domain (`drawer`, `blocks`, …), to refuse evaluating on another domain.
+    #[serde(default)]
+    pub domain: Option<String>,
 }
 
 impl DatasetRef {
@@ -79,6 +82,7 @@ impl DatasetRef {
             version: r.version().to_string(),
             episodes: r.episodes().len() as u64,
             frames: r.total_frames(),
+            domain: Some(r.spec().domain.clone()),
         }
     }
 }
@@ -140,11 +144,11 @@ impl Sequences {
             }
             let w = r
                 .window(e.episode_index, 0, len)
-                .map_err(|source| OfflineError::Dataset {
+                .map_err(|err| OfflineError::Dataset {
                     root: r.version_dir().to_path_buf(),
                     name: name.to_string(),
                     version: r.version().to_string(),
-                    source,
+                    err,
                 })?;
             let k = episodes.len();
             starts.extend((0..=len - seq_len).map(|s| (k, s)));

@@ -10,8 +10,8 @@ pub enum OfflineError {
     DatasetArg(String),
     /// The dataset or the version asked for could not be opened.
     #[error(
-        "cannot open dataset '{name}' (version {version}) under {}: {source}. List the versions \
-         with `ls {}/datasets/{name}/versions` or omit @vN to use CURRENT",
+        "cannot open dataset '{name}' (version {version}) under {}: {err}. The datasets are the \
+         folders in {}/datasets, their versions in datasets/{name}/versions (omit @vN for CURRENT)",
         root.display(),
         root.display()
     )]
@@ -23,7 +23,7 @@ pub enum OfflineError {
         /// The version asked for (`CURRENT` or `vN`).
         version: String,
         /// The reader's error.
-        source: schema::Error,
+        err: schema::Error,
     },
     /// The dataset does not fit what the model needs (image size, action size, episode length).
     #[error("dataset '{name}' cannot be used: {problem}")]
@@ -62,12 +62,12 @@ pub enum OfflineError {
     #[error("plot: {0}")]
     Plot(#[from] plot::PlotError),
     /// A file could not be read or written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {err}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// The OS error.
-        source: std::io::Error,
+        err: std::io::Error,
     },
 }
 
@@ -76,8 +76,8 @@ pub type Result<T> = std::result::Result<T, OfflineError>;
 
 /// Attaches a path to an I/O error.
 pub(crate) fn io<T>(path: &std::path::Path, r: std::io::Result<T>) -> Result<T> {
-    r.map_err(|source| OfflineError::Io {
+    r.map_err(|err| OfflineError::Io {
         path: path.to_path_buf(),
-        source,
+        err,
     })
 }

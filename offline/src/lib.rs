@@ -5,7 +5,9 @@
 pub mod ckpt;
 pub mod data;
 pub mod error;
+pub mod foresight;
 pub mod models;
+pub mod reward;
 pub mod train;
 
 pub use error::{OfflineError, Result};

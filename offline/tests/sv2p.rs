@@ -5,43 +5,86 @@
 
 mod common;
 
+use bee::planner::cem::{CemConfig, Pick};
 use offline::data::{DatasetArg, Sequences};
+use offline::foresight::{markdown, run_trial, Cost, EvalRow, ForesightConfig, Policy};
 use offline::models::sv2p::{kl_to_prior, sample, Sv2p, Sv2pConfig};
 use offline::train::{load_sv2p, prediction_error, save_sv2p, train_sv2p, TrainOptions};
+use std::sync::{Mutex, OnceLock};
 use std::time::Instant;
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
 fn quick_cfg() -> Sv2pConfig {
+    // The cpu preset with 2 → 5 frames and a 300-iteration schedule, for CI time.
     let mut c = Sv2pConfig::cpu(5);
-    c.iterations = 400;
-    c.phase1 = 200;
+    c.predict = 5;
+    c.iterations = 300;
+    c.phase1 = 150;
     c.phase2 = 50;
-    c.anneal_end = 300;
-    c.ss_k = 60.0;
+    c.anneal_end = 250;
+    c.ss_k = 40.0;
     c
+}
+
+/// One short training shared by the tests of this file (they wait for the first to finish it):
+/// the data folder (with datasets `train` and `heldout`), the checkpoint folder, the training
+/// history's first and last mean mse, and the seconds it took.
+struct Shared {
+    dir: tempfile::TempDir,
+    ckpt: std::path::PathBuf,
+    mse_first_last: (f64, f64),
+    seconds: f64,
+}
+
+/// Held by the tests that draw from libtorch's global generator after seeding it, so that
+/// parallel tests do not interleave their draws and fixed seeds give fixed results.
+static RNG: Mutex<()> = Mutex::new(());
+
+fn shared() -> &'static Shared {
+    static S: OnceLock<Shared> = OnceLock::new();
+    S.get_or_init(|| {
+        let _rng = RNG.lock().unwrap_or_else(|e| e.into_inner());
+        tch::set_num_threads(1);
+        let dir = tempfile::tempdir().unwrap();
+        common::make_dataset(dir.path(), "train", 24, 16, 1);
+        common::make_dataset(dir.path(), "heldout", 6, 16, 2);
+        let cfg = quick_cfg();
+        let arg: DatasetArg = "train@v1".parse().unwrap();
+        let r = arg.open(dir.path()).unwrap();
+        let seqs = Sequences::load(&r, "train", cfg.seq_len()).unwrap();
+        let opts = TrainOptions {
+            seed: 7,
+            progress: false,
+            device: Device::Cpu,
+            holdout_episodes: 0,
+            threads: 1,
+        };
+        let t0 = Instant::now();
+        let trained = train_sv2p(&seqs, &cfg, &opts).unwrap();
+        let seconds = t0.elapsed().as_secs_f64();
+        let h = &trained.history;
+        let first: f64 = h[..20].iter().map(|r| r.mse).sum::<f64>() / 20.0;
+        let last: f64 = h[h.len() - 20..].iter().map(|r| r.mse).sum::<f64>() / 20.0;
+        let ckpt = dir.path().join("ckpt");
+        save_sv2p(&ckpt, &trained, offline::data::DatasetRef::of("train", &r)).unwrap();
+        Shared {
+            dir,
+            ckpt,
+            mse_first_last: (first, last),
+            seconds,
+        }
+    })
 }
 
 #[test]
 fn sv2p_predicts_action_driven_motion_far_better_than_copying_the_last_frame() {
-    tch::set_num_threads(1);
-    let dir = tempfile::tempdir().unwrap();
-    common::make_dataset(dir.path(), "train", 24, 16, 1);
-    common::make_dataset(dir.path(), "heldout", 6, 16, 2);
+    let sh = shared();
     let cfg = quick_cfg();
-    let arg: DatasetArg = "train@v1".parse().unwrap();
-    let r = arg.open(dir.path()).unwrap();
-    let seqs = Sequences::load(&r, "train", cfg.seq_len()).unwrap();
-    let opts = TrainOptions {
-        seed: 7,
-        progress: false,
-        device: Device::Cpu,
-        holdout_episodes: 0,
-        threads: 1,
-    };
-    let t0 = Instant::now();
-    let trained = train_sv2p(&seqs, &cfg, &opts).unwrap();
-    let secs = t0.elapsed().as_secs_f64();
+    let (model, _vs, meta) = load_sv2p(&sh.ckpt, Device::Cpu).unwrap();
+    let _rng = RNG.lock().unwrap_or_else(|e| e.into_inner());
+    tch::manual_seed(11);
+    let dir = &sh.dir;
 
     let held = DatasetArg {
         name: "heldout".into(),
@@ -51,9 +94,11 @@ fn sv2p_predicts_action_driven_motion_far_better_than_copying_the_last_frame() {
     .unwrap();
     let hseqs = Sequences::load(&held, "heldout", cfg.seq_len()).unwrap();
     let idx: Vec<usize> = (0..hseqs.windows()).collect();
-    let e = prediction_error(&trained.model, &hseqs, &idx, Device::Cpu);
-    eprintln!("trained {} iterations in {secs:.1}s: held-out mse {:.5} vs copy-last {:.5} over {} windows",
-        cfg.iterations, e.model, e.copy_last, e.windows);
+    let e = prediction_error(&model, &hseqs, &idx, Device::Cpu);
+    eprintln!(
+        "trained {} iterations in {:.1}s: held-out mse {:.5} vs copy-last {:.5} over {} windows",
+        cfg.iterations, sh.seconds, e.model, e.copy_last, e.windows
+    );
     assert!(
         e.copy_last > 1e-3,
         "the baseline must see motion ({})",
@@ -66,34 +111,97 @@ fn sv2p_predicts_action_driven_motion_far_better_than_copying_the_last_frame() {
         e.copy_last
     );
 
-    // The loss fell during training, and the checkpoint round-trips with its dataset version.
-    let h = &trained.history;
-    let first: f64 = h[..20].iter().map(|r| r.mse).sum::<f64>() / 20.0;
-    let last: f64 = h[h.len() - 20..].iter().map(|r| r.mse).sum::<f64>() / 20.0;
+    // The loss fell during training, and the checkpoint records its dataset version and config.
+    let (first, last) = sh.mse_first_last;
     assert!(last < 0.5 * first, "training mse {first} → {last}");
-    let out = dir.path().join("ckpt");
-    save_sv2p(&out, &trained, offline::data::DatasetRef::of("train", &r)).unwrap();
-    for f in ["model.json", "model.safetensors", "loss.csv", "loss.png"] {
-        assert!(out.join(f).is_file(), "{f} missing");
+    for f in [
+        "model.json",
+        "model.safetensors",
+        "loss.csv",
+        "loss.png",
+        "validation.json",
+    ] {
+        assert!(sh.ckpt.join(f).is_file(), "{f} missing");
     }
-    let (m2, _vs, meta) = load_sv2p(&out, Device::Cpu).unwrap();
     assert_eq!(meta.dataset.as_ref().unwrap().version, "v000001");
     assert_eq!(meta.dataset.as_ref().unwrap().name, "train");
     assert_eq!(meta.config, cfg);
-    tch::manual_seed(3);
-    let e2 = prediction_error(&m2, &hseqs, &idx, Device::Cpu);
-    tch::manual_seed(3);
-    let e1 = prediction_error(&trained.model, &hseqs, &idx, Device::Cpu);
-    assert!(
-        (e1.model - e2.model).abs() < 1e-6,
-        "reloaded model differs: {} vs {}",
-        e1.model,
-        e2.model
+    // Loading is exact: both loads predict the same frames for the same latent.
+    let (m2, _vs2, _) = load_sv2p(&sh.ckpt, Device::Cpu).unwrap();
+    let (f, a) = hseqs.batch(&[0, 1, 2], Device::Cpu);
+    let f = offline::train::to_model_frames(&f, cfg.image_size);
+    let c = cfg.context as i64;
+    let z = model.prior_sample(3, Device::Cpu);
+    let run = |m: &Sv2p| {
+        m.predict(
+            &f.narrow(1, 0, c),
+            &a.narrow(1, 0, c - 1),
+            &a.narrow(1, c - 1, 5),
+            &z,
+        )
+    };
+    let diff = (run(&model) - run(&m2)).abs().max().double_value(&[]);
+    assert!(diff < 1e-6, "reloaded model differs by {diff}");
+}
+
+#[test]
+fn foresight_with_the_trained_model_solves_the_easy_task_far_more_often_than_random_actions() {
+    let sh = shared();
+    let (model, _vs, _) = load_sv2p(&sh.ckpt, Device::Cpu).unwrap();
+    let goal = offline::data::resize(
+        &bee::models::images_to_tensor(&common::SquareTask::goal_image(), 1, 64, 64, Device::Cpu),
+        model.cfg.image_size,
+    )
+    .squeeze_dim(0);
+    // Smaller CEM than the paper's (60 samples, 12 elites) and 3 plans of 10 steps, for CI time.
+    let cfg = ForesightConfig {
+        cem: CemConfig {
+            samples: 60,
+            horizon: 10,
+            iterations: 2,
+            elites: 12,
+            pick: Pick::Best,
+        },
+        replans: 3,
+    };
+    let _rng = RNG.lock().unwrap_or_else(|e| e.into_inner());
+    let mut env = common::SquareTask::new();
+    let planner = Policy::Foresight {
+        model: &model,
+        cost: Cost::Pixel(goal),
+    };
+    let t0 = Instant::now();
+    let fs: Vec<_> = (0..8)
+        .map(|i| run_trial(&mut env, &planner, &cfg, i, 100 + i as u64).unwrap())
+        .collect();
+    let secs = t0.elapsed().as_secs_f64();
+    let rnd: Vec<_> = (0..40)
+        .map(|i| run_trial(&mut env, &Policy::Random, &cfg, i, 500 + i as u64).unwrap())
+        .collect();
+    let a = EvalRow::new("sv2p", "train@v000001", "square", "pixel", &fs);
+    let b = EvalRow::new("random", "-", "square", "-", &rnd);
+    eprintln!(
+        "{}foresight took {secs:.1}s",
+        markdown(&[a.clone(), b.clone()])
     );
+    assert!(
+        a.rate >= 0.75,
+        "foresight solved {}/{}",
+        a.successes,
+        a.trials
+    );
+    assert!(
+        b.rate <= 0.15,
+        "random actions solved {}/{}: the task is not hard enough",
+        b.successes,
+        b.trials
+    );
+    assert!(a.rate >= b.rate + 0.5);
 }
 
 #[test]
 fn kl_matches_a_monte_carlo_estimate_and_vanishes_at_the_prior() {
+    let _rng = RNG.lock().unwrap_or_else(|e| e.into_inner());
     tch::manual_seed(0);
     let mean = Tensor::randn([3, 1, 4, 4], (Kind::Float, Device::Cpu)) * 0.7;
     let logvar = Tensor::randn([3, 1, 4, 4], (Kind::Float, Device::Cpu)) * 0.5;
@@ -128,6 +236,7 @@ fn kl_matches_a_monte_carlo_estimate_and_vanishes_at_the_prior() {
 
 #[test]
 fn the_latent_is_time_invariant_inferred_from_the_whole_sequence_and_changes_predictions() {
+    let _rng = RNG.lock().unwrap_or_else(|e| e.into_inner());
     tch::manual_seed(1);
     let cfg = Sv2pConfig::cpu(5);
     let vs = VarStore::new(Device::Cpu);
@@ -173,6 +282,7 @@ fn the_latent_is_time_invariant_inferred_from_the_whole_sequence_and_changes_pre
 
 #[test]
 fn fused_cdna_equals_transform_then_composite() {
+    let _rng = RNG.lock().unwrap_or_else(|e| e.into_inner());
     tch::manual_seed(2);
     let vs = VarStore::new(Device::Cpu);
     let c = offline::models::cdna::Cdna::new(vs.root() / "c", 32, 10, 5);
@@ -204,4 +314,21 @@ fn fused_cdna_equals_transform_then_composite() {
     let fused = c.apply(&img, &k, &logits);
     assert!((&split - &want).abs().max().double_value(&[]) < 1e-5);
     assert!((&fused - &want).abs().max().double_value(&[]) < 1e-5);
+}
+
+#[test]
+fn wilson_interval_matches_published_values() {
+    use offline::foresight::wilson;
+    // Reference values from the Wilson formula evaluated separately in Python (z = 1.959964).
+    for (k, n, lo, hi) in [
+        (0, 10, 0.0, 0.27753),
+        (5, 10, 0.23659, 0.76341),
+        (42, 100, 0.32798, 0.51794),
+    ] {
+        let (a, b) = wilson(k, n);
+        assert!(
+            (a - lo).abs() < 2e-4 && (b - hi).abs() < 2e-4,
+            "{k}/{n}: [{a}, {b}] vs [{lo}, {hi}]"
+        );
+    }
 }

@@ -9,7 +9,7 @@ use std::path::Path;
 /// Image side.
 pub const S: usize = 64;
 /// Side of the square, pixels.
-pub const SQ: f32 = 10.0;
+pub const SQ: f32 = 14.0;
 /// Pixels moved per step at |action| = 1.
 pub const SPEED: f32 = 4.0;
 
@@ -136,4 +136,55 @@ pub fn make_dataset(root: &Path, name: &str, episodes: u64, len: usize, seed: u6
         ..Default::default()
     })
     .expect("cut");
+}
+
+/// The easy foresight task of the tests: move the square 20 px right, from (10, 25) to
+/// (30, 25), success within 5 px in both axes at the end of the trial.
+pub struct SquareTask {
+    pub w: Square,
+}
+
+/// Where the square starts and where the goal puts it.
+pub const START: (f32, f32) = (10.0, 25.0);
+pub const GOAL: (f32, f32) = (30.0, 25.0);
+
+impl SquareTask {
+    pub fn new() -> Self {
+        SquareTask {
+            w: Square {
+                x: START.0,
+                y: START.1,
+            },
+        }
+    }
+    pub fn goal_image() -> Vec<u8> {
+        Square {
+            x: GOAL.0,
+            y: GOAL.1,
+        }
+        .render()
+    }
+}
+
+impl offline::foresight::TrialEnv for SquareTask {
+    fn reset(&mut self, _seed: u64) -> offline::Result<Vec<u8>> {
+        self.w = Square {
+            x: START.0,
+            y: START.1,
+        };
+        Ok(self.w.render())
+    }
+    fn step(&mut self, action: &[f32]) -> offline::Result<Vec<u8>> {
+        self.w.step(action);
+        Ok(self.w.render())
+    }
+    fn success(&self) -> bool {
+        (self.w.x - GOAL.0).abs() < 5.0 && (self.w.y - GOAL.1).abs() < 5.0
+    }
+    fn image_size(&self) -> usize {
+        S
+    }
+    fn action_dim(&self) -> usize {
+        5
+    }
 }
