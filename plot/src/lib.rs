@@ -11,7 +11,9 @@ use std::sync::OnceLock;
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
     /// No usable font was found.
-    #[error("no TrueType font found (looked for {0}); install one: apt-get install fonts-dejavu-core")]
+    #[error(
+        "no TrueType font found (looked for {0}); install one: apt-get install fonts-dejavu-core"
+    )]
     NoFont(String),
     /// Drawing or encoding failed.
     #[error("could not draw {path}: {message}")]
@@ -75,10 +77,14 @@ pub struct Chart<'a> {
 /// Draws `series` as a 900×540 PNG at `path`.
 pub fn line_chart(path: &Path, chart: &Chart, series: &[Series]) -> Result<(), PlotError> {
     ensure_font()?;
-    let err = |e: String| PlotError::Draw { path: path.display().to_string(), message: e };
+    let err = |e: String| PlotError::Draw {
+        path: path.display().to_string(),
+        message: e,
+    };
     let pts = series.iter().flat_map(|s| s.points.iter());
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for &(x, y) in pts.filter(|(x, y)| x.is_finite() && y.is_finite() && (!chart.log_y || *y > 0.0)) {
+    for &(x, y) in pts.filter(|(x, y)| x.is_finite() && y.is_finite() && (!chart.log_y || *y > 0.0))
+    {
         x0 = x0.min(x);
         x1 = x1.max(x);
         y0 = y0.min(y);
@@ -97,29 +103,59 @@ pub fn line_chart(path: &Path, chart: &Chart, series: &[Series]) -> Result<(), P
     }
     let root = BitMapBackend::new(path, (900, 540)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-    let colors = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(255, 127, 14), RGBColor(148, 103, 189), RGBColor(140, 86, 75)];
+    let colors = [
+        RGBColor(31, 119, 180),
+        RGBColor(214, 39, 40),
+        RGBColor(44, 160, 44),
+        RGBColor(255, 127, 14),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+    ];
     macro_rules! draw {
         ($ctx:expr) => {{
             let mut ctx = $ctx;
-            ctx.configure_mesh().x_desc(chart.x_label).y_desc(chart.y_label).draw().map_err(|e| err(e.to_string()))?;
+            ctx.configure_mesh()
+                .x_desc(chart.x_label)
+                .y_desc(chart.y_label)
+                .draw()
+                .map_err(|e| err(e.to_string()))?;
             for (i, s) in series.iter().enumerate() {
                 let c = colors[i % colors.len()];
-                let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(|(x, y)| x.is_finite() && y.is_finite() && (!chart.log_y || *y > 0.0)).collect();
+                let pts: Vec<(f64, f64)> = s
+                    .points
+                    .iter()
+                    .copied()
+                    .filter(|(x, y)| x.is_finite() && y.is_finite() && (!chart.log_y || *y > 0.0))
+                    .collect();
                 ctx.draw_series(LineSeries::new(pts, c.stroke_width(2)))
                     .map_err(|e| err(e.to_string()))?
                     .label(s.label.clone())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                    });
             }
-            ctx.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| err(e.to_string()))?;
+            ctx.configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(|e| err(e.to_string()))?;
         }};
     }
     let mut builder = ChartBuilder::on(&root);
-    builder.caption(chart.title, ("sans-serif", 24)).margin(16).x_label_area_size(44).y_label_area_size(64);
+    builder
+        .caption(chart.title, ("sans-serif", 24))
+        .margin(16)
+        .x_label_area_size(44)
+        .y_label_area_size(64);
     if chart.log_y {
-        let ctx = builder.build_cartesian_2d(x0..x1, (y0.max(1e-12)..y1.max(y0 * 10.0)).log_scale()).map_err(|e| err(e.to_string()))?;
+        let ctx = builder
+            .build_cartesian_2d(x0..x1, (y0.max(1e-12)..y1.max(y0 * 10.0)).log_scale())
+            .map_err(|e| err(e.to_string()))?;
         draw!(ctx);
     } else {
-        let ctx = builder.build_cartesian_2d(x0..x1, y0..y1).map_err(|e| err(e.to_string()))?;
+        let ctx = builder
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(|e| err(e.to_string()))?;
         draw!(ctx);
     }
     root.present().map_err(|e| err(e.to_string()))?;
@@ -161,8 +197,22 @@ mod tests {
     fn writes_a_png_with_lines_and_text() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("c.png");
-        let s = Series { label: "bee".into(), points: rolling_mean(&[0.0, 1.0, 1.0, 0.0, 1.0], 2) };
-        line_chart(&p, &Chart { title: "interaction", x_label: "episode", y_label: "rate", y_range: Some((0.0, 1.0)), log_y: false }, &[s]).unwrap();
+        let s = Series {
+            label: "bee".into(),
+            points: rolling_mean(&[0.0, 1.0, 1.0, 0.0, 1.0], 2),
+        };
+        line_chart(
+            &p,
+            &Chart {
+                title: "interaction",
+                x_label: "episode",
+                y_label: "rate",
+                y_range: Some((0.0, 1.0)),
+                log_y: false,
+            },
+            &[s],
+        )
+        .unwrap();
         let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&p).unwrap()));
         let mut r = dec.read_info().unwrap();
         let mut buf = vec![0; r.output_buffer_size()];
