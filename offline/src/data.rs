@@ -53,7 +53,7 @@ impl DatasetArg {
             root: root.to_path_buf(),
             name: self.name.clone(),
             version: self.version.clone().unwrap_or_else(|| "CURRENT".into()),
-            err,
+            err: Box::new(err),
         })
     }
 }
@@ -148,7 +148,7 @@ impl Sequences {
                     root: r.version_dir().to_path_buf(),
                     name: name.to_string(),
                     version: r.version().to_string(),
-                    err,
+                    err: Box::new(err),
                 })?;
             let k = episodes.len();
             starts.extend((0..=len - seq_len).map(|s| (k, s)));

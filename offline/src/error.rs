@@ -23,7 +23,7 @@ pub enum OfflineError {
         /// The version asked for (`CURRENT` or `vN`).
         version: String,
         /// The reader's error.
-        err: schema::Error,
+        err: Box<schema::Error>,
     },
     /// The dataset does not fit what the model needs (image size, action size, episode length).
     #[error("dataset '{name}' cannot be used: {problem}")]

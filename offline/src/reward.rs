@@ -150,11 +150,11 @@ pub fn from_dataset(
                 root: r.version_dir().to_path_buf(),
                 name: name.to_string(),
                 version: r.version().to_string(),
-                err,
+                err: Box::new(err),
             })?;
         let start = data::task_state(&spec.env_state_names, &w.env_state[..es]);
         for t in 0..w.len {
-            if global % stride == 0 {
+            if global.is_multiple_of(stride) {
                 let st =
                     data::task_state(&spec.env_state_names, &w.env_state[t * es..(t + 1) * es]);
                 labels.push(task.success.check(&start, &st));
