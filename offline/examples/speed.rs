@@ -1,5 +1,5 @@
 //! Times SV2P training iterations and planning rollouts of a preset on random data:
-//! `cargo run --release -p offline --example speed -- [cpu|paper] [threads]`.
+//! `cargo run --release -p offline --example speed -- [cpu|paper] [threads] [iterations] [rollout: yes|no]`.
 
 use offline::models::sv2p::{kl_to_prior, sample, Sv2p, Sv2pConfig};
 use std::time::Instant;
@@ -19,7 +19,7 @@ fn main() {
     let f = Tensor::rand([b, t, 3, s, s], (Kind::Float, Device::Cpu));
     let a = Tensor::rand([b, t, 5], (Kind::Float, Device::Cpu));
     let truth = Tensor::ones([b], (Kind::Bool, Device::Cpu));
-    let n = 5;
+    let n: u32 = args.get(3).and_then(|t| t.parse().ok()).unwrap_or(5);
     let t0 = Instant::now();
     for _ in 0..n {
         let (mu, lv) = m.posterior(&f);
@@ -33,6 +33,9 @@ fn main() {
         "{preset}: {:.3} s per training iteration (batch {b}, {t} frames, {threads} threads)",
         t0.elapsed().as_secs_f64() / n as f64
     );
+    if args.get(4).map(String::as_str) == Some("no") {
+        return;
+    }
     let c = cfg.context as i64;
     let ctx = Tensor::rand([200, c, 3, s, s], (Kind::Float, Device::Cpu));
     let ca = Tensor::rand([200, c - 1, 5], (Kind::Float, Device::Cpu));

@@ -333,3 +333,27 @@ fn wilson_interval_matches_published_values() {
         );
     }
 }
+
+#[test]
+fn the_paper_preset_builds_and_predicts_64px_frames_from_five_context_frames() {
+    let _rng = RNG.lock().unwrap_or_else(|e| e.into_inner());
+    tch::manual_seed(4);
+    let cfg = Sv2pConfig::paper(5);
+    assert_eq!((cfg.context, cfg.predict, cfg.image_size), (5, 15, 64));
+    assert_eq!(cfg.lstm, [32, 32, 64, 64, 128, 64, 32]);
+    assert_eq!((cfg.masks, cfg.cdna_kernel, cfg.lstm_kernel), (10, 5, 5));
+    let vs = VarStore::new(Device::Cpu);
+    let m = Sv2p::new(&vs.root(), &cfg);
+    let ctx = Tensor::rand([1, 5, 3, 64, 64], (Kind::Float, Device::Cpu));
+    let ca = Tensor::zeros([1, 4, 5], (Kind::Float, Device::Cpu));
+    let fut = Tensor::zeros([1, 2, 5], (Kind::Float, Device::Cpu));
+    let z = m.prior_sample(1, Device::Cpu);
+    assert_eq!(z.size(), [1, 1, 8, 8]);
+    let p = tch::no_grad(|| m.predict(&ctx, &ca, &fut, &z));
+    assert_eq!(p.size(), [1, 2, 3, 64, 64]);
+    let (mean, _) = m.posterior(&Tensor::rand(
+        [1, 20, 3, 64, 64],
+        (Kind::Float, Device::Cpu),
+    ));
+    assert_eq!(mean.size(), [1, 1, 8, 8]);
+}
