@@ -372,4 +372,57 @@ fn one_sim_trial_writes_the_tables() {
             .count(),
         3
     );
+
+    // The reward classifier as the planning cost.
+    write_pngs(&root.join("pos"), 3, 40.0);
+    write_pngs(&root.join("neg"), 3, 2.0);
+    let rk = root.join("rk");
+    let (pos, neg) = (root.join("pos"), root.join("neg"));
+    ok(&[
+        "train",
+        "reward",
+        "--positives",
+        pos.to_str().unwrap(),
+        "--negatives",
+        neg.to_str().unwrap(),
+        "--iterations",
+        "2",
+        "--out",
+        rk.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let out2 = root.join("eval2");
+    ok(&[
+        "eval",
+        "foresight",
+        "--model",
+        ck.to_str().unwrap(),
+        "--task",
+        "open-drawer",
+        "--trials",
+        "1",
+        "--samples",
+        "4",
+        "--elites",
+        "2",
+        "--horizon",
+        "2",
+        "--replans",
+        "1",
+        "--allow-domain-mismatch",
+        "--cost",
+        "reward",
+        "--reward",
+        rk.to_str().unwrap(),
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    let csv = std::fs::read_to_string(out2.join("foresight.csv")).unwrap();
+    assert!(
+        csv.lines()
+            .nth(1)
+            .unwrap()
+            .contains(",open-drawer,reward,1,"),
+        "{csv}"
+    );
 }
