@@ -114,9 +114,18 @@ pub fn line_chart(path: &Path, chart: &Chart, series: &[Series]) -> Result<(), P
     macro_rules! draw {
         ($ctx:expr) => {{
             let mut ctx = $ctx;
+            // Log axes get scientific tick labels (plotters prints raw floats otherwise).
+            let y_fmt = |y: &f64| {
+                if chart.log_y {
+                    format!("{y:.1e}")
+                } else {
+                    format!("{y:.2}")
+                }
+            };
             ctx.configure_mesh()
                 .x_desc(chart.x_label)
                 .y_desc(chart.y_label)
+                .y_label_formatter(&y_fmt)
                 .draw()
                 .map_err(|e| err(e.to_string()))?;
             for (i, s) in series.iter().enumerate() {
