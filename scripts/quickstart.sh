@@ -17,5 +17,14 @@ echo "==> beed doctor"
 echo "==> beed collect: 12 episodes of BEE on the blocks domain (tiny models, about a minute)"
 "$beed" collect --data-dir "$data" --domain blocks --target pink --method bee --preset tiny \
   --episodes 12 --examples 20 --dataset quickstart-blocks-bee --run-id "quickstart-$(date +%s)"
-echo "==> the dataset"
-ls -R "$data/datasets/quickstart-blocks-bee/versions" | head -20
+ds="$data/datasets/quickstart-blocks-bee"
+v="$ds/versions/$(cat "$ds/CURRENT")"
+echo "==> the dataset: $v (a LeRobot v3.0 root; columns described in schema/DATASET.md)"
+cat <<PY
+Load it from Python:
+  import pyarrow.parquet as pq, glob
+  frames = pq.ParquetDataset(sorted(glob.glob("$v/data/*/*.parquet"))).read().to_pandas()
+or, with lerobot >= 0.4 installed:
+  from lerobot.datasets.lerobot_dataset import LeRobotDataset
+  ds = LeRobotDataset("beed/quickstart", root="$v")
+PY
