@@ -176,17 +176,7 @@ impl Registry {
         let state = run
             .state()
             .map_err(RunError::Internal)?
-            .unwrap_or(RunState {
-                run_id: cfg.run_id.clone(),
-                status: RunStatus::Pending,
-                episodes_done: 0,
-                episodes_total: cfg.episodes,
-                dataset: cfg.dataset.clone(),
-                error: None,
-                interaction_rate_100: None,
-                last_version: None,
-                updated_unix: runs::now_unix(),
-            });
+            .unwrap_or_else(|| RunState::pending(&cfg));
         let (active, stop_requested, live) = {
             let act = self.active.lock().expect("registry lock");
             match act.get(id) {

@@ -50,6 +50,23 @@ pub struct RunState {
     pub updated_unix: u64,
 }
 
+impl RunState {
+    /// The state of a run that has not started yet.
+    pub fn pending(cfg: &RunConfig) -> Self {
+        Self {
+            run_id: cfg.run_id.clone(),
+            status: RunStatus::Pending,
+            episodes_done: 0,
+            episodes_total: cfg.episodes,
+            dataset: cfg.dataset.clone(),
+            error: None,
+            interaction_rate_100: None,
+            last_version: None,
+            updated_unix: now_unix(),
+        }
+    }
+}
+
 /// Writes `bytes` to `path` through a temporary file, fsync and rename, then fsyncs the folder.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let dir = path.parent().context("path has no parent")?;

@@ -146,17 +146,7 @@ pub fn run(
     on_event: &mut dyn FnMut(&RunEvent),
 ) -> Result<RunState> {
     let cfg = run.config()?;
-    let mut state = run.state()?.unwrap_or(RunState {
-        run_id: cfg.run_id.clone(),
-        status: RunStatus::Pending,
-        episodes_done: 0,
-        episodes_total: cfg.episodes,
-        dataset: cfg.dataset.clone(),
-        error: None,
-        interaction_rate_100: None,
-        last_version: None,
-        updated_unix: now_unix(),
-    });
+    let mut state = run.state()?.unwrap_or_else(|| RunState::pending(&cfg));
     match run_inner(data_dir, run, &cfg, control, on_event, &mut state) {
         Ok(()) => Ok(state),
         Err(e) => {
