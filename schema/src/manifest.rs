@@ -76,6 +76,22 @@ pub struct FileEntry {
     pub episodes: Option<[u64; 2]>,
 }
 
+impl FileEntry {
+    /// Hashes the file under the version folder `dir` and compares it with the recorded sha256.
+    pub fn verify(&self, dir: &Path) -> Result<()> {
+        let p = dir.join(&self.path);
+        let (sha, _) = fsutil::sha256_file(&p)?;
+        if sha != self.sha256 {
+            return Err(Error::ChecksumMismatch {
+                path: p,
+                expected: self.sha256.clone(),
+                actual: sha,
+            });
+        }
+        Ok(())
+    }
+}
+
 /// The manifest of one version.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
@@ -160,15 +176,7 @@ impl Manifest {
     pub fn verify_files(&self, dir: &Path) -> Result<()> {
         self.check_sizes(dir)?;
         for f in &self.files {
-            let p = dir.join(&f.path);
-            let (sha, _) = fsutil::sha256_file(&p)?;
-            if sha != f.sha256 {
-                return Err(Error::ChecksumMismatch {
-                    path: p,
-                    expected: f.sha256.clone(),
-                    actual: sha,
-                });
-            }
+            f.verify(dir)?;
         }
         Ok(())
     }

@@ -130,15 +130,7 @@ impl DatasetReader {
             .iter()
             .filter(|f| f.path.starts_with("meta/"))
         {
-            let p = vdir.join(&f.path);
-            let (sha, _) = fsutil::sha256_file(&p)?;
-            if sha != f.sha256 {
-                return Err(Error::ChecksumMismatch {
-                    path: p,
-                    expected: f.sha256.clone(),
-                    actual: sha,
-                });
-            }
+            f.verify(&vdir)?;
         }
         let beed_path = vdir.join(crate::version::BEED_META);
         let beed: serde_json::Value = serde_json::from_slice(&fsutil::read(&beed_path)?)
