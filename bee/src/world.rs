@@ -10,7 +10,7 @@ use crate::optim::Adam;
 use crate::replay::Replay;
 use rand::Rng;
 use tch::nn::VarStore;
-use tch::{Device, Kind, Tensor};
+use tch::{Device, Tensor};
 
 /// A network with its variables and optimizer.
 pub struct Trained<M> {
@@ -155,10 +155,5 @@ impl WorldModel {
     /// Latent size.
     pub fn latent(&self) -> i64 {
         self.vae.net.latent
-    }
-
-    /// Float kind used by every model.
-    pub fn kind(&self) -> Kind {
-        Kind::Float
     }
 }
