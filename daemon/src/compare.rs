@@ -37,7 +37,7 @@ pub fn compare(data_dir: &Path, run_ids: &[String], out: &Path) -> Result<Vec<Su
             method: cfg.method.as_str().to_string(),
             episodes: rows.len(),
             rate_100: metrics::rate_100(&rows),
-            interactions: rows.iter().filter(|r| r.interaction == 1).count(),
+            interactions: rows.iter().filter(|r| r.interaction == Some(1)).count(),
         });
     }
     metrics::plot_series(out, &series)?;

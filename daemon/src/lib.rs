@@ -10,6 +10,7 @@ pub mod compare;
 pub mod doctor;
 pub mod example_sets;
 pub mod registry;
+pub mod robot;
 pub mod runs;
 pub mod serve_config;
 pub mod server;

@@ -1,4 +1,4 @@
-//! The `beed` command line: `serve`, `collect`, `doctor`, `bench`.
+//! The `beed` command line: `serve`, `collect`, `doctor`, `bench`, `compare`, `fake-bridge`.
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
@@ -56,6 +56,34 @@ enum Command {
         #[command(subcommand)]
         what: BenchCommand,
     },
+    /// A fake Panda bridge: speaks the real bridge protocol, backed by the MuJoCo drawer scene.
+    ///
+    /// For trying `beed collect --robot` without an arm, and for tests. It runs simulated time
+    /// (one control period per command) and can inject faults. Prints
+    /// `fake bridge: listening on ADDR` once it accepts connections.
+    FakeBridge(FakeBridgeArgs),
+}
+
+#[derive(Args)]
+struct FakeBridgeArgs {
+    /// Address to listen on (port 0 picks a free port).
+    #[arg(long, default_value = "127.0.0.1:50051")]
+    listen: std::net::SocketAddr,
+    /// Control rate in Hz (must match the robot config's control_hz).
+    #[arg(long, default_value_t = 10)]
+    hz: u32,
+    /// Faults, name=value: latency_ms=30, drop_every=7, reflex_at=20,45, user_stop_at=150,
+    /// gripper_stall_at=12, gripper_stall_steps=3, freeze_camera_at=40, exit_at=120. Counts are
+    /// applied Step commands, from 1.
+    #[arg(long = "fault", value_name = "NAME=VALUE")]
+    faults: Vec<String>,
+    /// Write this many example photos (renders of the scene's example states, at the camera's
+    /// capture size) into --examples-out and exit.
+    #[arg(long, default_value_t = 0)]
+    examples: usize,
+    /// Folder for --examples.
+    #[arg(long, default_value = "data/fake-robot-examples")]
+    examples_out: PathBuf,
 }
 
 #[derive(Args)]
@@ -99,6 +127,13 @@ struct CollectArgs {
     /// Model updates after each episode (paper: 20).
     #[arg(long)]
     updates: Option<usize>,
+    /// Control steps per episode (paper: 50 in sim, 100 on the real robot).
+    #[arg(long)]
+    episode_length: Option<usize>,
+    /// Collect on a real robot: a TOML file with the robot settings (a bare table or a
+    /// [robot] section: bridge address, limits, workspace box, camera). Needs --examples-dir.
+    #[arg(long, value_name = "PANDA_TOML")]
+    robot: Option<PathBuf>,
     /// Run id (default: <unix time>-<domain>-<method>-s<seed>).
     #[arg(long)]
     run_id: Option<String>,
@@ -177,6 +212,17 @@ fn build_config(a: &CollectArgs) -> Result<RunConfig> {
     if let Some(v) = &a.run_id {
         cfg.run_id = v.clone();
     }
+    if let Some(v) = a.episode_length {
+        cfg.episode_length = v;
+    }
+    if let Some(p) = &a.robot {
+        let text =
+            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+        cfg.robot = Some(
+            daemon::robot::RobotConfig::from_toml(&text)
+                .with_context(|| format!("in {}", p.display()))?,
+        );
+    }
     cfg.resolve_example_set(&a.data_dir)?;
     cfg.resolve(runs::now_unix())?;
     Ok(cfg)
@@ -227,9 +273,13 @@ fn collect_cmd(a: CollectArgs) -> Result<()> {
         RunEvent::Started { episode, .. } => bar.set_position(*episode as u64),
         RunEvent::Episode(r) => {
             bar.set_position(r.episode as u64 + 1);
+            let rate = match r.interaction {
+                Some(_) => format!("interaction(last 100) {:.2}", r.interaction_rate_100),
+                None => "robot".to_string(),
+            };
             bar.set_message(format!(
-                "interaction(last 100) {:.2}  plan {:.1}s train {:.1}s",
-                r.interaction_rate_100, r.plan_s, r.train_s
+                "{rate}  plan {:.1}s step {:.1}s train {:.1}s",
+                r.plan_s, r.step_s, r.train_s
             ));
         }
         RunEvent::Version {
@@ -252,6 +302,35 @@ fn collect_cmd(a: CollectArgs) -> Result<()> {
         run.metrics_csv().display(),
         run.plot().display()
     );
+    if state.status == runs::RunStatus::Paused {
+        anyhow::bail!(
+            "{}\n  resume with: beed collect --data-dir {} --resume {}",
+            state.error.as_deref().unwrap_or("paused"),
+            a.data_dir.display(),
+            state.run_id
+        );
+    }
+    Ok(())
+}
+
+fn fake_bridge_cmd(a: FakeBridgeArgs) -> Result<()> {
+    use daemon::robot::fake::{FakeBridge, FakeConfig, Faults};
+    let faults = Faults::parse(&a.faults).map_err(anyhow::Error::msg)?;
+    let cfg = FakeConfig {
+        listen: a.listen,
+        hz: a.hz,
+        faults,
+        exit_process: true,
+        ..FakeConfig::default()
+    };
+    if a.examples > 0 {
+        let n = daemon::robot::fake::write_examples(&cfg, a.examples, &a.examples_out)?;
+        println!("wrote {n} example photos to {}", a.examples_out.display());
+        return Ok(());
+    }
+    let bridge = FakeBridge::spawn(cfg)?;
+    eprintln!("fake bridge: listening on {}", bridge.addr);
+    bridge.wait();
     Ok(())
 }
 
@@ -304,6 +383,7 @@ fn main() -> ExitCode {
         Command::Bench {
             what: BenchCommand::Episode { threads, episodes },
         } => daemon::bench::episode(threads, episodes),
+        Command::FakeBridge(a) => fake_bridge_cmd(a),
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,

@@ -25,6 +25,9 @@ pub enum RunStatus {
     Failed,
     /// The process died while it was running (found at start-up); resumable.
     Interrupted,
+    /// A robot needs a person (user stop, frozen camera, silent bridge, repeated reflexes);
+    /// `error` says what. Resumable once that is fixed.
+    Paused,
 }
 
 /// `state.json`.

@@ -135,6 +135,13 @@ pub enum EnvError {
     /// Rendering failed.
     #[error(transparent)]
     Render(#[from] crate::render::RenderError),
+    /// A real robot (or its bridge) cannot go on without a person: a user stop, a frozen
+    /// camera, a bridge that stopped answering, too many reflex errors. Collection pauses.
+    #[error("the robot needs a person: {0}")]
+    NeedsHuman(String),
+    /// A real robot backend failed to start or broke its protocol.
+    #[error("robot backend: {0}")]
+    Robot(String),
 }
 
 /// A robot or simulated scene that explorers drive, one episode at a time.

@@ -33,6 +33,7 @@ pub async fn metrics(State(st): State<AppState>) -> Result<impl IntoResponse, Ap
             RunStatus::Stopped,
             RunStatus::Failed,
             RunStatus::Interrupted,
+            RunStatus::Paused,
         ] {
             by_status.insert(status_name(s), 0u64);
         }
@@ -114,6 +115,7 @@ fn status_name(s: RunStatus) -> &'static str {
         RunStatus::Stopped => "stopped",
         RunStatus::Failed => "failed",
         RunStatus::Interrupted => "interrupted",
+        RunStatus::Paused => "paused",
     }
 }
 

@@ -1,11 +1,15 @@
 //! A run's configuration (`run.toml`): what to collect, with which method, into which dataset.
 //! Every default is the paper's value; the `tiny` preset shrinks the models for tests.
 
+use crate::robot::RobotConfig;
 use anyhow::{bail, Context, Result};
 use bee::{BeeConfig, Method, Preset};
 use serde::{Deserialize, Serialize};
 use sim::SimConfig;
 use std::path::PathBuf;
+
+/// The domain name of runs on a real robot.
+pub const ROBOT_DOMAIN: &str = "panda";
 
 /// Everything a collection run needs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -42,6 +46,9 @@ pub struct RunConfig {
     pub sim: SimConfig,
     /// Overrides of the preset's algorithm settings (any field of `bee::BeeConfig`).
     pub bee: toml::Table,
+    /// A real robot instead of the sim (`beed collect --robot panda.toml`): the domain becomes
+    /// `panda` and example photos are required.
+    pub robot: Option<RobotConfig>,
 }
 
 impl Default for RunConfig {
@@ -62,6 +69,7 @@ impl Default for RunConfig {
             version_every: 100,
             sim: SimConfig::default(),
             bee: toml::Table::new(),
+            robot: None,
         }
     }
 }
@@ -112,7 +120,16 @@ impl RunConfig {
 
     /// Fills the derived defaults (dataset name, task text, run id) and checks the values.
     pub fn resolve(&mut self, now_unix: u64) -> Result<()> {
-        if !sim::DOMAINS.contains(&self.domain.as_str()) {
+        if let Some(r) = &self.robot {
+            r.validate()?;
+            self.domain = ROBOT_DOMAIN.into();
+            if self.examples_dir.is_none() && self.example_set.is_none() {
+                bail!(
+                    "a robot run needs example photos: set examples_dir to a folder of PNGs, or \
+                     example_set to a set uploaded with POST /v1/example-sets"
+                );
+            }
+        } else if !sim::DOMAINS.contains(&self.domain.as_str()) {
             bail!(
                 "unknown domain '{}': use one of {}",
                 self.domain,
@@ -139,6 +156,7 @@ impl RunConfig {
                     )
                 }
                 "door" => "explore the door".into(),
+                ROBOT_DOMAIN => "explore around the states in the example photos".into(),
                 _ => "explore the drawer".into(),
             };
         }

@@ -1,11 +1,13 @@
 //! One episode of collection: reset, plan every `replan_every` steps, step the env, track the
 //! interaction metric, and assemble the `schema::Episode` plus the frames the replay buffer needs.
+//! When a robot needs a person mid-episode, the steps so far become a truncated episode.
 
+use crate::collect::backend::Backend;
 use crate::collect::control::{RunControl, StopMode};
-use anyhow::{anyhow, Result};
+use anyhow::Result;
 use bee::Explorer;
 use schema::{Episode, EpisodeMeta, Step};
-use sim::{Env, TabletopEnv};
+use sim::EnvError;
 use std::collections::BTreeMap;
 use std::time::Instant;
 
@@ -17,8 +19,10 @@ pub struct Collected {
     pub frames: Vec<u8>,
     /// `T` actions, row-major.
     pub actions: Vec<f32>,
-    /// Whether the target was interacted with.
-    pub interaction: bool,
+    /// Whether the target was interacted with (`None` on a robot: nothing measures it).
+    pub interaction: Option<bool>,
+    /// Why the robot needs a person, when the episode was cut short for that (the run pauses).
+    pub paused: Option<String>,
     /// Largest progress towards the interaction threshold, metres.
     pub progress_m: f32,
     /// Seconds spent planning.
@@ -41,15 +45,16 @@ pub struct EpisodeIdentity<'a> {
     pub seed: u64,
 }
 
-/// Runs one episode of `length` steps; `None` when an abandon was requested mid-episode.
+/// Runs one episode of `length` steps; `None` when an abandon was requested mid-episode, or
+/// when the robot needed a person before a single step was taken (the error says so).
 pub fn collect(
-    env: &mut TabletopEnv,
+    backend: &mut Backend,
     explorer: &mut Explorer,
     id: &EpisodeIdentity,
     length: usize,
     control: &RunControl,
 ) -> Result<Option<Collected>> {
-    let spec = env.spec();
+    let spec = backend.env().spec();
     let fps = spec.fps as f32;
     let replan = explorer.config().replan_every;
     let a_dim = spec.action_dim();
@@ -57,8 +62,12 @@ pub fn collect(
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_nanos() as u64);
     let t0 = Instant::now();
-    let mut obs = env.reset(id.seed).map_err(|e| anyhow!("env reset: {e}"))?;
-    let mut tracker = env.interaction_tracker();
+    let mut obs = backend
+        .env()
+        .reset(id.seed)
+        .map_err(|e| anyhow::Error::new(e).context("env reset"))?;
+    let mut tracker = backend.tracker();
+    let mut paused = None;
     let mut step_s = t0.elapsed().as_secs_f64();
     let mut plan_s = 0.0;
     let mut frames = Vec::with_capacity((length + 1) * obs.image.len());
@@ -77,10 +86,19 @@ pub fn collect(
         let k = t % replan;
         let action = plan[k * a_dim..(k + 1) * a_dim].to_vec();
         let ts = Instant::now();
-        let res = env
-            .step(&action)
-            .map_err(|e| anyhow!("env step {t}: {e}"))?;
-        tracker.observe(&env.task_state());
+        let res = match backend.env().step(&action) {
+            Ok(r) => r,
+            // Keep what was collected: it is committed as a truncated episode.
+            Err(EnvError::NeedsHuman(why)) if t > 0 => {
+                tracing::warn!(step = t, reason = %why, "the robot needs a person; truncating the episode");
+                paused = Some(why);
+                break;
+            }
+            Err(e) => return Err(anyhow::Error::new(e).context(format!("env step {t}"))),
+        };
+        if let Some(tr) = tracker.as_mut() {
+            tr.observe(&backend.env().task_state());
+        }
         step_s += ts.elapsed().as_secs_f64();
         frames.extend_from_slice(&obs.image);
         actions.extend_from_slice(&action);
@@ -116,16 +134,19 @@ pub fn collect(
         task: id.task.to_string(),
         seed: id.seed,
         run_episode_index: id.index,
-        interaction: Some(tracker.interacted()),
-        truncation: None,
+        interaction: tracker.as_ref().map(|t| t.interacted()),
+        truncation: paused
+            .as_ref()
+            .map(|why| format!("paused after {} of {length} steps: {why}", steps.len())),
         start_unix_ns,
     };
     Ok(Some(Collected {
         episode: Episode { meta, steps },
         frames,
         actions,
-        interaction: tracker.interacted(),
-        progress_m: tracker.best_m(),
+        interaction: tracker.as_ref().map(|t| t.interacted()),
+        paused,
+        progress_m: tracker.as_ref().map_or(0.0, |t| t.best_m()),
         plan_s,
         step_s,
     }))

@@ -10,8 +10,8 @@ use std::path::Path;
 pub struct EpisodeRow {
     /// Episode index in the run.
     pub episode: usize,
-    /// 1 if the target was interacted with.
-    pub interaction: u8,
+    /// 1 if the target was interacted with; empty on a robot (nothing measures it).
+    pub interaction: Option<u8>,
     /// Largest progress towards the interaction threshold, metres.
     pub progress_m: f32,
     /// Mean exploration reward over the episode's transitions.
@@ -90,13 +90,19 @@ pub fn rate_100(rows: &[EpisodeRow]) -> f64 {
     if tail.is_empty() {
         0.0
     } else {
-        tail.iter().map(|r| r.interaction as f64).sum::<f64>() / tail.len() as f64
+        tail.iter()
+            .map(|r| r.interaction.unwrap_or(0) as f64)
+            .sum::<f64>()
+            / tail.len() as f64
     }
 }
 
 /// The rolling interaction rate of a run over its last 100 episodes, as a plot series.
 pub fn rate_series(label: &str, rows: &[EpisodeRow]) -> plot::Series {
-    let v: Vec<f64> = rows.iter().map(|r| r.interaction as f64).collect();
+    let v: Vec<f64> = rows
+        .iter()
+        .map(|r| r.interaction.unwrap_or(0) as f64)
+        .collect();
     plot::Series {
         label: label.to_string(),
         points: plot::rolling_mean(&v, 100),

@@ -6,6 +6,7 @@
 //! `version_every` episodes, train, checkpoint (atomic folder swap), append a metrics row, and
 //! save the run state. A crash anywhere loses at most the episode in flight.
 
+pub mod backend;
 pub mod config;
 pub mod control;
 pub mod episode;
@@ -18,7 +19,6 @@ use bee::{EpisodeData, Explorer, Replay};
 use control::{RunControl, StopMode};
 use metrics::EpisodeRow;
 use schema::{Dataset, DatasetReader, Provenance, VersionSel, Writer, WriterInfo};
-use sim::Env;
 use std::path::Path;
 use std::time::Instant;
 
@@ -122,6 +122,15 @@ fn rebuild_replay(
     Ok(())
 }
 
+/// The reason, when `e` is (caused by) a robot that needs a person.
+fn needs_human(e: &anyhow::Error) -> Option<String> {
+    e.chain()
+        .find_map(|c| match c.downcast_ref::<sim::EnvError>() {
+            Some(sim::EnvError::NeedsHuman(why)) => Some(why.clone()),
+            _ => None,
+        })
+}
+
 fn provenance(
     run_id: &str,
     reason: &str,
@@ -169,8 +178,9 @@ fn run_inner(
 ) -> Result<()> {
     let bee_cfg = cfg.bee_config()?;
     bee::set_torch_threads(bee_cfg.torch_threads);
-    let mut env = sim::make_env(&cfg.domain, &cfg.sim).map_err(|e| anyhow!("{e}"))?;
-    let spec = env.spec();
+    let mut env = backend::Backend::open(&cfg.domain, &cfg.sim, cfg.robot.as_ref())?;
+    let is_robot = cfg.robot.is_some();
+    let spec = env.env().spec();
     let (h, w) = (spec.image.height as usize, spec.image.width as usize);
     let mut writer = Dataset::create_or_open(
         data_dir,
@@ -222,6 +232,7 @@ fn run_inner(
     tracing::info!(run = %cfg.run_id, start, total = cfg.episodes, "collecting");
 
     let mut stop = None;
+    let mut paused: Option<String> = None;
     for i in start..cfg.episodes {
         if let Some(m) = control.mode() {
             stop = Some(m);
@@ -240,10 +251,19 @@ fn run_inner(
             index: i as u64,
             seed: cfg.seed.wrapping_add(i as u64),
         };
-        let Some(c) = episode::collect(&mut env, &mut explorer, &id, cfg.episode_length, control)?
-        else {
-            stop = Some(StopMode::Abandon);
-            break;
+        let c = match episode::collect(&mut env, &mut explorer, &id, cfg.episode_length, control) {
+            Ok(Some(c)) => c,
+            Ok(None) => {
+                stop = Some(StopMode::Abandon);
+                break;
+            }
+            Err(e) => match needs_human(&e) {
+                Some(why) => {
+                    paused = Some(why);
+                    break;
+                }
+                None => return Err(e),
+            },
         };
         let tc = Instant::now();
         writer
@@ -265,6 +285,14 @@ fn run_inner(
         let commit_s = tc.elapsed().as_secs_f64();
         let mean_reward =
             c.episode.steps.iter().map(|s| s.reward).sum::<f32>() / c.episode.len() as f32;
+        if let Some(why) = c.paused {
+            // Committed as truncated; the checkpoint must count it, or a resume would collect
+            // index i again under the same episode uuid.
+            save_checkpoint(run, &explorer, i + 1)?;
+            state.episodes_done = i + 1;
+            paused = Some(why);
+            break;
+        }
         replay.push(EpisodeData {
             frames: c.frames,
             actions: c.actions,
@@ -277,7 +305,7 @@ fn run_inner(
         let checkpoint_s = tk.elapsed().as_secs_f64();
         let mut row = EpisodeRow {
             episode: i,
-            interaction: c.interaction as u8,
+            interaction: c.interaction.map(u8::from),
             progress_m: c.progress_m,
             mean_reward,
             vae_loss: stats.vae_loss,
@@ -295,7 +323,7 @@ fn run_inner(
         row.interaction_rate_100 = metrics::rate_100(&rows);
         *rows.last_mut().expect("just pushed") = row.clone();
         metrics::append(&run.metrics_csv(), &row)?;
-        if (i + 1) % 10 == 0 {
+        if (i + 1) % 10 == 0 && !is_robot {
             metrics::plot(
                 &run.plot(),
                 &format!("{} ({})", cfg.method.as_str(), cfg.domain),
@@ -303,14 +331,15 @@ fn run_inner(
             )?;
         }
         state.episodes_done = i + 1;
-        state.interaction_rate_100 = Some(row.interaction_rate_100);
+        state.interaction_rate_100 = (!is_robot).then_some(row.interaction_rate_100);
         state.updated_unix = now_unix();
         run.save_state(state)?;
         on_event(&RunEvent::Episode(row));
     }
-    let reason = match stop {
-        Some(_) => "stop",
-        None => "end of run",
+    let reason = match (&paused, stop) {
+        (Some(_), _) => "paused: the robot needs a person",
+        (None, Some(_)) => "stop",
+        (None, None) => "end of run",
     };
     // A run stopped before its first episode into a new dataset has nothing to publish: that
     // is a stop, not a failure (cut_version would fail with `Empty`).
@@ -327,18 +356,30 @@ fn run_inner(
     if writer.current_version().is_some() {
         state.last_version = writer.current_version().map(|v| v.to_string());
     }
-    if !rows.is_empty() {
+    if !rows.is_empty() && !is_robot {
         metrics::plot(
             &run.plot(),
             &format!("{} ({})", cfg.method.as_str(), cfg.domain),
             &rows,
         )?;
     }
-    state.status = if state.episodes_done >= cfg.episodes {
-        RunStatus::Finished
+    if let Some(why) = paused {
+        // Stop the arm before anyone walks up to it (the bridge's watchdog would too).
+        if let backend::Backend::Robot(r) = &mut env {
+            let _ = r.stop();
+        }
+        tracing::warn!(run = %cfg.run_id, reason = %why, "run paused: the robot needs a person");
+        state.status = RunStatus::Paused;
+        state.error = Some(format!(
+            "paused: {why}. Committed episodes are safe; resume the run when it is fixed"
+        ));
     } else {
-        RunStatus::Stopped
-    };
+        state.status = if state.episodes_done >= cfg.episodes {
+            RunStatus::Finished
+        } else {
+            RunStatus::Stopped
+        };
+    }
     state.updated_unix = now_unix();
     run.save_state(state)?;
     Ok(())

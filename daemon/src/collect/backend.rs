@@ -1,0 +1,48 @@
+//! What a run collects from: a simulated domain or a real robot behind a bridge. The loop only
+//! needs the `Env` contract; the sim also measures interaction and can render example states.
+
+use crate::robot::{PandaEnv, RobotConfig};
+use anyhow::{anyhow, Result};
+use sim::{Env, InteractionTracker, SimConfig, TabletopEnv};
+
+/// The env of a run.
+pub enum Backend {
+    /// A MuJoCo domain.
+    Sim(TabletopEnv),
+    /// A Panda (or the fake bridge) over the bridge protocol.
+    Robot(Box<PandaEnv>),
+}
+
+impl Backend {
+    /// The sim domain `domain`, or the robot when `robot` is set.
+    pub fn open(domain: &str, sim: &SimConfig, robot: Option<&RobotConfig>) -> Result<Self> {
+        Ok(match robot {
+            Some(r) => Backend::Robot(Box::new(PandaEnv::connect(r).map_err(|e| anyhow!("{e}"))?)),
+            None => Backend::Sim(sim::make_env(domain, sim).map_err(|e| anyhow!("{e}"))?),
+        })
+    }
+
+    /// The env, whichever it is.
+    pub fn env(&mut self) -> &mut dyn Env {
+        match self {
+            Backend::Sim(e) => e,
+            Backend::Robot(e) => e.as_mut(),
+        }
+    }
+
+    /// An interaction tracker from the current state; `None` on a robot (nothing measures it).
+    pub fn tracker(&self) -> Option<InteractionTracker> {
+        match self {
+            Backend::Sim(e) => Some(e.interaction_tracker()),
+            Backend::Robot(_) => None,
+        }
+    }
+
+    /// The sim, when this is one (example-state generation).
+    pub fn sim(&mut self) -> Option<&mut TabletopEnv> {
+        match self {
+            Backend::Sim(e) => Some(e),
+            Backend::Robot(_) => None,
+        }
+    }
+}
