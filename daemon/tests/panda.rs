@@ -1,0 +1,332 @@
+//! The Panda backend against the MuJoCo-backed fake bridge, over real gRPC on loopback: each
+//! injected fault leads to its documented behaviour (retry, recover, or pause with a reason),
+//! and robot runs commit datasets that verify, without losing a committed episode.
+
+use daemon::collect::{self, config::RunConfig, control::RunControl};
+use daemon::robot::fake::{self, FakeBridge, FakeConfig, Faults};
+use daemon::robot::{PandaEnv, RobotConfig};
+use daemon::runs::{RunDir, RunStatus};
+use schema::{DatasetReader, VersionSel};
+use sim::{Env, EnvError};
+use std::time::{Duration, Instant};
+
+fn bridge(faults: &[&str]) -> FakeBridge {
+    let faults = Faults::parse(&faults.iter().map(|s| s.to_string()).collect::<Vec<_>>()).unwrap();
+    FakeBridge::spawn(FakeConfig {
+        faults,
+        ..FakeConfig::default()
+    })
+    .unwrap()
+}
+
+/// A robot config for the fake: its workspace box inside the sim's reachable table area.
+fn robot(b: &FakeBridge) -> RobotConfig {
+    RobotConfig {
+        bridge: b.addr.to_string(),
+        workspace_low: [0.25, -0.2, 0.02],
+        workspace_high: [0.75, 0.28, 0.2],
+        rpc_timeout_ms: 150,
+        ..RobotConfig::default()
+    }
+}
+
+fn events(r: &sim::StepResult) -> Vec<f32> {
+    r.extras
+        .iter()
+        .find(|(k, _)| k == "robot.events")
+        .unwrap()
+        .1
+        .clone()
+}
+
+const FWD: [f32; 5] = [0.5, 0.2, 0.0, 0.0, -1.0];
+
+fn needs_human(r: Result<sim::StepResult, EnvError>) -> String {
+    match r {
+        Err(EnvError::NeedsHuman(m)) => m,
+        Err(e) => panic!("expected NeedsHuman, got {e}"),
+        Ok(_) => panic!("expected NeedsHuman, the step succeeded"),
+    }
+}
+
+#[test]
+fn a_step_moves_the_arm_and_records_requested_and_clipped_actions() {
+    let b = bridge(&[]);
+    let mut env = PandaEnv::connect(&robot(&b)).unwrap();
+    let spec = env.spec();
+    assert_eq!(spec.domain, "panda");
+    assert_eq!((spec.image.width, spec.image.height), (64, 64));
+    let keys: Vec<_> = spec.extras.iter().map(|f| f.key.as_str()).collect();
+    assert!(keys.contains(&"action.requested") && keys.contains(&"action.clipped"));
+    let o0 = env.reset(1).unwrap();
+    assert_eq!(o0.image.len(), 64 * 64 * 3);
+    let mut last = o0.clone();
+    for _ in 0..10 {
+        let r = env.step(&[2.0, 0.0, 0.0, 0.0, -1.0]).unwrap();
+        let get = |k: &str| r.extras.iter().find(|(n, _)| n == k).unwrap().1.clone();
+        assert_eq!(
+            get("action.requested")[0],
+            2.0,
+            "the request is recorded as given"
+        );
+        assert!(get("action.clipped")[0] <= 1.0);
+        last = r.obs;
+    }
+    // +x at up to 0.15 m/s for 1 s (rate-limited start): between 5 and 16 cm.
+    let dx = last.state[0] - o0.state[0];
+    assert!((0.05..0.16).contains(&dx), "moved {dx} m");
+    assert_ne!(last.image, o0.image, "the camera sees the motion");
+    assert_eq!(b.stats().applied, 10);
+}
+
+#[test]
+fn dropped_replies_and_latency_are_retried_and_never_applied_twice() {
+    let b = bridge(&["drop_every=4", "hold_ms=600", "latency_ms=20"]);
+    let mut env = PandaEnv::connect(&robot(&b)).unwrap();
+    env.reset(0).unwrap();
+    for _ in 0..20 {
+        env.step(&FWD).unwrap();
+    }
+    let s = b.stats();
+    assert_eq!(s.applied, 20, "each step applied exactly once: {s:?}");
+    assert_eq!(
+        s.duplicates, 5,
+        "the 5 lost replies were retried with their seq: {s:?}"
+    );
+}
+
+#[test]
+fn reflexes_are_recovered_within_the_hourly_budget_then_the_run_needs_a_person() {
+    let b = bridge(&["reflex_at=3,6,9,12"]);
+    let mut cfg = robot(&b);
+    cfg.max_recoveries_per_hour = 3;
+    let mut env = PandaEnv::connect(&cfg).unwrap();
+    env.reset(0).unwrap();
+    let mut recovered = 0;
+    for _ in 0..11 {
+        let r = env.step(&FWD).unwrap();
+        recovered += events(&r)[0] as u32;
+    }
+    assert_eq!(recovered, 3);
+    assert_eq!(b.stats().recoveries, 3);
+    let msg = needs_human(env.step(&FWD));
+    assert!(msg.contains("3 automatic recoveries"), "{msg}");
+}
+
+#[test]
+fn a_user_stop_waits_for_a_person() {
+    let b = bridge(&["user_stop_at=4"]);
+    let mut env = PandaEnv::connect(&robot(&b)).unwrap();
+    env.reset(0).unwrap();
+    for _ in 0..3 {
+        env.step(&FWD).unwrap();
+    }
+    let msg = needs_human(env.step(&FWD));
+    assert!(msg.contains("user stop"), "{msg}");
+    // Recover must not clear it: still stopped.
+    assert!(needs_human(env.step(&FWD)).contains("user stop"));
+    b.release_user_stop();
+    env.step(&FWD).unwrap();
+    assert_eq!(b.stats().applied, 4);
+    assert_eq!(b.stats().recoveries, 0);
+}
+
+#[test]
+fn a_stalled_gripper_is_commanded_again_until_it_follows() {
+    let b = bridge(&["gripper_stall_at=2", "gripper_stall_steps=2"]);
+    let mut env = PandaEnv::connect(&robot(&b)).unwrap();
+    env.reset(0).unwrap();
+    let close = [0.0, 0.0, 0.0, 0.0, 1.0];
+    env.step(&[0.0, 0.0, 0.0, 0.0, -1.0]).unwrap(); // open: unchanged, no gripper command
+    let stalled: Vec<f32> = (0..4)
+        .map(|_| events(&env.step(&close).unwrap())[1])
+        .collect();
+    assert_eq!(stalled, vec![1.0, 1.0, 0.0, 0.0]);
+    // Commanded once when it finally followed, not on every step.
+    assert_eq!(b.stats().gripper_commands, 1);
+}
+
+#[test]
+fn a_frozen_camera_pauses() {
+    let b = bridge(&["freeze_camera_at=5"]);
+    let mut cfg = robot(&b);
+    cfg.camera.frozen_after_steps = 3;
+    let mut env = PandaEnv::connect(&cfg).unwrap();
+    env.reset(0).unwrap();
+    let mut msg = None;
+    for t in 0..12 {
+        match env.step(&FWD) {
+            Ok(_) => assert!(t < 8, "still fine at step {t}"),
+            Err(EnvError::NeedsHuman(m)) => {
+                msg = Some((t, m));
+                break;
+            }
+            Err(e) => panic!("{e}"),
+        }
+    }
+    let (t, m) = msg.expect("a freeze was detected");
+    assert!((6..=8).contains(&t), "detected at step {t}");
+    assert!(m.contains("camera") && m.contains("3 steps"), "{m}");
+}
+
+#[test]
+fn a_bridge_that_dies_mid_episode_becomes_a_pause_within_seconds() {
+    let b = bridge(&["exit_at=5"]);
+    let mut env = PandaEnv::connect(&robot(&b)).unwrap();
+    env.reset(0).unwrap();
+    for _ in 0..4 {
+        env.step(&FWD).unwrap();
+    }
+    let t = Instant::now();
+    let msg = needs_human(env.step(&FWD));
+    assert!(
+        msg.contains("did not answer") && msg.contains("resume"),
+        "{msg}"
+    );
+    assert!(
+        t.elapsed() < Duration::from_secs(5),
+        "took {:?}",
+        t.elapsed()
+    );
+}
+
+#[test]
+fn the_bridge_watchdog_stops_the_arm_when_commands_stop() {
+    let b = bridge(&[]);
+    let mut env = PandaEnv::connect(&robot(&b)).unwrap();
+    env.reset(0).unwrap();
+    env.step(&FWD).unwrap();
+    assert_eq!(b.stats().watchdog_trips, 0);
+    std::thread::sleep(Duration::from_millis(500));
+    assert_eq!(
+        b.stats().watchdog_trips,
+        1,
+        "no command for 500 ms: stopped once"
+    );
+    // A zero command is not motion: no further trip.
+    env.step(&[0.0; 5]).unwrap();
+    std::thread::sleep(Duration::from_millis(400));
+    assert_eq!(b.stats().watchdog_trips, 1);
+}
+
+#[test]
+fn no_bridge_is_a_clear_error() {
+    let cfg = RobotConfig {
+        bridge: "127.0.0.1:9".into(),
+        rpc_timeout_ms: 100,
+        rpc_attempts: 2,
+        ..RobotConfig::default()
+    };
+    let Err(e) = PandaEnv::connect(&cfg) else {
+        panic!("connected to nothing");
+    };
+    let m = e.to_string();
+    assert!(
+        m.contains("127.0.0.1:9") && m.contains("is the bridge running"),
+        "{m}"
+    );
+}
+
+fn robot_run(b: &FakeBridge, examples: &std::path::Path, id: &str, episodes: usize) -> RunConfig {
+    let mut cfg = RunConfig {
+        preset: bee::Preset::Tiny,
+        episodes,
+        episode_length: 100,
+        version_every: 1,
+        run_id: id.into(),
+        examples_dir: Some(examples.to_path_buf()),
+        robot: Some(robot(b)),
+        ..RunConfig::default()
+    };
+    cfg.bee
+        .insert("replan_every".into(), toml::Value::Integer(10));
+    cfg.resolve(0).unwrap();
+    cfg
+}
+
+fn examples(b: &FakeBridge, dir: &std::path::Path) {
+    let _ = b;
+    fake::write_examples(&FakeConfig::default(), 8, dir).unwrap();
+}
+
+#[test]
+fn a_tiny_bee_run_on_the_fake_robot_commits_a_dataset_that_verifies() {
+    let data = tempfile::tempdir().unwrap();
+    let b = bridge(&[]);
+    examples(&b, &data.path().join("photos"));
+    let cfg = robot_run(&b, &data.path().join("photos"), "panda-ok", 3);
+    assert_eq!(cfg.domain, "panda");
+    let run = RunDir::create(data.path(), &cfg).unwrap();
+    let st = collect::run(data.path(), &run, &RunControl::default(), &mut |_| {}).unwrap();
+    assert_eq!(st.status, RunStatus::Finished, "{:?}", st.error);
+    assert_eq!(
+        st.interaction_rate_100, None,
+        "nothing measures interaction on a robot"
+    );
+    let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
+    r.verify().unwrap();
+    assert_eq!(r.episodes().len(), 3);
+    assert_eq!(r.total_frames(), 300);
+    assert_eq!(r.spec().fps, 10);
+    let mut clipped_somewhere = false;
+    for e in r.episodes() {
+        assert_eq!(e.meta.interaction, None);
+        assert_eq!(e.meta.truncation, None);
+        for s in r.episode_steps(e.episode_index).unwrap() {
+            let req = &s.extras["action.requested"];
+            let clip = &s.extras["action.clipped"];
+            assert_eq!(
+                req, &s.action,
+                "the dataset action is the explorer's request"
+            );
+            assert_eq!(clip.len(), 5);
+            clipped_somewhere |= req.iter().zip(clip).any(|(a, b)| (a - b).abs() > 1e-3);
+        }
+    }
+    assert!(
+        clipped_somewhere,
+        "rate limits shape random-ish early actions"
+    );
+    assert_eq!(b.stats().applied, 300);
+    assert_eq!(b.stats().resets, 3);
+}
+
+#[test]
+fn a_user_stop_mid_run_pauses_keeps_every_episode_and_resumes() {
+    let data = tempfile::tempdir().unwrap();
+    // Command 150 is step 50 of the second episode.
+    let b = bridge(&["user_stop_at=150"]);
+    examples(&b, &data.path().join("photos"));
+    let cfg = robot_run(&b, &data.path().join("photos"), "panda-stop", 3);
+    let run = RunDir::create(data.path(), &cfg).unwrap();
+    let st = collect::run(data.path(), &run, &RunControl::default(), &mut |_| {}).unwrap();
+    assert_eq!(st.status, RunStatus::Paused);
+    let why = st.error.clone().unwrap();
+    assert!(why.contains("user stop") && why.contains("resume"), "{why}");
+    assert_eq!(run.state().unwrap().unwrap().status, RunStatus::Paused);
+    let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
+    r.verify().unwrap();
+    let eps = r.episodes();
+    assert_eq!(
+        eps.len(),
+        2,
+        "the full first episode and the truncated second"
+    );
+    assert_eq!(eps[0].length, 100);
+    assert_eq!(eps[1].length, 49);
+    let t = eps[1].meta.truncation.as_deref().unwrap();
+    assert!(t.contains("49 of 100") && t.contains("user stop"), "{t}");
+    // A person releases the stop; the run goes on with the next episode index.
+    b.release_user_stop();
+    let st = collect::run(data.path(), &run, &RunControl::default(), &mut |_| {}).unwrap();
+    assert_eq!(st.status, RunStatus::Finished, "{:?}", st.error);
+    let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
+    r.verify().unwrap();
+    let idx: Vec<u64> = r
+        .episodes()
+        .iter()
+        .map(|e| e.meta.run_episode_index)
+        .collect();
+    assert_eq!(idx, vec![0, 1, 2]);
+    assert_eq!(r.total_frames(), 249);
+}
