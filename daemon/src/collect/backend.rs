@@ -8,7 +8,7 @@ use sim::{Env, InteractionTracker, SimConfig, TabletopEnv};
 /// The env of a run.
 pub enum Backend {
     /// A MuJoCo domain.
-    Sim(TabletopEnv),
+    Sim(Box<TabletopEnv>),
     /// A Panda (or the fake bridge) over the bridge protocol.
     Robot(Box<PandaEnv>),
 }
@@ -18,14 +18,16 @@ impl Backend {
     pub fn open(domain: &str, sim: &SimConfig, robot: Option<&RobotConfig>) -> Result<Self> {
         Ok(match robot {
             Some(r) => Backend::Robot(Box::new(PandaEnv::connect(r).map_err(|e| anyhow!("{e}"))?)),
-            None => Backend::Sim(sim::make_env(domain, sim).map_err(|e| anyhow!("{e}"))?),
+            None => Backend::Sim(Box::new(
+                sim::make_env(domain, sim).map_err(|e| anyhow!("{e}"))?,
+            )),
         })
     }
 
     /// The env, whichever it is.
     pub fn env(&mut self) -> &mut dyn Env {
         match self {
-            Backend::Sim(e) => e,
+            Backend::Sim(e) => e.as_mut(),
             Backend::Robot(e) => e.as_mut(),
         }
     }
@@ -41,7 +43,7 @@ impl Backend {
     /// The sim, when this is one (example-state generation).
     pub fn sim(&mut self) -> Option<&mut TabletopEnv> {
         match self {
-            Backend::Sim(e) => Some(e),
+            Backend::Sim(e) => Some(e.as_mut()),
             Backend::Robot(_) => None,
         }
     }

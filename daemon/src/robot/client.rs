@@ -136,7 +136,7 @@ impl BridgeClient {
     /// `Step`; retries reuse `req.seq`, which the bridge applies at most once.
     pub fn step(&mut self, req: StepRequest) -> Result<StateReply, EnvError> {
         self.call("Step", self.timeout, |mut c| {
-            let r = req.clone();
+            let r = req;
             async move { c.step(r).await }
         })
     }

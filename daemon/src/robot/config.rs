@@ -180,11 +180,11 @@ impl RobotConfig {
         pos("max_linear_accel_m_s2", self.max_linear_accel_m_s2, 10.0)?;
         pos("max_yaw_accel_rad_s2", self.max_yaw_accel_rad_s2, 30.0)?;
         for i in 0..3 {
-            if !(self.workspace_low[i] < self.workspace_high[i]) {
+            if !below(self.workspace_low[i], self.workspace_high[i]) {
                 bail!("robot.workspace_low must be below workspace_high on every axis");
             }
         }
-        if !(self.yaw_range[0] < self.yaw_range[1]) {
+        if !below(self.yaw_range[0], self.yaw_range[1]) {
             bail!("robot.yaw_range must be [low, high] with low < high");
         }
         if !(0.0..=0.5).contains(&self.reset_randomize_rad) {
@@ -202,6 +202,11 @@ impl RobotConfig {
         }
         Ok(())
     }
+}
+
+/// `a < b`, false for NaN.
+fn below(a: f64, b: f64) -> bool {
+    a.partial_cmp(&b) == Some(std::cmp::Ordering::Less)
 }
 
 #[cfg(test)]

@@ -145,6 +145,7 @@ fn norm(v: [f64; 3]) -> f64 {
 }
 
 #[cfg(test)]
+#[allow(clippy::needless_range_loop)] // indexing three axes in parallel arrays reads best
 mod tests {
     use super::*;
     use proptest::prelude::*;

@@ -282,7 +282,7 @@ impl PandaBridge for Service {
             } else {
                 RobotMode::Idle
             };
-            let hold = r.faults.drop_every > 0 && n % r.faults.drop_every == 0;
+            let hold = r.faults.drop_every > 0 && n.is_multiple_of(r.faults.drop_every);
             (r.gripper_closed, hold.then_some(r.faults.hold_ms))
         };
         let before = self.0.reply(None, true, false);
