@@ -375,3 +375,123 @@ pub fn percentile(v: &mut [f64], p: f64) -> f64 {
     let rank = ((p / 100.0) * v.len() as f64).ceil() as usize;
     v[rank.clamp(1, v.len()) - 1]
 }
+
+/// A child process that prints `listening on ADDR` (to stderr or stdout) once it serves: the
+/// fake Panda bridge (`beed fake-bridge`) or the Python bridge. Killed when dropped.
+pub struct Listening {
+    /// The child process.
+    pub child: Child,
+    /// `host:port` it printed.
+    pub addr: String,
+    /// Its combined stdout/stderr log.
+    pub log: PathBuf,
+}
+
+impl Listening {
+    /// Starts `cmd` with its output in `log` and waits (≤ 60 s) for its `listening on` line.
+    pub fn start(mut cmd: Command, log: &Path) -> Listening {
+        let f = std::fs::File::create(log).expect("log file");
+        let mut child = cmd
+            .stdout(f.try_clone().expect("log file"))
+            .stderr(f)
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {cmd:?}: {e}"));
+        let t0 = Instant::now();
+        loop {
+            let text = std::fs::read_to_string(log).unwrap_or_default();
+            if let Some(rest) = text.split("listening on ").nth(1) {
+                let addr = rest.split_whitespace().next().unwrap_or_default();
+                let addr = addr.trim_start_matches("http://").to_string();
+                return Listening {
+                    child,
+                    addr,
+                    log: log.to_path_buf(),
+                };
+            }
+            if let Ok(Some(st)) = child.try_wait() {
+                panic!("{cmd:?} exited ({st}) before listening:\n{text}");
+            }
+            if t0.elapsed() > Duration::from_secs(60) {
+                let _ = child.kill();
+                panic!("{cmd:?} printed no 'listening on' line in 60 s:\n{text}");
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// `beed fake-bridge --listen LISTEN` with `--fault` for each of `faults`.
+    pub fn fake_bridge(listen: &str, faults: &[&str], log: &Path) -> Listening {
+        let mut cmd = Command::new(workspace_bin("beed"));
+        cmd.args(["fake-bridge", "--listen", listen])
+            .env("MUJOCO_GL", "egl");
+        for f in faults {
+            cmd.args(["--fault", f]);
+        }
+        Listening::start(cmd, log)
+    }
+
+    /// Waits (≤ `secs`) for the process to exit; its status.
+    pub fn wait_exit(&mut self, secs: u64) -> Option<std::process::ExitStatus> {
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(secs) {
+            if let Ok(Some(st)) = self.child.try_wait() {
+                return Some(st);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        None
+    }
+}
+
+impl Drop for Listening {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A robot section for a bridge at `addr`, with the fake's workspace box.
+pub fn fake_robot_section(addr: &str) -> serde_json::Value {
+    serde_json::json!({
+        "bridge": addr,
+        "workspace_low": [0.25, -0.2, 0.02],
+        "workspace_high": [0.75, 0.28, 0.2],
+    })
+}
+
+/// Writes `k` example photos of the fake robot's scene into `dir` (`beed fake-bridge --examples`).
+pub fn fake_robot_examples(dir: &Path, k: usize) {
+    let out = Command::new(workspace_bin("beed"))
+        .args([
+            "fake-bridge",
+            "--examples",
+            &k.to_string(),
+            "--examples-out",
+        ])
+        .arg(dir)
+        .env("MUJOCO_GL", "egl")
+        .output()
+        .expect("beed fake-bridge --examples");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// A `multipart/form-data` body of `(field, file name, bytes)` parts (PNG files when named).
+pub fn multipart(parts: &[(&str, &str, &[u8])]) -> (String, Vec<u8>) {
+    let b = "beedboundary7f3a";
+    let mut body = Vec::new();
+    for (field, fname, bytes) in parts {
+        body.extend(format!("--{b}\r\nContent-Disposition: form-data; name=\"{field}\"").bytes());
+        if !fname.is_empty() {
+            body.extend(format!("; filename=\"{fname}\"\r\nContent-Type: image/png").bytes());
+        }
+        body.extend(b"\r\n\r\n");
+        body.extend_from_slice(bytes);
+        body.extend(b"\r\n");
+    }
+    body.extend(format!("--{b}--\r\n").bytes());
+    (format!("multipart/form-data; boundary={b}"), body)
+}

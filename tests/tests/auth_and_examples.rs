@@ -1,7 +1,7 @@
 //! The bearer token (401 without it on mutating routes, reads optionally protected, never in the
 //! log) and example-set uploads (real PNG decoding, one size, crop/resize, preview, size limit).
 
-use e2e::{tiny_run, Daemon};
+use e2e::{multipart, tiny_run, Daemon};
 use serde_json::json;
 
 const TOKEN: &str = "s3cret-token-e2e-0123456789";
@@ -75,22 +75,6 @@ fn png(w: u32, h: u32, rgb: [u8; 3]) -> Vec<u8> {
     wr.write_image_data(&px).unwrap();
     wr.finish().unwrap();
     out
-}
-
-fn multipart(parts: &[(&str, &str, &[u8])]) -> (String, Vec<u8>) {
-    let b = "beedboundary7f3a";
-    let mut body = Vec::new();
-    for (field, fname, bytes) in parts {
-        body.extend(format!("--{b}\r\nContent-Disposition: form-data; name=\"{field}\"").bytes());
-        if !fname.is_empty() {
-            body.extend(format!("; filename=\"{fname}\"\r\nContent-Type: image/png").bytes());
-        }
-        body.extend(b"\r\n\r\n");
-        body.extend_from_slice(bytes);
-        body.extend(b"\r\n");
-    }
-    body.extend(format!("--{b}--\r\n").bytes());
-    (format!("multipart/form-data; boundary={b}"), body)
 }
 
 #[test]
