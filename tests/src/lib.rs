@@ -495,3 +495,18 @@ pub fn multipart(parts: &[(&str, &str, &[u8])]) -> (String, Vec<u8>) {
     body.extend(format!("--{b}--\r\n").bytes());
     (format!("multipart/form-data; boundary={b}"), body)
 }
+
+/// The test venv's python (`BEED_TEST_PYTHON`, else `$BEED_CACHE/venv-test`, default
+/// `~/.cache/beed/venv-test`), as `scripts/setup.sh --test` builds it.
+pub fn test_python() -> PathBuf {
+    std::env::var_os("BEED_TEST_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            let cache = std::env::var_os("BEED_CACHE")
+                .map(PathBuf::from)
+                .unwrap_or_else(|| {
+                    PathBuf::from(std::env::var_os("HOME").expect("HOME")).join(".cache/beed")
+                });
+            cache.join("venv-test/bin/python")
+        })
+}

@@ -2,7 +2,10 @@
 //! Panda, a separate process speaking the bridge protocol), `beed collect --robot`, and the HTTP
 //! API with a `robot` section, including a bridge that dies mid-episode.
 
-use e2e::{fake_robot_examples, fake_robot_section, multipart, workspace_bin, Daemon, Listening};
+use e2e::{
+    fake_robot_examples, fake_robot_section, multipart, test_python, workspace_bin, Daemon,
+    Listening,
+};
 use schema::{DatasetReader, VersionSel};
 use std::process::Command;
 
@@ -58,6 +61,76 @@ fn beed_collect_with_a_robot_file_fills_a_dataset_that_verifies() {
     ] {
         assert!(keys.iter().any(|x| x == k), "{k} missing from {keys:?}");
     }
+}
+
+/// The Python bridge (`daemon/panda-bridge`, the one that runs on the robot PC) with its
+/// stand-in robot, driven by `beed collect --robot`: the Rust client and the Python server
+/// agree on the protocol, in real time (10 Hz pacing, no simulated time).
+#[test]
+fn beed_collects_through_the_python_bridge() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let py = test_python();
+    assert!(
+        py.exists(),
+        "{} is missing: run scripts/setup.sh --test",
+        py.display()
+    );
+    let mut cmd = Command::new(&py);
+    cmd.args([
+        "-m",
+        "beed_panda_bridge",
+        "--fake-robot",
+        "--listen",
+        "127.0.0.1:0",
+    ])
+    .env("PYTHONPATH", root.join("daemon/panda-bridge"));
+    let bridge = Listening::start(cmd, &tmp.path().join("pybridge.log"));
+    let photos = tmp.path().join("photos");
+    fake_robot_examples(&photos, 4);
+    let robot = tmp.path().join("panda.toml");
+    std::fs::write(&robot, format!("bridge = \"{}\"\n", bridge.addr)).unwrap();
+    let data = tmp.path().join("data");
+    let t0 = std::time::Instant::now();
+    let out = Command::new(workspace_bin("beed"))
+        .arg("collect")
+        .arg("--robot")
+        .arg(&robot)
+        .arg("--examples-dir")
+        .arg(&photos)
+        .args([
+            "--preset",
+            "tiny",
+            "--episodes",
+            "2",
+            "--episode-length",
+            "20",
+        ])
+        .arg("--data-dir")
+        .arg(&data)
+        .output()
+        .unwrap();
+    let log = std::fs::read_to_string(&bridge.log).unwrap_or_default();
+    assert!(
+        out.status.success(),
+        "{}\n{}\nbridge log:\n{log}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // 40 steps at 10 Hz cannot take less than 4 s: the client paced a real-time bridge.
+    assert!(t0.elapsed().as_secs_f64() >= 4.0, "{:?}", t0.elapsed());
+    let r = DatasetReader::open(&data, "panda-bee", VersionSel::Current).unwrap();
+    r.verify().unwrap();
+    assert_eq!(r.total_frames(), 40);
+    let steps = r.episode_steps(0).unwrap();
+    let first = &steps[0].state;
+    let moved = steps.iter().any(|s| {
+        s.state[..3]
+            .iter()
+            .zip(&first[..3])
+            .any(|(a, b)| (a - b).abs() > 1e-3)
+    });
+    assert!(moved, "the stand-in arm moved under the commands");
 }
 
 #[test]
