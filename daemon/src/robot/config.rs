@@ -213,6 +213,16 @@ fn below(a: f64, b: f64) -> bool {
 mod tests {
     use super::*;
 
+    /// `daemon/panda.toml` documents the defaults: it must parse to exactly them.
+    #[test]
+    fn the_shipped_panda_toml_is_the_defaults() {
+        let text = include_str!("../../panda.toml");
+        assert_eq!(
+            RobotConfig::from_toml(text).unwrap(),
+            RobotConfig::default()
+        );
+    }
+
     #[test]
     fn parses_a_robot_section_or_a_bare_table_and_rejects_typos() {
         let a = RobotConfig::from_toml("[robot]\nbridge = \"10.0.0.2:50051\"\n").unwrap();
