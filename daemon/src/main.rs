@@ -157,6 +157,20 @@ struct ServeArgs {
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// One control step's round trip over the bridge protocol (Step + GetState with the frame):
+    /// p50/p95/p99/max. Sends zero-velocity commands (the arm does not move). Without --bridge
+    /// it measures the built-in fake bridge on loopback.
+    Bridge {
+        /// Bridge address host:port (default: an in-process fake bridge).
+        #[arg(long)]
+        bridge: Option<String>,
+        /// Control steps to time.
+        #[arg(long, default_value_t = 500)]
+        steps: usize,
+        /// Pace of a real-time bridge, Hz.
+        #[arg(long, default_value_t = 10)]
+        hz: u32,
+    },
     /// One BEE episode's compute (5 plans of 1000×10 + 20 updates), paper models, random data.
     Episode {
         /// libtorch threads (0 = every core; match it when comparing with PyTorch).
@@ -383,6 +397,9 @@ fn main() -> ExitCode {
         Command::Bench {
             what: BenchCommand::Episode { threads, episodes },
         } => daemon::bench::episode(threads, episodes),
+        Command::Bench {
+            what: BenchCommand::Bridge { bridge, steps, hz },
+        } => daemon::bench::bridge(bridge.as_deref(), steps, hz),
         Command::FakeBridge(a) => fake_bridge_cmd(a),
     };
     match res {

@@ -123,8 +123,13 @@ fn a_user_stop_waits_for_a_person() {
     }
     let msg = needs_human(env.step(&FWD));
     assert!(msg.contains("user stop"), "{msg}");
-    // Recover must not clear it: still stopped.
+    // Recover must not clear it: still stopped, and a reset is refused the same way.
     assert!(needs_human(env.step(&FWD)).contains("user stop"));
+    match env.reset(1) {
+        Err(EnvError::NeedsHuman(m)) => assert!(m.contains("user stop"), "{m}"),
+        other => panic!("a reset under the user stop: {:?}", other.map(|_| ())),
+    }
+    assert_eq!(b.stats().resets, 1, "only the first reset ran");
     b.release_user_stop();
     env.step(&FWD).unwrap();
     assert_eq!(b.stats().applied, 4);

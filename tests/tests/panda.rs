@@ -7,7 +7,30 @@ use e2e::{
     Listening,
 };
 use schema::{DatasetReader, VersionSel};
+use std::path::Path;
 use std::process::Command;
+
+/// `beed collect --robot ROBOT --examples-dir PHOTOS --preset tiny` into `data`.
+fn collect_on_robot(
+    robot: &Path,
+    photos: &Path,
+    data: &Path,
+    episodes: usize,
+    length: usize,
+) -> std::process::Output {
+    Command::new(workspace_bin("beed"))
+        .arg("collect")
+        .arg("--robot")
+        .arg(robot)
+        .arg("--examples-dir")
+        .arg(photos)
+        .args(["--preset", "tiny", "--episodes", &episodes.to_string()])
+        .args(["--episode-length", &length.to_string()])
+        .arg("--data-dir")
+        .arg(data)
+        .output()
+        .expect("running beed collect")
+}
 
 #[test]
 fn beed_collect_with_a_robot_file_fills_a_dataset_that_verifies() {
@@ -23,24 +46,7 @@ fn beed_collect_with_a_robot_file_fills_a_dataset_that_verifies() {
     );
     std::fs::write(&robot, toml_text).unwrap();
     let data = tmp.path().join("data");
-    let out = Command::new(workspace_bin("beed"))
-        .arg("collect")
-        .arg("--robot")
-        .arg(&robot)
-        .arg("--examples-dir")
-        .arg(&photos)
-        .args([
-            "--preset",
-            "tiny",
-            "--episodes",
-            "2",
-            "--episode-length",
-            "100",
-        ])
-        .arg("--data-dir")
-        .arg(&data)
-        .output()
-        .unwrap();
+    let out = collect_on_robot(&robot, &photos, &data, 2, 100);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),
@@ -69,7 +75,7 @@ fn beed_collect_with_a_robot_file_fills_a_dataset_that_verifies() {
 #[test]
 fn beed_collects_through_the_python_bridge() {
     let tmp = tempfile::tempdir().unwrap();
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let py = test_python();
     assert!(
         py.exists(),
@@ -92,24 +98,7 @@ fn beed_collects_through_the_python_bridge() {
     std::fs::write(&robot, format!("bridge = \"{}\"\n", bridge.addr)).unwrap();
     let data = tmp.path().join("data");
     let t0 = std::time::Instant::now();
-    let out = Command::new(workspace_bin("beed"))
-        .arg("collect")
-        .arg("--robot")
-        .arg(&robot)
-        .arg("--examples-dir")
-        .arg(&photos)
-        .args([
-            "--preset",
-            "tiny",
-            "--episodes",
-            "2",
-            "--episode-length",
-            "20",
-        ])
-        .arg("--data-dir")
-        .arg(&data)
-        .output()
-        .unwrap();
+    let out = collect_on_robot(&robot, &photos, &data, 2, 20);
     let log = std::fs::read_to_string(&bridge.log).unwrap_or_default();
     assert!(
         out.status.success(),

@@ -327,27 +327,42 @@ impl Env for PandaEnv {
         self.prev = Command::default();
         self.stamps0 = None;
         let want_image = self.want_image();
-        let mut reply = match self.cfg.reset {
-            ResetMode::JointPose => {
-                let req = ResetRequest {
-                    q: self.cfg.reset_q.to_vec(),
-                    randomize_rad: self.cfg.reset_randomize_rad,
-                    seed,
-                    want_image,
-                };
-                let timeout = Duration::from_secs_f64(self.cfg.reset_timeout_s);
-                self.client.reset(req, timeout)?
+        // A reflex or user stop refuses the reset motion: recover (within the budget) and try
+        // once more, so that an episode never starts from wherever the arm stopped.
+        let mut recovered = false;
+        let (reply, st) = loop {
+            let reply = match self.cfg.reset {
+                ResetMode::JointPose => {
+                    let req = ResetRequest {
+                        q: self.cfg.reset_q.to_vec(),
+                        randomize_rad: self.cfg.reset_randomize_rad,
+                        seed,
+                        want_image,
+                    };
+                    let timeout = Duration::from_secs_f64(self.cfg.reset_timeout_s);
+                    self.client.reset(req, timeout)?
+                }
+                ResetMode::None => {
+                    self.client.stop()?;
+                    self.client.get_state(want_image)?
+                }
+            };
+            let st = reply.state.clone().unwrap_or_default();
+            let ready = matches!(st.mode(), RobotMode::Idle | RobotMode::Move);
+            if ready && (reply.applied || self.cfg.reset == ResetMode::None) {
+                break (reply, st);
             }
-            ResetMode::None => {
-                self.client.stop()?;
-                self.client.get_state(want_image)?
+            if ready || recovered {
+                return Err(EnvError::NeedsHuman(format!(
+                    "the arm did not reach the reset pose (mode {:?}, errors [{}]): check the \
+                     workspace and robot.reset_q, then resume the run",
+                    st.mode(),
+                    st.errors.join(", ")
+                )));
             }
-        };
-        let st = reply.state.clone().unwrap_or_default();
-        if st.mode() != RobotMode::Idle && st.mode() != RobotMode::Move {
             self.handle_mode(&st)?;
-            reply = self.client.get_state(want_image)?;
-        }
+            recovered = true;
+        };
         self.seq = self.seq.max(st.last_seq);
         let (obs, frame) = self.observe(reply)?;
         let stamp = self.state.as_ref().map_or(0, |s| s.stamp_ns);
