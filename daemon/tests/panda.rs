@@ -335,3 +335,82 @@ fn a_user_stop_mid_run_pauses_keeps_every_episode_and_resumes() {
     assert_eq!(idx, vec![0, 1, 2]);
     assert_eq!(r.total_frames(), 249);
 }
+
+/// Every fault, in a whole run: the run ends as documented (finished after retries, or paused
+/// with its reason), every version verifies, and every committed episode is still there, whole
+/// or truncated at the fault.
+#[test]
+fn no_fault_loses_a_committed_episode() {
+    // (faults, expected status, words in the reason, lengths of the committed episodes)
+    let cases: &[(&[&str], RunStatus, &[&str], &[u64])] = &[
+        (
+            &["latency_ms=15", "drop_every=37", "hold_ms=400"],
+            RunStatus::Finished,
+            &[],
+            &[100, 100],
+        ),
+        (
+            &["gripper_stall_at=20", "gripper_stall_steps=5"],
+            RunStatus::Finished,
+            &[],
+            &[100, 100],
+        ),
+        (
+            &["reflex_at=30,60,90,130"],
+            RunStatus::Paused,
+            &["reflex", "3 automatic"],
+            &[100, 29],
+        ),
+        (
+            &["user_stop_at=150"],
+            RunStatus::Paused,
+            &["user stop"],
+            &[100, 49],
+        ),
+        (
+            &["freeze_camera_at=120"],
+            RunStatus::Paused,
+            &["camera", "10 steps"],
+            &[100, 29],
+        ),
+        (
+            &["exit_at=150"],
+            RunStatus::Paused,
+            &["did not answer"],
+            &[100, 49],
+        ),
+    ];
+    for (i, (faults, status, words, lens)) in cases.iter().enumerate() {
+        let data = tempfile::tempdir().unwrap();
+        let b = bridge(faults);
+        examples(&b, &data.path().join("photos"));
+        let cfg = robot_run(&b, &data.path().join("photos"), &format!("fault-{i}"), 2);
+        let run = RunDir::create(data.path(), &cfg).unwrap();
+        let st = collect::run(data.path(), &run, &RunControl::default(), &mut |_| {}).unwrap();
+        assert_eq!(st.status, *status, "{faults:?}: {:?}", st.error);
+        let why = st.error.clone().unwrap_or_default();
+        for w in *words {
+            assert!(why.contains(w), "{faults:?}: '{w}' not in: {why}");
+        }
+        let dir = schema::Dataset::dir(data.path(), &cfg.dataset);
+        for v in DatasetReader::versions(&dir).unwrap() {
+            let r =
+                DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Pinned(v.to_string()))
+                    .unwrap();
+            r.verify().unwrap_or_else(|e| panic!("{faults:?} {v}: {e}"));
+        }
+        let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
+        let got: Vec<u64> = r.episodes().iter().map(|e| e.length).collect();
+        assert_eq!(&got, lens, "{faults:?}");
+        let truncated = r
+            .episodes()
+            .iter()
+            .filter(|e| e.meta.truncation.is_some())
+            .count();
+        assert_eq!(
+            truncated,
+            (*status == RunStatus::Paused) as usize,
+            "{faults:?}"
+        );
+    }
+}
