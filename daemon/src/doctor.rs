@@ -23,8 +23,9 @@ impl Report {
     }
 }
 
-/// Runs every check and prints a report; fails if any check failed.
-pub fn run(out: &Path) -> ExitCode {
+/// Runs every check and prints a report; fails if any check failed. With `robot`, also checks
+/// the bridge and the camera of that robot config (nothing is commanded; the arm stays still).
+pub fn run(out: &Path, robot: Option<&crate::robot::RobotConfig>) -> ExitCode {
     let mut r = Report { failures: 0 };
     println!(
         "beed {} (git {})",
@@ -42,6 +43,9 @@ pub fn run(out: &Path) -> ExitCode {
 
     check_torch(&mut r);
     check_render(&mut r, out);
+    if let Some(cfg) = robot {
+        check_robot(&mut r, cfg, out);
+    }
 
     if r.failures == 0 {
         println!("all checks passed");
@@ -126,6 +130,77 @@ fn check_render(r: &mut Report, out: &Path) {
             "headless render",
             &e,
             "see the message above; scripts/setup.sh installs the EGL packages",
+        ),
+    }
+}
+
+fn check_robot(r: &mut Report, cfg: &crate::robot::RobotConfig, out: &Path) {
+    use crate::robot::PandaEnv;
+    let mut env = match PandaEnv::connect(cfg) {
+        Ok(e) => e,
+        Err(e) => {
+            return r.fail(
+                "robot bridge",
+                e,
+                "see the message; `beed fake-bridge` tries the robot path without an arm",
+            )
+        }
+    };
+    let h = env.bridge_health().clone();
+    r.ok(
+        "robot bridge",
+        format!(
+            "{} at {}: {} ({}), watchdog {} ms, {}",
+            h.robot_model,
+            cfg.bridge,
+            h.bridge,
+            format!("{:?}", h.mode()).to_lowercase(),
+            h.watchdog_ms,
+            if h.sim_time {
+                "simulated time"
+            } else {
+                "real time"
+            }
+        ),
+    );
+    match env.look() {
+        Ok(obs) => {
+            let s = &obs.state;
+            let pose = format!(
+                "x {:.3} y {:.3} z {:.3} m, yaw {:.2} rad, gripper {:.3} m",
+                s[0], s[1], s[2], s[3], s[4]
+            );
+            if env.inside_workspace() {
+                r.ok("end effector", format!("{pose}, inside the workspace box"));
+            } else {
+                r.fail(
+                    "end effector",
+                    format!("{pose}: outside the workspace box"),
+                    "move the arm into the box (commands would only move it back in), or fix \
+                     robot.workspace_low/high",
+                );
+            }
+            let path = out.join("robot-frame.png");
+            let frame = sim::Frame {
+                width: cfg.camera.width as usize,
+                height: cfg.camera.height as usize,
+                rgb: obs.image,
+            };
+            match std::fs::create_dir_all(out)
+                .map_err(|e| e.to_string())
+                .and_then(|_| frame.save_png(&path).map_err(|e| e.to_string()))
+            {
+                Ok(()) => r.ok(
+                    "camera frame",
+                    format!("saved as the dataset sees it: {}", path.display()),
+                ),
+                Err(e) => r.fail("camera frame", e, "pass a writable folder with --out"),
+            }
+        }
+        Err(e) => r.fail(
+            "robot state and camera",
+            e,
+            "check the camera settings in the robot config ([camera])",
         ),
     }
 }

@@ -37,6 +37,9 @@ enum Command {
         /// Folder for the rendered check frame (doctor-frame.png).
         #[arg(long, default_value = "data/doctor")]
         out: PathBuf,
+        /// Also check this robot config's bridge and camera (commands nothing).
+        #[arg(long, value_name = "PANDA_TOML")]
+        robot: Option<PathBuf>,
     },
     /// Compare runs: one PNG with each run's interaction rate over its last 100 episodes (the
     /// paper's figure) and a Markdown table of the final rates.
@@ -230,16 +233,16 @@ fn build_config(a: &CollectArgs) -> Result<RunConfig> {
         cfg.episode_length = v;
     }
     if let Some(p) = &a.robot {
-        let text =
-            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-        cfg.robot = Some(
-            daemon::robot::RobotConfig::from_toml(&text)
-                .with_context(|| format!("in {}", p.display()))?,
-        );
+        cfg.robot = Some(read_robot(p)?);
     }
     cfg.resolve_example_set(&a.data_dir)?;
     cfg.resolve(runs::now_unix())?;
     Ok(cfg)
+}
+
+fn read_robot(p: &std::path::Path) -> Result<daemon::robot::RobotConfig> {
+    let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+    daemon::robot::RobotConfig::from_toml(&text).with_context(|| format!("in {}", p.display()))
 }
 
 trait ParseColor {
@@ -378,7 +381,16 @@ fn main() -> ExitCode {
         .init();
     let cli = Cli::parse();
     let res = match cli.command {
-        Command::Doctor { out } => return daemon::doctor::run(&out),
+        Command::Doctor { out, robot } => {
+            let robot = match robot.map(|p| read_robot(&p)).transpose() {
+                Ok(r) => r,
+                Err(e) => {
+                    eprintln!("error: {e:#}");
+                    return ExitCode::FAILURE;
+                }
+            };
+            return daemon::doctor::run(&out, robot.as_ref());
+        }
         Command::Collect(a) => collect_cmd(*a),
         Command::Serve(a) => daemon::server::serve(daemon::server::ServeOptions {
             data_dir: a.data_dir,

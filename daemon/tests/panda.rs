@@ -227,7 +227,7 @@ fn no_bridge_is_a_clear_error() {
     };
     let m = e.to_string();
     assert!(
-        m.contains("127.0.0.1:9") && m.contains("is the bridge running"),
+        m.contains("127.0.0.1:9") && m.contains("is it running"),
         "{m}"
     );
 }
@@ -336,13 +336,16 @@ fn a_user_stop_mid_run_pauses_keeps_every_episode_and_resumes() {
     assert_eq!(r.total_frames(), 249);
 }
 
+/// Faults, the expected status, words in its reason, lengths of the committed episodes.
+type FaultCase<'a> = (&'a [&'a str], RunStatus, &'a [&'a str], &'a [u64]);
+
 /// Every fault, in a whole run: the run ends as documented (finished after retries, or paused
 /// with its reason), every version verifies, and every committed episode is still there, whole
 /// or truncated at the fault.
 #[test]
 fn no_fault_loses_a_committed_episode() {
     // (faults, expected status, words in the reason, lengths of the committed episodes)
-    let cases: &[(&[&str], RunStatus, &[&str], &[u64])] = &[
+    let cases: &[FaultCase] = &[
         (
             &["latency_ms=15", "drop_every=37", "hold_ms=400"],
             RunStatus::Finished,

@@ -30,6 +30,9 @@ pub struct BridgeClient {
     attempts: u32,
     /// Retry counters.
     pub stats: CallStats,
+    /// Whether any call has been answered: before that, silence means "not running", not
+    /// "went away".
+    answered: bool,
 }
 
 impl BridgeClient {
@@ -59,6 +62,7 @@ impl BridgeClient {
             timeout,
             attempts,
             stats: CallStats::default(),
+            answered: false,
         })
     }
 
@@ -96,6 +100,7 @@ impl BridgeClient {
                             "bridge answered after retries"
                         );
                     }
+                    self.answered = true;
                     return Ok(r.into_inner());
                 }
                 Ok(Err(s)) if !retryable(s.code()) => {
@@ -110,6 +115,13 @@ impl BridgeClient {
             }
             self.stats.failed_tries += 1;
             tracing::warn!(call = what, attempt = attempt + 1, error = %last, "bridge call failed");
+        }
+        if !self.answered {
+            return Err(EnvError::Robot(format!(
+                "cannot reach the bridge at {} ({last}, {} tries): is it running? Start it on \
+                 the robot PC (daemon/panda-bridge/README.md) and check robot.bridge",
+                self.uri, self.attempts
+            )));
         }
         Err(EnvError::NeedsHuman(format!(
             "the bridge at {} did not answer {what} in {} tries (last: {last}); its watchdog \

@@ -61,13 +61,7 @@ impl PandaEnv {
             Duration::from_millis(cfg.rpc_timeout_ms),
             cfg.rpc_attempts,
         )?;
-        let health = client.health().map_err(|e| match e {
-            EnvError::NeedsHuman(m) => EnvError::Robot(format!(
-                "{m} (is the bridge running? start it on the robot PC, see \
-                 daemon/panda-bridge/README.md)"
-            )),
-            e => e,
-        })?;
+        let health = client.health()?;
         if health.protocol_version != PROTOCOL_VERSION {
             return Err(EnvError::Robot(format!(
                 "the bridge at {} speaks protocol version {}, this beed speaks {}: update the \
@@ -116,6 +110,18 @@ impl PandaEnv {
     /// What the bridge said about itself when we connected.
     pub fn bridge_health(&self) -> &HealthReply {
         &self.health
+    }
+
+    /// The current observation, without commanding anything (for checks such as `beed doctor`).
+    pub fn look(&mut self) -> Result<Observation, EnvError> {
+        let reply = self.client.get_state(self.want_image())?;
+        self.observe(reply).map(|(obs, _)| obs)
+    }
+
+    /// Whether the end effector is inside the configured workspace box.
+    pub fn inside_workspace(&self) -> bool {
+        let (p, _) = self.pose();
+        (0..3).all(|i| p[i] >= self.cfg.workspace_low[i] && p[i] <= self.cfg.workspace_high[i])
     }
 
     /// Asks the bridge to stop the arm now.
