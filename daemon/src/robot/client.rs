@@ -153,12 +153,17 @@ impl BridgeClient {
         })
     }
 
-    /// `Reset` (a joint motion: allowed `timeout`).
+    /// `Reset` (a joint motion: allowed `timeout`). Tried at most twice: a reset that timed out
+    /// may still be moving the arm, and a third one would only queue behind it.
     pub fn reset(&mut self, req: ResetRequest, timeout: Duration) -> Result<StateReply, EnvError> {
-        self.call("Reset", timeout, |mut c| {
+        let attempts = self.attempts;
+        self.attempts = attempts.min(2);
+        let r = self.call("Reset", timeout, |mut c| {
             let r = req.clone();
             async move { c.reset(r).await }
-        })
+        });
+        self.attempts = attempts;
+        r
     }
 
     /// `Recover`.

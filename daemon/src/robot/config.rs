@@ -94,7 +94,8 @@ pub struct RobotConfig {
     pub reset_randomize_rad: f64,
     /// Time allowed for one bridge call (not `Reset`), milliseconds.
     pub rpc_timeout_ms: u64,
-    /// Time allowed for `Reset` (a joint motion), seconds.
+    /// Time allowed for `Reset` (a joint motion), seconds; longer than the bridge's own reset
+    /// timeout (60 s), so the bridge reports a slow reset before the client gives up on it.
     pub reset_timeout_s: f64,
     /// Tries per bridge call before the bridge counts as gone and the run pauses.
     pub rpc_attempts: u32,
@@ -122,7 +123,7 @@ impl Default for RobotConfig {
             reset_q: PANDA_READY_Q,
             reset_randomize_rad: 0.0,
             rpc_timeout_ms: 150,
-            reset_timeout_s: 30.0,
+            reset_timeout_s: 75.0,
             rpc_attempts: 4,
             command_deadline_ms: 200,
             max_recoveries_per_hour: 3,
