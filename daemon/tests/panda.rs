@@ -417,3 +417,35 @@ fn no_fault_loses_a_committed_episode() {
         );
     }
 }
+
+/// The rate limit ramps from the arm's real velocity: after a pause longer than the command
+/// deadline (the bridge stopped the arm), or after `hold` before a slow plan, it starts from
+/// rest again.
+#[test]
+fn after_a_pause_or_a_hold_the_rate_limit_starts_from_rest() {
+    let b = bridge(&[]);
+    let mut cfg = robot(&b);
+    cfg.max_linear_accel_m_s2 = 0.5; // 0.05 m/s per 0.1 s step: 1/3 of full speed
+    let mut env = PandaEnv::connect(&cfg).unwrap();
+    env.reset(0).unwrap();
+    let full = [1.0, 0.0, 0.0, 0.0, -1.0];
+    let clipped = |r: &sim::StepResult| {
+        r.extras
+            .iter()
+            .find(|(k, _)| k == "action.clipped")
+            .unwrap()
+            .1[0]
+    };
+    let ramp: Vec<f32> = (0..4).map(|_| clipped(&env.step(&full).unwrap())).collect();
+    for (got, want) in ramp.iter().zip([1.0 / 3.0, 2.0 / 3.0, 1.0, 1.0]) {
+        assert!((got - want).abs() < 1e-4, "ramp {ramp:?}");
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let after_pause = clipped(&env.step(&full).unwrap());
+    assert!((after_pause - 1.0 / 3.0).abs() < 1e-4, "{after_pause}");
+    env.step(&full).unwrap();
+    let obs = env.hold().unwrap();
+    assert_eq!(obs.image.len(), 64 * 64 * 3);
+    let after_hold = clipped(&env.step(&full).unwrap());
+    assert!((after_hold - 1.0 / 3.0).abs() < 1e-4, "{after_hold}");
+}

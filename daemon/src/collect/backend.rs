@@ -40,6 +40,15 @@ impl Backend {
         }
     }
 
+    /// Before a plan slower than a control period: a robot stops and reports a fresh
+    /// observation; a sim waits for the planner anyway (`None`).
+    pub fn hold(&mut self) -> Result<Option<sim::Observation>, sim::EnvError> {
+        match self {
+            Backend::Sim(_) => Ok(None),
+            Backend::Robot(r) => r.hold().map(Some),
+        }
+    }
+
     /// The sim, when this is one (example-state generation).
     pub fn sim(&mut self) -> Option<&mut TabletopEnv> {
         match self {

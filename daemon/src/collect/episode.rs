@@ -74,14 +74,31 @@ pub fn collect(
     let mut actions = Vec::with_capacity(length * a_dim);
     let mut steps = Vec::with_capacity(length);
     let mut plan: Vec<f32> = Vec::new();
+    let mut last_plan_s = 0.0f64;
     for t in 0..length {
         if control.mode() == Some(StopMode::Abandon) {
             return Ok(None);
         }
         if t % replan == 0 {
+            // A robot keeps moving while we think; stop it first when planning is slower than
+            // a control period, and plan from where it actually stopped.
+            if t > 0 && last_plan_s > 1.0 / fps as f64 {
+                match backend.hold() {
+                    Ok(Some(o)) => obs = o,
+                    Ok(None) => {}
+                    Err(EnvError::NeedsHuman(why)) => {
+                        paused = Some(why);
+                        break;
+                    }
+                    Err(e) => {
+                        return Err(anyhow::Error::new(e).context(format!("holding at step {t}")))
+                    }
+                }
+            }
             let tp = Instant::now();
             plan = explorer.plan(&obs.image, id.index as usize);
-            plan_s += tp.elapsed().as_secs_f64();
+            last_plan_s = tp.elapsed().as_secs_f64();
+            plan_s += last_plan_s;
         }
         let k = t % replan;
         let action = plan[k * a_dim..(k + 1) * a_dim].to_vec();

@@ -43,6 +43,8 @@ pub struct PandaEnv {
     freeze: FreezeDetector,
     seq: u64,
     prev: Command,
+    /// When `prev` was applied: after the command deadline the bridge has stopped the arm.
+    prev_at: Instant,
     state: Option<RobotState>,
     tick: Instant,
     recoveries: VecDeque<Instant>,
@@ -99,6 +101,7 @@ impl PandaEnv {
             bridge_camera,
             seq: 0,
             prev: Command::default(),
+            prev_at: Instant::now(),
             state: None,
             tick: Instant::now(),
             recoveries: VecDeque::new(),
@@ -128,6 +131,15 @@ impl PandaEnv {
     pub fn stop(&mut self) -> Result<(), EnvError> {
         self.prev = Command::default();
         self.client.stop().map(|_| ())
+    }
+
+    /// Stops the arm and returns a fresh observation: what a slow planner should plan from,
+    /// instead of letting the arm coast on its last command until the watchdog stops it.
+    pub fn hold(&mut self) -> Result<Observation, EnvError> {
+        self.stop()?;
+        let obs = self.look()?;
+        self.tick = Instant::now();
+        Ok(obs)
     }
 
     fn want_image(&self) -> bool {
@@ -395,6 +407,11 @@ impl Env for PandaEnv {
             return Err(EnvError::NeedsReset("no observation yet"));
         }
         let (p, yaw) = self.pose();
+        // After a pause (a long plan) the bridge stopped the arm: rate-limit from rest, not
+        // from a velocity it no longer has.
+        if self.prev_at.elapsed() > Duration::from_millis(self.cfg.command_deadline_ms as u64) {
+            self.prev = Command::default();
+        }
         let limited = self.limits.apply(action, p, yaw, &self.prev);
         let c = limited.command;
         let mut recovered = false;
@@ -425,6 +442,7 @@ impl Env for PandaEnv {
             recovered = true;
         };
         self.prev = c;
+        self.prev_at = Instant::now();
         let stalled = reply
             .state
             .as_ref()
