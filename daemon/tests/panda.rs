@@ -294,6 +294,9 @@ fn a_tiny_bee_run_on_the_fake_robot_commits_a_dataset_that_verifies() {
     );
     assert_eq!(b.stats().applied, 300);
     assert_eq!(b.stats().resets, 3);
+    // Each episode ends with a Stop, so the arm never coasts into the watchdog while the
+    // models train.
+    assert_eq!(b.stats().watchdog_trips, 0);
 }
 
 #[test]

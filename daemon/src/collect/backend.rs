@@ -49,6 +49,15 @@ impl Backend {
         }
     }
 
+    /// At the end of an episode: a robot stops now rather than coasting into its watchdog
+    /// while the models train.
+    pub fn stop(&mut self) -> Result<(), sim::EnvError> {
+        match self {
+            Backend::Sim(_) => Ok(()),
+            Backend::Robot(r) => r.stop(),
+        }
+    }
+
     /// The sim, when this is one (example-state generation).
     pub fn sim(&mut self) -> Option<&mut TabletopEnv> {
         match self {

@@ -132,6 +132,12 @@ pub fn collect(
         obs = res.obs;
     }
     frames.extend_from_slice(&obs.image);
+    if paused.is_none() {
+        if let Err(e) = backend.stop() {
+            // The bridge's watchdog stops the arm anyway; the next reset reports a lasting fault.
+            tracing::warn!(error = %e, "stopping the robot at the end of the episode");
+        }
+    }
     let tp = Instant::now();
     for (s, r) in steps
         .iter_mut()
