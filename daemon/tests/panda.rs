@@ -452,3 +452,77 @@ fn after_a_pause_or_a_hold_the_rate_limit_starts_from_rest() {
     let after_hold = clipped(&env.step(&full).unwrap());
     assert!((after_hold - 1.0 / 3.0).abs() < 1e-4, "{after_hold}");
 }
+
+/// Drives the fake arm at full speed into one face of a workspace box smaller than the scene's
+/// reach, and checks that it stops at that face (within the sim's tracking error) and that the
+/// steps at the wall are marked as clipped.
+fn stops_at_face(axis: usize, positive: bool) {
+    let b = bridge(&[]);
+    let mut cfg = robot(&b);
+    // Free space in the drawer scene (beyond y ≈ 0.05 the hand meets the cabinet, whose
+    // contact pushes it around like any real obstacle would).
+    cfg.workspace_low = [0.35, -0.2, 0.05];
+    cfg.workspace_high = [0.65, 0.02, 0.15];
+    let mut env = PandaEnv::connect(&cfg).unwrap();
+    let o = env.reset(0).unwrap();
+    let face = if positive {
+        cfg.workspace_high[axis]
+    } else {
+        cfg.workspace_low[axis]
+    };
+    let mut a = [0.0f32, 0.0, 0.0, 0.0, -1.0];
+    a[axis] = if positive { 3.0 } else { -3.0 };
+    let mut last = o.state.clone();
+    let mut wall_steps = 0;
+    for _ in 0..40 {
+        let r = env.step(&a).unwrap();
+        wall_steps += events(&r)[2] as usize;
+        last = r.obs.state;
+    }
+    let p = last[axis] as f64;
+    assert!(
+        (p - face).abs() < 0.006,
+        "axis {axis} positive {positive}: ended at {p}, face {face}"
+    );
+    assert!(
+        wall_steps >= 20,
+        "only {wall_steps} steps were clipped at the wall"
+    );
+    for i in (0..3).filter(|&i| i != axis) {
+        assert!(
+            (last[i] - o.state[i]).abs() < 0.01,
+            "axis {i} drifted: {last:?} from {:?}",
+            o.state
+        );
+    }
+}
+
+#[test]
+fn stops_at_the_x_low_face() {
+    stops_at_face(0, false);
+}
+
+#[test]
+fn stops_at_the_x_high_face() {
+    stops_at_face(0, true);
+}
+
+#[test]
+fn stops_at_the_y_low_face() {
+    stops_at_face(1, false);
+}
+
+#[test]
+fn stops_at_the_y_high_face() {
+    stops_at_face(1, true);
+}
+
+#[test]
+fn stops_at_the_z_low_face() {
+    stops_at_face(2, false);
+}
+
+#[test]
+fn stops_at_the_z_high_face() {
+    stops_at_face(2, true);
+}
