@@ -6,6 +6,9 @@
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
+/// Largest dataset image side a robot run may ask for (as for simulated runs over the API).
+pub const MAX_IMAGE_SIDE: u32 = 512;
+
 /// The Franka Panda's usual "ready" joint pose, radians.
 pub const PANDA_READY_Q: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
 
@@ -200,6 +203,10 @@ impl RobotConfig {
         let c = &self.camera;
         if c.width == 0 || c.height == 0 || c.frozen_after_steps == 0 {
             bail!("robot.camera width, height and frozen_after_steps must be > 0");
+        }
+        // The models see these frames: the paper's 64×64, and nothing near a webcam's size.
+        if c.width > MAX_IMAGE_SIDE || c.height > MAX_IMAGE_SIDE {
+            bail!("robot.camera width and height must be at most {MAX_IMAGE_SIDE}");
         }
         Ok(())
     }

@@ -125,7 +125,9 @@ fn capture_loop(
     let mut seq = 0u64;
     while !stop.load(Ordering::SeqCst) {
         let Ok((buf, _meta)) = stream.next() else {
-            // A timeout: keep the old frame; the freeze detector notices if it lasts.
+            // A timeout or a vanished device: keep the old frame (the freeze detector notices
+            // if it lasts) without spinning on an error that returns at once.
+            std::thread::sleep(Duration::from_millis(20));
             continue;
         };
         let rgb = if fmt.fourcc == FourCC::new(b"YUYV") {
