@@ -526,3 +526,45 @@ fn stops_at_the_z_low_face() {
 fn stops_at_the_z_high_face() {
     stops_at_face(2, true);
 }
+
+/// A crash after an episode was committed but before its checkpoint: the resumed robot run
+/// keeps that episode instead of collecting its index again (a robot never repeats an episode,
+/// so the second one could not be stored under the same uuid).
+#[test]
+fn an_episode_committed_ahead_of_its_checkpoint_is_kept_on_resume() {
+    let data = tempfile::tempdir().unwrap();
+    let b = bridge(&["user_stop_at=150"]);
+    examples(&b, &data.path().join("photos"));
+    let cfg = robot_run(&b, &data.path().join("photos"), "panda-crash", 3);
+    let run = RunDir::create(data.path(), &cfg).unwrap();
+    let st = collect::run(data.path(), &run, &RunControl::default(), &mut |_| {}).unwrap();
+    assert_eq!(st.status, RunStatus::Paused);
+    // As if the process had died before the checkpoint counted the truncated episode.
+    let meta = run.checkpoint().join("meta.json");
+    std::fs::write(&meta, r#"{"episodes_done": 1}"#).unwrap();
+    b.release_user_stop();
+    let st = collect::run(data.path(), &run, &RunControl::default(), &mut |_| {}).unwrap();
+    assert_eq!(st.status, RunStatus::Finished, "{:?}", st.error);
+    let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
+    r.verify().unwrap();
+    let lens: Vec<u64> = r.episodes().iter().map(|e| e.length).collect();
+    assert_eq!(lens, vec![100, 49, 100]);
+}
+
+/// A second client session that starts counting seqs from 1 without a reset (its seqs look
+/// like retries of the first session's): it resyncs instead of having its commands dropped.
+#[test]
+fn a_new_session_behind_the_bridge_seq_resyncs_and_is_applied() {
+    let b = bridge(&[]);
+    let mut first = PandaEnv::connect(&robot(&b)).unwrap();
+    first.reset(0).unwrap();
+    for _ in 0..5 {
+        first.step(&FWD).unwrap();
+    }
+    drop(first);
+    let mut second = PandaEnv::connect(&robot(&b)).unwrap();
+    second.look().unwrap();
+    second.step(&FWD).unwrap();
+    second.step(&FWD).unwrap();
+    assert_eq!(b.stats().applied, 7, "{:?}", b.stats());
+}

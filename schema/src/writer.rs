@@ -204,6 +204,11 @@ impl Writer {
         self.next_episode
     }
 
+    /// Whether an episode with this uuid is committed (published or pending).
+    pub fn is_committed(&self, uuid: &uuid::Uuid) -> bool {
+        self.committed.contains_key(uuid)
+    }
+
     /// Episodes committed but not yet in a version.
     pub fn pending_count(&self) -> usize {
         self.pending.len()

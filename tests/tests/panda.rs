@@ -120,6 +120,25 @@ fn beed_collects_through_the_python_bridge() {
             .any(|(a, b)| (a - b).abs() > 1e-3)
     });
     assert!(moved, "the stand-in arm moved under the commands");
+    // Every command acts for a full period before the next observation, the first one after
+    // the reset included (the bridge's own state clock says so).
+    for e in r.episodes() {
+        let stamps: Vec<f32> = r
+            .episode_steps(e.episode_index)
+            .unwrap()
+            .iter()
+            .map(|s| s.extras["robot.stamps"][0])
+            .collect();
+        let mut prev = 0.0;
+        for (t, s) in stamps.iter().enumerate() {
+            assert!(
+                s - prev >= 0.095,
+                "episode {} step {t}: {stamps:?}",
+                e.episode_index
+            );
+            prev = *s;
+        }
+    }
 }
 
 #[test]

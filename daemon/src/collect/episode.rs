@@ -45,6 +45,15 @@ pub struct EpisodeIdentity<'a> {
     pub seed: u64,
 }
 
+/// The uuid of episode `index` of run `run_id`: derived, so a re-committed episode is stored
+/// once.
+pub fn episode_uuid(run_id: &str, index: u64) -> uuid::Uuid {
+    uuid::Uuid::new_v5(
+        &uuid::Uuid::NAMESPACE_OID,
+        format!("beed/{run_id}/{index}").as_bytes(),
+    )
+}
+
 /// Runs one episode of `length` steps; `None` when an abandon was requested mid-episode, or
 /// when the robot needed a person before a single step was taken (the error says so).
 pub fn collect(
@@ -147,10 +156,7 @@ pub fn collect(
     }
     plan_s += tp.elapsed().as_secs_f64();
     let meta = EpisodeMeta {
-        uuid: uuid::Uuid::new_v5(
-            &uuid::Uuid::NAMESPACE_OID,
-            format!("beed/{}/{}", id.run_id, id.index).as_bytes(),
-        ),
+        uuid: episode_uuid(id.run_id, id.index),
         run_id: id.run_id.to_string(),
         method: id.method.to_string(),
         domain: spec.domain.clone(),

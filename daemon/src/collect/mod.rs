@@ -207,6 +207,21 @@ fn run_inner(
         }
         None => 0,
     };
+    // A robot never repeats an episode: one committed just before a crash, ahead of its
+    // checkpoint, is kept (and goes into the replay buffer) rather than collected again.
+    let mut start = start;
+    if is_robot {
+        let before = start;
+        while writer.is_committed(&episode::episode_uuid(&cfg.run_id, start as u64)) {
+            start += 1;
+        }
+        if start > before {
+            tracing::warn!(
+                run = %cfg.run_id, from = before, to = start,
+                "episodes were committed after the last checkpoint; keeping them and going on"
+            );
+        }
+    }
     let mut replay = Replay::new(recent, h * w * 3, spec.action_dim());
     if start > 0 {
         rebuild_replay(

@@ -75,7 +75,10 @@ pub struct BridgeCamera {
 impl BridgeCamera {
     /// Stores a frame from a bridge reply, after checking its size.
     pub fn post(&self, f: RawFrame) -> Result<(), CameraError> {
-        let expected = (f.width * f.height * 3) as usize;
+        let expected = (f.width as usize)
+            .checked_mul(f.height as usize)
+            .and_then(|n| n.checked_mul(3))
+            .unwrap_or(usize::MAX);
         if f.rgb.len() != expected || f.width == 0 || f.height == 0 {
             return Err(CameraError::BadFrame {
                 width: f.width,

@@ -12,6 +12,9 @@ use tonic::transport::{Channel, Endpoint};
 /// The protocol version this client speaks (`HealthReply.protocol_version`).
 pub const PROTOCOL_VERSION: u32 = 1;
 
+/// Largest reply accepted from a bridge, bytes.
+pub const MAX_REPLY_BYTES: usize = 64 << 20;
+
 /// Retry counters since the client was made.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct CallStats {
@@ -57,7 +60,8 @@ impl BridgeClient {
         };
         Ok(Self {
             rt,
-            client: PandaBridgeClient::new(channel),
+            // Camera frames ride on replies: allow full-HD RGB and more (tonic's default is 4 MiB).
+            client: PandaBridgeClient::new(channel).max_decoding_message_size(MAX_REPLY_BYTES),
             uri: uri.to_string(),
             timeout,
             attempts,
@@ -102,6 +106,14 @@ impl BridgeClient {
                     }
                     self.answered = true;
                     return Ok(r.into_inner());
+                }
+                Ok(Err(s)) if s.code() == tonic::Code::FailedPrecondition => {
+                    // The robot's state forbids it (e.g. a reset still running).
+                    return Err(EnvError::NeedsHuman(format!(
+                        "the bridge at {} cannot do {what} now: {}",
+                        self.uri,
+                        s.message()
+                    )));
                 }
                 Ok(Err(s)) if !retryable(s.code()) => {
                     return Err(EnvError::Robot(format!(

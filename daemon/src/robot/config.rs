@@ -79,7 +79,9 @@ pub struct RobotConfig {
     pub max_linear_m_s: f64,
     /// Yaw rate at |action| = 1, rad/s.
     pub max_yaw_rad_s: f64,
-    /// Largest change of the linear velocity command per second, m/s² (rate limit).
+    /// Largest change of the linear velocity command per second, m/s² (rate limit); also the
+    /// braking the workspace check assumes, so keep it at or below what the bridge's motion
+    /// ramps achieve (franky at dynamics factor 0.1: 1.3 m/s²).
     pub max_linear_accel_m_s2: f64,
     /// Largest change of the yaw rate command per second, rad/s².
     pub max_yaw_accel_rad_s2: f64,
@@ -117,10 +119,11 @@ impl Default for RobotConfig {
             control_hz: 10,
             max_linear_m_s: 0.15,
             max_yaw_rad_s: 0.5,
-            max_linear_accel_m_s2: 1.5,
+            max_linear_accel_m_s2: 1.0,
             max_yaw_accel_rad_s2: 5.0,
-            workspace_low: [0.30, -0.25, 0.03],
-            workspace_high: [0.70, 0.25, 0.40],
+            // Holds the Panda's ready pose (end effector at about x 0.31, z 0.49).
+            workspace_low: [0.28, -0.25, 0.03],
+            workspace_high: [0.70, 0.25, 0.50],
             yaw_range: [-1.5, 1.5],
             reset: ResetMode::JointPose,
             reset_q: PANDA_READY_Q,
@@ -190,6 +193,17 @@ impl RobotConfig {
         }
         if !below(self.yaw_range[0], self.yaw_range[1]) {
             bail!("robot.yaw_range must be [low, high] with low < high");
+        }
+        if !below(-std::f64::consts::PI, self.yaw_range[0] + 1e-12)
+            || !below(self.yaw_range[1], std::f64::consts::PI + 1e-12)
+        {
+            bail!("robot.yaw_range must lie within [-pi, pi] (yaw wraps around beyond)");
+        }
+        if !(self.reset_timeout_s > 0.0 && self.reset_timeout_s <= 600.0) {
+            bail!(
+                "robot.reset_timeout_s = {} must be in (0, 600]",
+                self.reset_timeout_s
+            );
         }
         if !(0.0..=0.5).contains(&self.reset_randomize_rad) {
             bail!("robot.reset_randomize_rad must be in [0, 0.5]");

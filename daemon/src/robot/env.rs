@@ -45,8 +45,9 @@ pub struct PandaEnv {
     prev: Command,
     /// When `prev` was applied: after the command deadline the bridge has stopped the arm.
     prev_at: Instant,
+    /// When `state` was read.
+    state_at: Instant,
     state: Option<RobotState>,
-    tick: Instant,
     recoveries: VecDeque<Instant>,
     stamps0: Option<(i64, i64)>,
     /// What was handled so far.
@@ -92,7 +93,7 @@ impl PandaEnv {
             sim_time = health.sim_time, watchdog_ms = health.watchdog_ms, "connected to the robot bridge"
         );
         Ok(Self {
-            limits: Limits::from_config(cfg),
+            limits: Limits::from_config(cfg).with_watchdog_ms(health.watchdog_ms),
             freeze: FreezeDetector::new(cfg.camera.frozen_after_steps),
             cfg: cfg.clone(),
             client,
@@ -102,8 +103,8 @@ impl PandaEnv {
             seq: 0,
             prev: Command::default(),
             prev_at: Instant::now(),
+            state_at: Instant::now(),
             state: None,
-            tick: Instant::now(),
             recoveries: VecDeque::new(),
             stamps0: None,
             events: RobotEvents::default(),
@@ -137,9 +138,7 @@ impl PandaEnv {
     /// instead of letting the arm coast on its last command until the watchdog stops it.
     pub fn hold(&mut self) -> Result<Observation, EnvError> {
         self.stop()?;
-        let obs = self.look()?;
-        self.tick = Instant::now();
-        Ok(obs)
+        self.look()
     }
 
     fn want_image(&self) -> bool {
@@ -173,7 +172,12 @@ impl PandaEnv {
                 }
                 self.recoveries.push_back(Instant::now());
                 self.events.recoveries += 1;
+                // The arm is at rest where the reflex left it: limit the next command from there.
                 self.prev = Command::default();
+                if let Some(st) = r.state.filter(|s| s.ee.is_some()) {
+                    self.state = Some(st);
+                    self.state_at = Instant::now();
+                }
                 tracing::warn!(%errors, used = self.recoveries.len(), "recovered from a reflex error");
                 Ok(())
             }
@@ -195,8 +199,9 @@ impl PandaEnv {
                     format!(" ({errors})")
                 }
             ))),
-            m => Err(EnvError::Robot(format!(
-                "the bridge refused a command in mode {m:?} with errors [{errors}]"
+            m => Err(EnvError::NeedsHuman(format!(
+                "the bridge refused a command in mode {m:?} with errors [{errors}]: check the \
+                 bridge's log and the arm, then resume the run"
             ))),
         }
     }
@@ -220,7 +225,9 @@ impl PandaEnv {
             .camera
             .latest()
             .map_err(|e| EnvError::NeedsHuman(e.to_string()))?;
-        let ee = st.ee.unwrap_or_default();
+        let ee = st.ee.ok_or_else(|| {
+            EnvError::Robot("the bridge sent a state without the end-effector pose".into())
+        })?;
         let moved = self.state.as_ref().and_then(|s| s.ee).map_or(0.0, |p| {
             ((p.x - ee.x).powi(2) + (p.y - ee.y).powi(2) + (p.z - ee.z).powi(2)).sqrt()
         });
@@ -243,7 +250,28 @@ impl PandaEnv {
             env_state: Vec::new(),
         };
         self.state = Some(st);
+        self.state_at = Instant::now();
         Ok((obs, frame))
+    }
+
+    /// The pose now: the last observed one advanced by the last command for the time since
+    /// (at most its window, after which the bridge stopped it). A simulated-time bridge does
+    /// not move between calls.
+    fn predicted_pose(&self) -> ([f64; 3], f64) {
+        let (p, yaw) = self.pose();
+        if self.health.sim_time {
+            return (p, yaw);
+        }
+        let age = self
+            .state_at
+            .elapsed()
+            .as_secs_f64()
+            .min(self.limits.horizon);
+        let v = self.prev.v;
+        (
+            std::array::from_fn(|i| p[i] + v[i] * age),
+            yaw + self.prev.w_yaw * age,
+        )
     }
 
     fn pose(&self) -> ([f64; 3], f64) {
@@ -385,7 +413,6 @@ impl Env for PandaEnv {
         let (obs, frame) = self.observe(reply)?;
         let stamp = self.state.as_ref().map_or(0, |s| s.stamp_ns);
         self.stamps0 = Some((stamp, frame.stamp_ns));
-        self.tick = Instant::now();
         Ok(obs)
     }
 
@@ -406,18 +433,18 @@ impl Env for PandaEnv {
         if self.state.is_none() {
             return Err(EnvError::NeedsReset("no observation yet"));
         }
-        let (p, yaw) = self.pose();
         // After a pause (a long plan) the bridge stopped the arm: rate-limit from rest, not
         // from a velocity it no longer has.
-        if self.prev_at.elapsed() > Duration::from_millis(self.cfg.command_deadline_ms as u64) {
+        if self.prev_at.elapsed().as_secs_f64() > self.limits.horizon {
             self.prev = Command::default();
         }
-        let limited = self.limits.apply(action, p, yaw, &self.prev);
-        let c = limited.command;
         let mut recovered = false;
-        // A refused command is re-sent after a recovery; the same seq is fine because the
-        // bridge only counts applied ones.
-        let reply = loop {
+        let mut resynced = false;
+        let (limited, reply) = loop {
+            // Limit from where the arm is now, not where it was when last observed.
+            let (p, yaw) = self.predicted_pose();
+            let limited = self.limits.apply(action, p, yaw, &self.prev);
+            let c = limited.command;
             let req = StepRequest {
                 seq: self.seq + 1,
                 vx: c.v[0],
@@ -429,20 +456,35 @@ impl Env for PandaEnv {
                 want_image: false,
             };
             let r = self.client.step(req)?;
+            let last_seq = r.state.as_ref().map_or(0, |s| s.last_seq);
+            if r.applied && r.duplicate && last_seq > req.seq && !resynced {
+                // Our seq is behind the bridge's (it kept a session we do not know about):
+                // that "duplicate" was never ours. Catch up and send it again.
+                tracing::warn!(
+                    ours = req.seq,
+                    bridge = last_seq,
+                    "resyncing the command seq"
+                );
+                self.seq = last_seq;
+                resynced = true;
+                continue;
+            }
             if r.applied {
                 self.seq += 1;
-                break r;
+                break (limited, r);
             }
             if recovered {
                 return Err(EnvError::NeedsHuman(
                     "the bridge refused the command again right after a recovery".into(),
                 ));
             }
+            // Recovers (and zeroes `prev`: the arm is at rest), then the command is recomputed.
             self.handle_mode(&r.state.unwrap_or_default())?;
             recovered = true;
         };
-        self.prev = c;
-        self.prev_at = Instant::now();
+        let applied_at = Instant::now();
+        self.prev = limited.command;
+        self.prev_at = applied_at;
         let stalled = reply
             .state
             .as_ref()
@@ -454,14 +496,11 @@ impl Env for PandaEnv {
         let walls = limited.walls.iter().any(|&w| w);
         self.events.wall_clips += walls as u64;
         if !self.health.sim_time {
-            let next = self.tick + Duration::from_secs_f64(self.cfg.dt());
-            let now = Instant::now();
-            if next > now {
-                std::thread::sleep(next - now);
-                self.tick = next;
-            } else {
-                // Late (slow planning or bridge): do not try to catch up with short periods.
-                self.tick = now;
+            // The command acts for one full period before the next observation, even when
+            // this step started late (after a reset, a hold or a slow plan).
+            let next = applied_at + Duration::from_secs_f64(self.cfg.dt());
+            if let Some(wait) = next.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
             }
         }
         let state_reply = self.client.get_state(self.want_image())?;

@@ -1,6 +1,11 @@
 //! From a 5-D action to a safe velocity command: scale by the configured limits, cap the
-//! speed, rate-limit the change from the last command, and clip against the workspace box by
-//! predicting where the end effector will be one control period later (`p + v·dt`).
+//! speed, rate-limit the change from the last command, and clip against the workspace box.
+//!
+//! The box check assumes the worst: that this is the last command the bridge gets. The bridge
+//! then runs it for its whole validity window `horizon` (min(command deadline, bridge
+//! watchdog), longer than a control period) and brakes at the acceleration limit. So a speed
+//! `v` towards a face `d` away is allowed only if `v·horizon + v²/(2a) ≤ d`; near a face the
+//! command slows down smoothly and reaches it only in the limit.
 //!
 //! The wall wins over the rate limit: near a face the command may brake harder than the
 //! acceleration limit, never push further out. From outside the box, only motion back in is
@@ -48,8 +53,10 @@ pub struct Limits {
     pub high: [f64; 3],
     /// Yaw range, radians.
     pub yaw: [f64; 2],
-    /// Control period, seconds.
+    /// Control period, seconds (the rate limits are per period).
     pub dt: f64,
+    /// How long one command may run if no other follows, seconds (≥ `dt`).
+    pub horizon: f64,
 }
 
 impl Limits {
@@ -64,7 +71,17 @@ impl Limits {
             high: c.workspace_high,
             yaw: c.yaw_range,
             dt: c.dt(),
+            horizon: (c.command_deadline_ms as f64 / 1000.0).max(c.dt()),
         }
+    }
+
+    /// The same limits with the command window shortened to the bridge's watchdog, when that
+    /// is shorter than the command deadline.
+    pub fn with_watchdog_ms(mut self, watchdog_ms: u32) -> Self {
+        if watchdog_ms > 0 {
+            self.horizon = self.horizon.min(watchdog_ms as f64 / 1000.0).max(self.dt);
+        }
+        self
     }
 
     /// Limits `action` (finite, 5 components) at end-effector position `p` and yaw `yaw`,
@@ -94,15 +111,27 @@ impl Limits {
         }
         let max_dw = self.max_yaw_accel * self.dt;
         w = prev.w_yaw + (w - prev.w_yaw).clamp(-max_dw, max_dw);
-        // Workspace: predict one period ahead and stop at the face.
+        // Workspace: the command's worst-case travel must end inside the box.
         let mut walls = [false; 8];
         for i in 0..3 {
-            let (vi, hit_low, hit_high) = clip_axis(v[i], p[i], self.low[i], self.high[i], self.dt);
+            let (vi, hit_low, hit_high) = clip_axis(
+                v[i],
+                p[i],
+                (self.low[i], self.high[i]),
+                self.horizon,
+                self.max_linear_accel,
+            );
             v[i] = vi;
             walls[2 * i] = hit_low;
             walls[2 * i + 1] = hit_high;
         }
-        let (wc, lo, hi) = clip_axis(w, yaw, self.yaw[0], self.yaw[1], self.dt);
+        let (wc, lo, hi) = clip_axis(
+            w,
+            yaw,
+            (self.yaw[0], self.yaw[1]),
+            self.horizon,
+            self.max_yaw_accel,
+        );
         w = wc;
         walls[6] = lo;
         walls[7] = hi;
@@ -126,11 +155,12 @@ impl Limits {
     }
 }
 
-/// Clips one axis so that `p + v·dt` stays in `[low, high]`; from outside, allows only motion
-/// back towards the box. Returns the velocity and whether the low / high face clipped it.
-fn clip_axis(v: f64, p: f64, low: f64, high: f64, dt: f64) -> (f64, bool, bool) {
-    let v_max = ((high - p) / dt).max(0.0);
-    let v_min = ((low - p) / dt).min(0.0);
+/// Clips one axis so that the worst-case travel `v·h + v²/(2a)` stays in `[low, high]`; from
+/// outside, allows only motion back towards the box. Returns the velocity and whether the low /
+/// high face clipped it.
+fn clip_axis(v: f64, p: f64, (low, high): (f64, f64), h: f64, a: f64) -> (f64, bool, bool) {
+    let v_max = max_speed_within(high - p, h, a);
+    let v_min = -max_speed_within(p - low, h, a);
     if v > v_max {
         (v_max, false, true)
     } else if v < v_min {
@@ -138,6 +168,21 @@ fn clip_axis(v: f64, p: f64, low: f64, high: f64, dt: f64) -> (f64, bool, bool) 
     } else {
         (v, false, false)
     }
+}
+
+/// The largest speed whose travel `v·h + v²/(2a)` fits in distance `d` (0 when `d ≤ 0`).
+fn max_speed_within(d: f64, h: f64, a: f64) -> f64 {
+    if d > 0.0 {
+        a * ((h * h + 2.0 * d / a).sqrt() - h)
+    } else {
+        0.0
+    }
+}
+
+/// Worst-case travel of speed `v` (signed) for window `h` and braking `a`.
+#[cfg(test)]
+fn travel(v: f64, h: f64, a: f64) -> f64 {
+    v * h + v * v.abs() / (2.0 * a)
 }
 
 fn norm(v: [f64; 3]) -> f64 {
@@ -158,7 +203,24 @@ mod tests {
         std::array::from_fn(|i| (l.low[i] + l.high[i]) / 2.0)
     }
 
-    /// A full-speed push at each of the six faces from just inside it stops at the face.
+    #[test]
+    fn the_speed_cap_near_a_face_is_the_largest_whose_travel_fits() {
+        let (h, a) = (0.2, 1.0);
+        for d in [0.0005, 0.004, 0.03, 0.2] {
+            let v = max_speed_within(d, h, a);
+            assert!((travel(v, h, a) - d).abs() < 1e-12, "d {d}: v {v}");
+            assert!(travel(v * 1.01, h, a) > d);
+        }
+        assert_eq!(max_speed_within(-0.01, h, a), 0.0);
+        // The window follows the bridge's watchdog when that is shorter, never below a period.
+        let l = limits();
+        assert!((l.horizon - 0.2).abs() < 1e-12);
+        assert!((l.clone().with_watchdog_ms(150).horizon - 0.15).abs() < 1e-12);
+        assert!((l.clone().with_watchdog_ms(20).horizon - l.dt).abs() < 1e-12);
+    }
+
+    /// A full-speed push at each of the six faces, from just inside it, is slowed so that its
+    /// worst-case travel ends at the face; from outside, only motion back in is allowed.
     #[test]
     fn a_push_out_of_each_face_is_clipped_at_that_face() {
         let l = limits();
@@ -173,14 +235,15 @@ mod tests {
                 let mut prev = Command::default();
                 prev.v[axis] = sign as f64 * l.max_linear;
                 let r = l.apply(&a, p, 0.0, &prev);
-                let next = p[axis] + r.command.v[axis] * l.dt;
+                let v = r.command.v[axis];
+                let end = p[axis] + travel(v, l.horizon, l.max_linear_accel);
                 assert!(r.walls[2 * axis + side], "axis {axis} side {side}: {r:?}");
                 assert!(
-                    (next - face).abs() < 1e-9,
-                    "axis {axis} side {side}: ends at {next}"
+                    (end - face).abs() < 1e-9,
+                    "axis {axis} side {side}: ends at {end}"
                 );
-                assert!(r.clipped_action[axis].abs() < sign.abs() * 0.5);
-                // The other faces did not fire, and the other axes are untouched.
+                assert!(v * sign as f64 > 0.0, "still approaching the face");
+                assert!((r.clipped_action[axis] as f64 - v / l.max_linear).abs() < 1e-6);
                 assert_eq!(r.walls.iter().filter(|&&w| w).count(), 1);
                 // From outside, the same push is zeroed, but a push back in is allowed.
                 p[axis] = face + sign as f64 * 0.01;
@@ -191,15 +254,16 @@ mod tests {
                 assert!(r.command.v[axis] * (sign as f64) < 0.0);
             }
         }
-        // Yaw: the same at both ends of the yaw range.
-        let p = centre(&l);
+        // Yaw: the same at the top of the yaw range.
         let prev = Command {
             w_yaw: l.max_yaw,
             ..Default::default()
         };
-        let r = l.apply(&[0.0, 0.0, 0.0, 1.0, 0.0], p, l.yaw[1] - 0.01, &prev);
+        let yaw = l.yaw[1] - 0.01;
+        let r = l.apply(&[0.0, 0.0, 0.0, 1.0, 0.0], centre(&l), yaw, &prev);
         assert!(r.walls[7]);
-        assert!((l.yaw[1] - 0.01 + r.command.w_yaw * l.dt - l.yaw[1]).abs() < 1e-9);
+        let end = yaw + travel(r.command.w_yaw, l.horizon, l.max_yaw_accel);
+        assert!((end - l.yaw[1]).abs() < 1e-9);
     }
 
     #[test]
@@ -231,7 +295,8 @@ mod tests {
     }
 
     proptest! {
-        /// Speed caps, rate limits and the box hold for any action from any state inside.
+        /// Speed caps, rate limits and the box (with the worst-case travel of a last command)
+        /// hold for any action from any state inside.
         #[test]
         fn limits_hold_for_any_action(
             a in action(),
@@ -244,19 +309,18 @@ mod tests {
             let p: [f64; 3] = std::array::from_fn(|i| l.low[i] + f[i] * (l.high[i] - l.low[i]));
             let yaw = l.yaw[0] + fy * (l.yaw[1] - l.yaw[0]);
             // Any previous command that itself respected the speed caps.
-            let mut prev = Command { v: pv.map(|x| x * l.max_linear / 3f64.sqrt()),
+            let prev = Command { v: pv.map(|x| x * l.max_linear / 3f64.sqrt()),
                 w_yaw: pw * l.max_yaw, gripper_closed: false };
-            prev.v = prev.v.map(|x| x.clamp(-l.max_linear, l.max_linear));
             let r = l.apply(&a, p, yaw, &prev);
             let c = r.command;
             prop_assert!(norm(c.v) <= l.max_linear + 1e-9);
             prop_assert!(c.w_yaw.abs() <= l.max_yaw + 1e-9);
             for i in 0..3 {
-                let next = p[i] + c.v[i] * l.dt;
-                prop_assert!(next >= l.low[i] - 1e-9 && next <= l.high[i] + 1e-9);
+                let end = p[i] + travel(c.v[i], l.horizon, l.max_linear_accel);
+                prop_assert!(end >= l.low[i] - 1e-9 && end <= l.high[i] + 1e-9);
             }
-            let ny = yaw + c.w_yaw * l.dt;
-            prop_assert!(ny >= l.yaw[0] - 1e-9 && ny <= l.yaw[1] + 1e-9);
+            let end = yaw + travel(c.w_yaw, l.horizon, l.max_yaw_accel);
+            prop_assert!(end >= l.yaw[0] - 1e-9 && end <= l.yaw[1] + 1e-9);
             let dv = norm([c.v[0] - prev.v[0], c.v[1] - prev.v[1], c.v[2] - prev.v[2]]);
             if !r.walls[..6].iter().any(|&w| w) {
                 prop_assert!(dv <= l.max_linear_accel * l.dt + 1e-9);
@@ -270,7 +334,8 @@ mod tests {
             }
         }
 
-        /// Integrating any action sequence from inside never leaves the box.
+        /// Integrating any action sequence from inside never leaves the box, whether each
+        /// command lasts one period or (the last one) its whole window.
         #[test]
         fn any_action_sequence_stays_in_the_box(seq in prop::collection::vec(action(), 1..60)) {
             let l = limits();
@@ -280,6 +345,8 @@ mod tests {
             for a in &seq {
                 let r = l.apply(a, p, yaw, &prev);
                 for i in 0..3 {
+                    let last = p[i] + travel(r.command.v[i], l.horizon, l.max_linear_accel);
+                    prop_assert!(last >= l.low[i] - 1e-9 && last <= l.high[i] + 1e-9);
                     p[i] += r.command.v[i] * l.dt;
                     prop_assert!(p[i] >= l.low[i] - 1e-9 && p[i] <= l.high[i] + 1e-9);
                 }

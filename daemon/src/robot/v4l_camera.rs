@@ -130,10 +130,23 @@ fn capture_loop(
             std::thread::sleep(Duration::from_millis(20));
             continue;
         };
-        let rgb = if fmt.fourcc == FourCC::new(b"YUYV") {
-            yuyv_to_rgb(buf, fmt.width, fmt.height)
+        let (w, h) = (fmt.width as usize, fmt.height as usize);
+        let yuyv = fmt.fourcc == FourCC::new(b"YUYV");
+        let (bpp, stride) = (if yuyv { 2 } else { 3 }, fmt.stride as usize);
+        let stride = if stride >= w * bpp { stride } else { w * bpp };
+        if w == 0 || h == 0 || buf.len() < stride * (h - 1) + w * bpp {
+            // A short (torn) buffer: skip it; the next frame replaces it.
+            continue;
+        }
+        // Rows may be padded to `stride` bytes.
+        let packed: Vec<u8> = (0..h)
+            .flat_map(|y| &buf[y * stride..y * stride + w * bpp])
+            .copied()
+            .collect();
+        let rgb = if yuyv {
+            yuyv_to_rgb(&packed, fmt.width, fmt.height)
         } else {
-            buf[..(fmt.width * fmt.height * 3) as usize].to_vec()
+            packed
         };
         seq += 1;
         *slot.lock().expect("camera slot") = Some(RawFrame {

@@ -98,6 +98,7 @@ impl FakeBridge {
                 mode: RobotMode::Idle,
                 errors: Vec::new(),
                 last_seq: 0,
+                recent_seqs: Default::default(),
                 stats: FakeStats::default(),
                 last_cmd: Instant::now(),
                 deadline: Duration::from_millis(cfg.watchdog_ms as u64),

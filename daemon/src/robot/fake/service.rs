@@ -9,10 +9,16 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tonic::{Request, Response, Status};
 
+/// How many applied seqs count as "recent" for duplicate detection (retries come within a few
+/// steps).
+const RECENT_SEQS: usize = 64;
+
 pub(super) struct Robot {
     pub(super) mode: RobotMode,
     pub(super) errors: Vec<String>,
     pub(super) last_seq: u64,
+    /// The last applied seqs, newest last (duplicate detection).
+    pub(super) recent_seqs: std::collections::VecDeque<u64>,
     pub(super) stats: FakeStats,
     pub(super) last_cmd: Instant,
     pub(super) deadline: Duration,
@@ -78,13 +84,13 @@ impl Shared {
 
     /// Renders a frame (or the frozen one) and refreshes the cached state.
     async fn observe(&self, want_image: bool) -> Result<Option<Image>, Status> {
-        let frozen = self.robot.lock().expect("robot").frozen.clone();
-        if let Some(f) = frozen {
-            return Ok(want_image.then_some(f));
-        }
+        // A frozen camera freezes the frames only: the arm's state stays live.
         let snap = self.world.observe().await.map_err(Status::internal)?;
         let mut r = self.robot.lock().expect("robot");
         r.proprio = snap.proprio;
+        if let Some(f) = &r.frozen {
+            return Ok(want_image.then(|| f.clone()));
+        }
         if !want_image {
             return Ok(None);
         }
@@ -158,14 +164,16 @@ impl PandaBridge for Service {
         let req = req.into_inner();
         let (closed, hold) = {
             let mut r = self.0.robot.lock().expect("robot");
-            if matches!(r.mode, RobotMode::Reflex | RobotMode::UserStopped) {
-                drop(r);
-                return Ok(Response::new(self.0.reply(None, false, false)));
-            }
-            if req.seq <= r.last_seq {
+            // As the real bridge: a recently applied seq is a retry; an older or unknown seq at
+            // or below the last one is a new client session (beed restarted), applied.
+            if r.recent_seqs.contains(&req.seq) {
                 r.stats.duplicates += 1;
                 drop(r);
                 return Ok(Response::new(self.0.reply(None, true, true)));
+            }
+            if matches!(r.mode, RobotMode::Reflex | RobotMode::UserStopped) {
+                drop(r);
+                return Ok(Response::new(self.0.reply(None, false, false)));
             }
             let n = r.stats.applied + 1;
             if r.faults.exit_at == Some(n) {
@@ -211,9 +219,18 @@ impl PandaBridge for Service {
                 }
             }
             r.last_seq = req.seq;
+            r.recent_seqs.push_back(req.seq);
+            if r.recent_seqs.len() > RECENT_SEQS {
+                r.recent_seqs.pop_front();
+            }
             r.stats.applied = n;
             r.last_cmd = Instant::now();
-            r.deadline = Duration::from_millis(req.deadline_ms.min(self.0.cfg.watchdog_ms) as u64);
+            // deadline_ms = 0 means "the watchdog's".
+            let deadline = match req.deadline_ms {
+                0 => self.0.cfg.watchdog_ms,
+                d => d.min(self.0.cfg.watchdog_ms),
+            };
+            r.deadline = Duration::from_millis(deadline as u64);
             r.moving = req.vx != 0.0 || req.vy != 0.0 || req.vz != 0.0 || req.w_yaw != 0.0;
             r.mode = if r.moving {
                 RobotMode::Move
