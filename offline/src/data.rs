@@ -3,7 +3,7 @@
 //! state of every frame (from `observation.environment_state`) for success labels.
 
 use crate::error::{OfflineError, Result};
-use schema::{DatasetReader, VersionSel};
+use schema::{DatasetReader, VersionSel, Window};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use tch::{Device, Kind, Tensor};
@@ -56,6 +56,17 @@ impl DatasetArg {
             err: Box::new(err),
         })
     }
+}
+
+/// Every frame of episode `episode` (`len` steps) of `r`, the version of dataset `name`.
+pub fn whole_episode(r: &DatasetReader, name: &str, episode: u64, len: usize) -> Result<Window> {
+    r.window(episode, 0, len)
+        .map_err(|err| OfflineError::Dataset {
+            root: r.version_dir().to_path_buf(),
+            name: name.to_string(),
+            version: r.version().to_string(),
+            err: Box::new(err),
+        })
 }
 
 /// Which dataset version a model was trained on (recorded in every checkpoint).
@@ -142,14 +153,7 @@ impl Sequences {
             if len < seq_len {
                 continue;
             }
-            let w = r
-                .window(e.episode_index, 0, len)
-                .map_err(|err| OfflineError::Dataset {
-                    root: r.version_dir().to_path_buf(),
-                    name: name.to_string(),
-                    version: r.version().to_string(),
-                    err: Box::new(err),
-                })?;
+            let w = whole_episode(r, name, e.episode_index, len)?;
             let k = episodes.len();
             starts.extend((0..=len - seq_len).map(|s| (k, s)));
             episodes.push(EpisodeFrames {

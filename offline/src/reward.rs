@@ -144,14 +144,7 @@ pub fn from_dataset(
     let es = spec.env_state_names.len();
     let il = spec.image_len();
     for e in r.episodes() {
-        let w = r
-            .window(e.episode_index, 0, e.length as usize)
-            .map_err(|err| OfflineError::Dataset {
-                root: r.version_dir().to_path_buf(),
-                name: name.to_string(),
-                version: r.version().to_string(),
-                err: Box::new(err),
-            })?;
+        let w = data::whole_episode(r, name, e.episode_index, e.length as usize)?;
         let start = data::task_state(&spec.env_state_names, &w.env_state[..es]);
         for t in 0..w.len {
             if global.is_multiple_of(stride) {
