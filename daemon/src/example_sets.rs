@@ -121,6 +121,10 @@ pub fn decode_any_png(bytes: &[u8]) -> Result<(Vec<u8>, u32, u32), String> {
 /// averaging the source pixels each output pixel covers (exact for downscaling, nearest-like
 /// when upscaling). The camera path of a real robot must use this same function.
 pub fn fit_to_camera(rgb: &[u8], w: u32, h: u32, ow: u32, oh: u32) -> Vec<u8> {
+    if (w, h) == (ow, oh) {
+        // Already the camera's size: the crop is empty and each output pixel is one input pixel.
+        return rgb[..(w * h * 3) as usize].to_vec();
+    }
     let (w, h, ow, oh) = (w as u64, h as u64, ow as u64, oh as u64);
     // Crop: the largest centred window with aspect ow:oh.
     let (cw, ch) = if w * oh > h * ow {

@@ -11,6 +11,10 @@ use std::path::PathBuf;
 /// The domain name of runs on a real robot.
 pub const ROBOT_DOMAIN: &str = "panda";
 
+/// Why a robot run without example photos is refused.
+pub const ROBOT_NEEDS_PHOTOS: &str = "a robot run needs example photos: set examples_dir to a \
+     folder of PNGs, or example_set to a set uploaded with POST /v1/example-sets";
+
 /// Everything a collection run needs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -124,10 +128,7 @@ impl RunConfig {
             r.validate()?;
             self.domain = ROBOT_DOMAIN.into();
             if self.examples_dir.is_none() && self.example_set.is_none() {
-                bail!(
-                    "a robot run needs example photos: set examples_dir to a folder of PNGs, or \
-                     example_set to a set uploaded with POST /v1/example-sets"
-                );
+                bail!(ROBOT_NEEDS_PHOTOS);
             }
         } else if !sim::DOMAINS.contains(&self.domain.as_str()) {
             bail!(

@@ -31,11 +31,9 @@ pub fn generate(env: &mut TabletopEnv, k: usize, seed: u64) -> Result<ExampleSet
 /// Decodes one PNG of any size and fits it to `width × height` (centre crop, area resize).
 pub fn decode_and_fit(bytes: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
     let (rgb, w, h) = crate::example_sets::decode_any_png(bytes).map_err(|e| anyhow::anyhow!(e))?;
-    Ok(if (w, h) == (width, height) {
-        rgb
-    } else {
-        crate::example_sets::fit_to_camera(&rgb, w, h, width, height)
-    })
+    Ok(crate::example_sets::fit_to_camera(
+        &rgb, w, h, width, height,
+    ))
 }
 
 /// Reads every `*.png` in `dir` (sorted by name), fitting each to `width × height`.
@@ -98,10 +96,7 @@ pub fn for_run(
         Some(d) => load_dir(d, w, h)?,
         None => match backend.sim() {
             Some(env) => generate(env, k, seed)?,
-            None => bail!(
-                "a robot run needs example photos: set examples_dir to a folder of PNGs, or \
-                 example_set to a set uploaded with POST /v1/example-sets"
-            ),
+            None => bail!(super::config::ROBOT_NEEDS_PHOTOS),
         },
     };
     save(&set, saved, w as usize, h as usize)?;

@@ -380,9 +380,7 @@ fn run_inner(
     }
     if let Some(why) = paused {
         // Stop the arm before anyone walks up to it (the bridge's watchdog would too).
-        if let backend::Backend::Robot(r) = &mut env {
-            let _ = r.stop();
-        }
+        let _ = env.stop();
         tracing::warn!(run = %cfg.run_id, reason = %why, "run paused: the robot needs a person");
         state.status = RunStatus::Paused;
         state.error = Some(format!(

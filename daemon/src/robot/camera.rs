@@ -23,9 +23,6 @@ pub struct RawFrame {
 impl RawFrame {
     /// Centre-crops and resizes to `w × h` RGB8.
     pub fn fit(&self, w: u32, h: u32) -> Vec<u8> {
-        if self.width == w && self.height == h {
-            return self.rgb.clone();
-        }
         fit_to_camera(&self.rgb, self.width, self.height, w, h)
     }
 }
@@ -66,10 +63,30 @@ pub trait Camera: Send {
     fn describe(&self) -> String;
 }
 
+/// The newest frame of a source, shared by whoever captures it and whoever reads it.
+#[derive(Clone, Default)]
+pub struct FrameSlot(Arc<Mutex<Option<RawFrame>>>);
+
+impl FrameSlot {
+    /// Replaces the frame.
+    pub fn put(&self, f: RawFrame) {
+        *self.0.lock().expect("camera slot") = Some(f);
+    }
+
+    /// A copy of the newest frame, or [`CameraError::NoFrame`] naming `source`.
+    pub fn latest(&self, source: impl FnOnce() -> String) -> Result<RawFrame, CameraError> {
+        self.0
+            .lock()
+            .expect("camera slot")
+            .clone()
+            .ok_or_else(|| CameraError::NoFrame(source()))
+    }
+}
+
 /// Frames that ride on the bridge's replies: the env posts each reply's image into the slot.
 #[derive(Clone, Default)]
 pub struct BridgeCamera {
-    slot: Arc<Mutex<Option<RawFrame>>>,
+    slot: FrameSlot,
 }
 
 impl BridgeCamera {
@@ -87,18 +104,14 @@ impl BridgeCamera {
                 expected,
             });
         }
-        *self.slot.lock().expect("camera slot") = Some(f);
+        self.slot.put(f);
         Ok(())
     }
 }
 
 impl Camera for BridgeCamera {
     fn latest(&mut self) -> Result<RawFrame, CameraError> {
-        self.slot
-            .lock()
-            .expect("camera slot")
-            .clone()
-            .ok_or_else(|| CameraError::NoFrame(self.describe()))
+        self.slot.latest(|| self.describe())
     }
 
     fn describe(&self) -> String {

@@ -15,15 +15,6 @@ pub const PROTOCOL_VERSION: u32 = 1;
 /// Largest reply accepted from a bridge, bytes.
 pub const MAX_REPLY_BYTES: usize = 64 << 20;
 
-/// Retry counters since the client was made.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct CallStats {
-    /// Calls that needed more than one try.
-    pub retried_calls: u64,
-    /// Tries that failed (timeouts, transport errors).
-    pub failed_tries: u64,
-}
-
 /// A connection to one bridge.
 pub struct BridgeClient {
     rt: tokio::runtime::Runtime,
@@ -31,8 +22,6 @@ pub struct BridgeClient {
     uri: String,
     timeout: Duration,
     attempts: u32,
-    /// Retry counters.
-    pub stats: CallStats,
     /// Whether any call has been answered: before that, silence means "not running", not
     /// "went away".
     answered: bool,
@@ -65,7 +54,6 @@ impl BridgeClient {
             uri: uri.to_string(),
             timeout,
             attempts,
-            stats: CallStats::default(),
             answered: false,
         })
     }
@@ -97,7 +85,6 @@ impl BridgeClient {
             {
                 Ok(Ok(r)) => {
                     if attempt > 0 {
-                        self.stats.retried_calls += 1;
                         tracing::warn!(
                             call = what,
                             tries = attempt + 1,
@@ -125,7 +112,6 @@ impl BridgeClient {
                 Ok(Err(s)) => last = format!("{:?}: {}", s.code(), s.message()),
                 Err(_) => last = format!("no reply within {} ms", timeout.as_millis()),
             }
-            self.stats.failed_tries += 1;
             tracing::warn!(call = what, attempt = attempt + 1, error = %last, "bridge call failed");
         }
         if !self.answered {

@@ -21,17 +21,6 @@ pub const REQUESTED_ACTION_KEY: &str = "action.requested";
 /// The bridge error name of a gripper that did not follow its command.
 pub const GRIPPER_STALLED: &str = "gripper_stalled";
 
-/// Counters of what went wrong and was handled, since the env was made.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct RobotEvents {
-    /// Automatic reflex recoveries.
-    pub recoveries: u64,
-    /// Steps on which the bridge reported a stalled gripper (the command is re-sent).
-    pub gripper_stalls: u64,
-    /// Steps whose commands were clipped by a workspace face.
-    pub wall_clips: u64,
-}
-
 /// A Franka Panda (or anything speaking the bridge protocol) as an `Env`.
 pub struct PandaEnv {
     cfg: RobotConfig,
@@ -50,8 +39,6 @@ pub struct PandaEnv {
     state: Option<RobotState>,
     recoveries: VecDeque<Instant>,
     stamps0: Option<(i64, i64)>,
-    /// What was handled so far.
-    pub events: RobotEvents,
 }
 
 impl PandaEnv {
@@ -107,7 +94,6 @@ impl PandaEnv {
             state: None,
             recoveries: VecDeque::new(),
             stamps0: None,
-            events: RobotEvents::default(),
         })
     }
 
@@ -171,7 +157,6 @@ impl PandaEnv {
                     )));
                 }
                 self.recoveries.push_back(Instant::now());
-                self.events.recoveries += 1;
                 // The arm is at rest where the reflex left it: limit the next command from there.
                 self.prev = Command::default();
                 if let Some(st) = r.state.filter(|s| s.ee.is_some()) {
@@ -490,11 +475,9 @@ impl Env for PandaEnv {
             .as_ref()
             .is_some_and(|s| s.errors.iter().any(|e| e == GRIPPER_STALLED));
         if stalled {
-            self.events.gripper_stalls += 1;
             tracing::warn!("the gripper did not follow its command; it is re-sent next step");
         }
         let walls = limited.walls.iter().any(|&w| w);
-        self.events.wall_clips += walls as u64;
         if !self.health.sim_time {
             // The command acts for one full period before the next observation, even when
             // this step started late (after a reset, a hold or a slow plan).

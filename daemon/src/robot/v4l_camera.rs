@@ -2,9 +2,9 @@
 //! so a step never reads a queued old one. YUYV and RGB3 formats are decoded here; cameras that
 //! offer only MJPEG need a bridge-side camera instead.
 
-use super::camera::{Camera, CameraError, RawFrame};
+use super::camera::{Camera, CameraError, FrameSlot, RawFrame};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{mpsc, Arc, Mutex};
+use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 use v4l::buffer::Type;
 use v4l::io::mmap::Stream;
@@ -15,7 +15,7 @@ use v4l::{Device, FourCC};
 /// A V4L2 capture device.
 pub struct V4lCamera {
     device: String,
-    latest: Arc<Mutex<Option<RawFrame>>>,
+    latest: FrameSlot,
     stop: Arc<AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
@@ -23,7 +23,7 @@ pub struct V4lCamera {
 impl V4lCamera {
     /// Opens `device`, asks for `width × height` YUYV (or RGB3), and starts capturing.
     pub fn open(device: &str, width: u32, height: u32) -> Result<Self, CameraError> {
-        let latest = Arc::new(Mutex::new(None));
+        let latest = FrameSlot::default();
         let stop = Arc::new(AtomicBool::new(false));
         let (ready_tx, ready_rx) = mpsc::channel();
         let (dev_path, slot, flag) = (device.to_string(), latest.clone(), stop.clone());
@@ -63,11 +63,7 @@ impl Drop for V4lCamera {
 
 impl Camera for V4lCamera {
     fn latest(&mut self) -> Result<RawFrame, CameraError> {
-        self.latest
-            .lock()
-            .expect("camera slot")
-            .clone()
-            .ok_or_else(|| CameraError::NoFrame(self.describe()))
+        self.latest.latest(|| self.describe())
     }
 
     fn describe(&self) -> String {
@@ -79,7 +75,7 @@ fn capture_loop(
     path: &str,
     width: u32,
     height: u32,
-    slot: &Mutex<Option<RawFrame>>,
+    slot: &FrameSlot,
     stop: &AtomicBool,
     ready: mpsc::Sender<Result<(), String>>,
 ) {
@@ -149,7 +145,7 @@ fn capture_loop(
             packed
         };
         seq += 1;
-        *slot.lock().expect("camera slot") = Some(RawFrame {
+        slot.put(RawFrame {
             width: fmt.width,
             height: fmt.height,
             rgb,

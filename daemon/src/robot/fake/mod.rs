@@ -12,7 +12,6 @@ mod service;
 mod world;
 
 pub use faults::Faults;
-pub use world::BASE_OFFSET;
 
 use super::proto::panda_bridge_server::PandaBridgeServer;
 use super::proto::RobotMode;
@@ -147,11 +146,6 @@ impl FakeBridge {
             stop: Some(stop_tx),
             thread: Some(thread),
         })
-    }
-
-    /// Replaces the injected faults (counts keep running).
-    pub fn set_faults(&self, f: Faults) {
-        self.shared.robot.lock().expect("robot").faults = f;
     }
 
     /// What a person does at the arm: releases the user stop.
