@@ -5,7 +5,7 @@
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 /// Path of a binary built from this workspace (`beed`, `bee-offline`) next to the test executable.
@@ -55,8 +55,8 @@ impl Resp {
 
 /// A running `beed serve` on 127.0.0.1 (killed when dropped).
 pub struct Daemon {
-    /// The child process.
-    pub child: Child,
+    /// The `beed serve` process (its combined output is `log`).
+    pub proc: Listening,
     /// `127.0.0.1:PORT`.
     pub addr: String,
     /// The data folder.
@@ -92,8 +92,8 @@ impl Daemon {
                 .unwrap()
                 .as_nanos()
         ));
-        let mut child = Command::new(workspace_bin("beed"))
-            .arg("serve")
+        let mut cmd = Command::new(workspace_bin("beed"));
+        cmd.arg("serve")
             .arg("--data-dir")
             .arg(data_dir)
             .args(["--listen", "127.0.0.1:0"])
@@ -103,43 +103,17 @@ impl Daemon {
             .env(
                 "RUST_LOG",
                 std::env::var("RUST_LOG").unwrap_or_else(|_| "info".into()),
-            )
-            .stdout(Stdio::piped())
-            .stderr(std::fs::File::create(&log).expect("log file"))
-            .spawn()
-            .expect("starting beed serve (run `cargo build --release --bins` first)");
-        let stdout = child.stdout.take().expect("stdout");
-        let (tx, rx) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            let mut lines = BufReader::new(stdout).lines();
-            if let Some(Ok(l)) = lines.next() {
-                let _ = tx.send(l);
-            }
-            // Keep draining so the daemon never blocks on a full pipe.
-            for _ in lines {}
-        });
-        let line = match rx.recv_timeout(Duration::from_secs(60)) {
-            Ok(l) => l,
-            Err(_) => {
-                let _ = child.kill();
-                panic!(
-                    "beed serve printed no address; log:\n{}",
-                    std::fs::read_to_string(&log).unwrap_or_default()
-                );
-            }
-        };
-        let base = line
-            .split_whitespace()
-            .find(|w| w.starts_with("http://"))
-            .unwrap_or_else(|| panic!("no address in {line:?}"))
-            .to_string();
+            );
+        let proc = Listening::start(cmd, &log);
         assert!(
-            base.starts_with("http://127.0.0.1:"),
-            "not loopback: {base}"
+            proc.addr.starts_with("127.0.0.1:"),
+            "not loopback: {}",
+            proc.addr
         );
+        let base = format!("http://{}", proc.addr);
         Daemon {
-            child,
-            addr: base.trim_start_matches("http://").to_string(),
+            addr: proc.addr.clone(),
+            proc,
             data_dir: data_dir.to_path_buf(),
             log,
             client: Client {
@@ -164,11 +138,11 @@ impl Daemon {
     /// Sends SIGTERM and waits (≤ `secs`) for the exit; returns whether it exited with 0.
     pub fn terminate(&mut self, secs: u64) -> bool {
         let _ = Command::new("kill")
-            .args(["-TERM", &self.child.id().to_string()])
+            .args(["-TERM", &self.proc.child.id().to_string()])
             .status();
         let t0 = Instant::now();
         while t0.elapsed() < Duration::from_secs(secs) {
-            if let Ok(Some(st)) = self.child.try_wait() {
+            if let Ok(Some(st)) = self.proc.child.try_wait() {
                 return st.success();
             }
             std::thread::sleep(Duration::from_millis(100));
@@ -178,8 +152,8 @@ impl Daemon {
 
     /// `kill -9`.
     pub fn kill9(&mut self) {
-        self.child.kill().expect("kill -9");
-        let _ = self.child.wait();
+        self.proc.child.kill().expect("kill -9");
+        let _ = self.proc.child.wait();
     }
 
     /// Sends raw request bytes (for paths an HTTP client would normalise) and returns the status.
@@ -299,13 +273,6 @@ impl Client {
             );
             std::thread::sleep(Duration::from_millis(200));
         }
-    }
-}
-
-impl Drop for Daemon {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
     }
 }
 
