@@ -330,29 +330,32 @@ fn one_sim_trial_writes_the_tables() {
         ck.to_str().unwrap(),
         "--quiet",
     ]);
+    // One tiny foresight evaluation of the SV2P checkpoint, with `extra` arguments.
+    let eval = |extra: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "foresight",
+            "--model",
+            ck.to_str().unwrap(),
+            "--task",
+            "open-drawer",
+            "--trials",
+            "1",
+            "--samples",
+            "4",
+            "--elites",
+            "2",
+            "--horizon",
+            "2",
+            "--replans",
+            "1",
+            "--allow-domain-mismatch",
+        ];
+        args.extend_from_slice(extra);
+        ok(&args)
+    };
     let out = root.join("eval");
-    let text = ok(&[
-        "eval",
-        "foresight",
-        "--model",
-        ck.to_str().unwrap(),
-        "--task",
-        "open-drawer",
-        "--trials",
-        "1",
-        "--samples",
-        "4",
-        "--elites",
-        "2",
-        "--horizon",
-        "2",
-        "--replans",
-        "1",
-        "--allow-domain-mismatch",
-        "--random-baseline",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let text = eval(&["--random-baseline", "--out", out.to_str().unwrap()]);
     assert!(text.contains("| random actions |"), "{text}");
     let csv = std::fs::read_to_string(out.join("foresight.csv")).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
@@ -392,24 +395,7 @@ fn one_sim_trial_writes_the_tables() {
         "--quiet",
     ]);
     let out2 = root.join("eval2");
-    ok(&[
-        "eval",
-        "foresight",
-        "--model",
-        ck.to_str().unwrap(),
-        "--task",
-        "open-drawer",
-        "--trials",
-        "1",
-        "--samples",
-        "4",
-        "--elites",
-        "2",
-        "--horizon",
-        "2",
-        "--replans",
-        "1",
-        "--allow-domain-mismatch",
+    eval(&[
         "--cost",
         "reward",
         "--reward",
