@@ -4,10 +4,4 @@ fn main() {
         torch: true,
     });
     beed_build::provenance();
-    println!("cargo:rerun-if-changed=proto/panda.proto");
-    tonic_prost_build::configure()
-        .compile_protos(&["proto/panda.proto"], &["proto"])
-        .expect(
-            "compiling proto/panda.proto (is protobuf-compiler installed? run scripts/setup.sh)",
-        );
 }

@@ -6,8 +6,8 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 bash scripts/setup.sh --test "$@"
 . scripts/env.sh
-echo "==> pytest daemon/panda-bridge (the Panda bridge against its fake robot)"
-"$BEED_CACHE/venv-test/bin/python" -m pytest -q daemon/panda-bridge/tests
+echo "==> pytest robot/bridge (the Panda bridge against its fake robot)"
+"$BEED_CACHE/venv-test/bin/python" -m pytest -q robot/bridge/tests
 echo "==> cargo fmt --check"
 cargo fmt --all --check
 echo "==> cargo clippy (warnings are errors)"

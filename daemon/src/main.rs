@@ -240,9 +240,9 @@ fn build_config(a: &CollectArgs) -> Result<RunConfig> {
     Ok(cfg)
 }
 
-fn read_robot(p: &std::path::Path) -> Result<daemon::robot::RobotConfig> {
+fn read_robot(p: &std::path::Path) -> Result<robot::RobotConfig> {
     let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-    daemon::robot::RobotConfig::from_toml(&text).with_context(|| format!("in {}", p.display()))
+    robot::RobotConfig::from_toml(&text).with_context(|| format!("in {}", p.display()))
 }
 
 trait ParseColor {
@@ -331,7 +331,7 @@ fn collect_cmd(a: CollectArgs) -> Result<()> {
 }
 
 fn fake_bridge_cmd(a: FakeBridgeArgs) -> Result<()> {
-    use daemon::robot::fake::{FakeBridge, FakeConfig, Faults};
+    use robot::fake::{FakeBridge, FakeConfig, Faults};
     let faults = Faults::parse(&a.faults).map_err(anyhow::Error::msg)?;
     let cfg = FakeConfig {
         listen: a.listen,
@@ -341,7 +341,7 @@ fn fake_bridge_cmd(a: FakeBridgeArgs) -> Result<()> {
         ..FakeConfig::default()
     };
     if a.examples > 0 {
-        let n = daemon::robot::fake::write_examples(&cfg, a.examples, &a.examples_out)?;
+        let n = robot::fake::write_examples(&cfg, a.examples, &a.examples_out)?;
         println!("wrote {n} example photos to {}", a.examples_out.display());
         return Ok(());
     }
@@ -389,10 +389,10 @@ fn main() -> ExitCode {
                     return ExitCode::FAILURE;
                 }
             };
-            return daemon::doctor::run(&out, robot.as_ref());
+            return daemon::tools::doctor::run(&out, robot.as_ref());
         }
         Command::Collect(a) => collect_cmd(*a),
-        Command::Serve(a) => daemon::server::serve(daemon::server::ServeOptions {
+        Command::Serve(a) => daemon::serve::server::serve(daemon::serve::server::ServeOptions {
             data_dir: a.data_dir,
             listen: a.listen,
             token_file: a.token_file,
@@ -402,16 +402,16 @@ fn main() -> ExitCode {
             data_dir,
             out,
             runs,
-        } => daemon::compare::compare(&data_dir, &runs, &out).map(|s| {
-            print!("{}", daemon::compare::markdown(&s));
+        } => daemon::tools::compare::compare(&data_dir, &runs, &out).map(|s| {
+            print!("{}", daemon::tools::compare::markdown(&s));
             println!("plot: {}", out.display());
         }),
         Command::Bench {
             what: BenchCommand::Episode { threads, episodes },
-        } => daemon::bench::episode(threads, episodes),
+        } => daemon::tools::bench::episode(threads, episodes),
         Command::Bench {
             what: BenchCommand::Bridge { bridge, steps, hz },
-        } => daemon::bench::bridge(bridge.as_deref(), steps, hz),
+        } => daemon::tools::bench::bridge(bridge.as_deref(), steps, hz),
         Command::FakeBridge(a) => fake_bridge_cmd(a),
     };
     match res {

@@ -11,11 +11,11 @@ fn openapi_path(axum_path: &str) -> String {
 #[test]
 fn every_route_is_in_the_openapi_file_and_back() {
     let doc: serde_json::Value =
-        serde_json::from_str(daemon::api::OPENAPI).expect("openapi.json is JSON");
+        serde_json::from_str(daemon::serve::api::OPENAPI).expect("openapi.json is JSON");
     assert_eq!(doc["openapi"].as_str().map(|s| &s[..2]), Some("3."));
     let paths = doc["paths"].as_object().expect("paths");
     let mut routed = BTreeSet::new();
-    for (path, methods, _) in daemon::api::route_table() {
+    for (path, methods, _) in daemon::serve::api::route_table() {
         let p = openapi_path(path);
         let entry = paths
             .get(&p)

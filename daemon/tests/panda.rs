@@ -3,9 +3,9 @@
 //! and robot runs commit datasets that verify, without losing a committed episode.
 
 use daemon::collect::{self, config::RunConfig, control::RunControl};
-use daemon::robot::fake::{self, FakeBridge, FakeConfig, Faults};
-use daemon::robot::{PandaEnv, RobotConfig};
 use daemon::runs::{RunDir, RunStatus};
+use robot::fake::{self, FakeBridge, FakeConfig, Faults};
+use robot::{PandaEnv, RobotConfig};
 use schema::{DatasetReader, VersionSel};
 use sim::{Env, EnvError};
 use std::time::{Duration, Instant};

@@ -3,7 +3,8 @@
 //! included), next to a Python reader (pyarrow + Pillow) doing the same reads on the same files.
 //!
 //! `cargo run --release -p schema --example bench [-- --episodes 100 --windows 2000 --horizon 10]`
-//! The Python side uses the test venv (`scripts/setup.sh --test`, or `BEED_TEST_PYTHON`).
+//! The Python peer is `bench/pyarrow_window_read.py`, run through `bench/python` (the venv of
+//! `scripts/setup.sh --bench`, or `BEED_BENCH_PYTHON`).
 
 use schema::{
     Dataset, DatasetReader, EnvSpec, Episode, EpisodeMeta, ImageSpec, Provenance, Step, VersionSel,
@@ -178,16 +179,8 @@ fn main() {
     println!("rust window read (H={h}, random, PNG decode, 1 thread): {rust_sps:.0} steps/s ({windows} windows in {secs:.2} s, check {checksum})");
 
     // The same windows with pyarrow + Pillow.
-    let py = std::env::var_os("BEED_TEST_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            let cache = std::env::var_os("BEED_CACHE")
-                .map(PathBuf::from)
-                .unwrap_or_else(|| {
-                    PathBuf::from(std::env::var_os("HOME").unwrap_or_default()).join(".cache/beed")
-                });
-            cache.join("venv-test/bin/python")
-        });
+    let bench = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../bench");
+    let py = bench.join("python");
     let sel_path = root.join("windows.json");
     let items: Vec<_> = sel
         .iter()
@@ -210,7 +203,7 @@ fn main() {
         })
         .collect();
     std::fs::write(&sel_path, serde_json::to_vec(&items).expect("json")).expect("write windows");
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples/bench_reader.py");
+    let script = bench.join("pyarrow_window_read.py");
     match std::process::Command::new(&py)
         .arg(&script)
         .arg(&sel_path)
@@ -230,12 +223,9 @@ fn main() {
                 );
             }
         }
-        Ok(o) => println!(
-            "python reader failed: {}",
-            String::from_utf8_lossy(&o.stderr)
-        ),
+        Ok(o) => println!("python peer failed: {}", String::from_utf8_lossy(&o.stderr)),
         Err(e) => println!(
-            "python reader not run ({}: {e}): run scripts/setup.sh --test",
+            "python peer not run ({}: {e}): run scripts/setup.sh --bench",
             py.display()
         ),
     }

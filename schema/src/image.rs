@@ -1,4 +1,6 @@
-//! PNG encoding and decoding of RGB8 step images (lossless, what LeRobot `image` columns hold).
+//! PNG encoding and decoding of RGB8 step images (lossless, what LeRobot `image` columns hold),
+//! and [`fit_to_camera`], the one centre-crop and resize that camera frames and uploaded example
+//! photos both go through, so examples and observations match.
 
 use crate::error::{Error, Result};
 
@@ -34,4 +36,109 @@ pub fn decode_png(bytes: &[u8]) -> std::result::Result<(Vec<u8>, u32, u32), Stri
     }
     buf.truncate(info.buffer_size());
     Ok((buf, info.width, info.height))
+}
+
+/// Largest side of an uploaded image, in pixels (bigger ones are refused before decoding).
+pub const MAX_SIDE: u32 = 8192;
+
+/// Decodes a PNG of any colour type into RGB8 `(pixels, width, height)`.
+pub fn decode_any_png(bytes: &[u8]) -> Result<(Vec<u8>, u32, u32), String> {
+    let mut dec = png::Decoder::new(std::io::Cursor::new(bytes));
+    dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+    let mut r = dec
+        .read_info()
+        .map_err(|e| format!("not a readable PNG ({e})"))?;
+    let (w, h) = (r.info().width, r.info().height);
+    if w > MAX_SIDE || h > MAX_SIDE {
+        return Err(format!("{w}×{h} is larger than {MAX_SIDE}×{MAX_SIDE}"));
+    }
+    let mut buf = vec![0; r.output_buffer_size()];
+    let info = r
+        .next_frame(&mut buf)
+        .map_err(|e| format!("PNG data is truncated or corrupt ({e})"))?;
+    let px = (w * h) as usize;
+    let ch = match info.color_type {
+        png::ColorType::Rgb => 3,
+        png::ColorType::Rgba => 4,
+        png::ColorType::Grayscale => 1,
+        png::ColorType::GrayscaleAlpha => 2,
+        png::ColorType::Indexed => return Err("indexed PNG was not expanded".into()),
+    };
+    let rgb = buf[..px * ch]
+        .chunks_exact(ch)
+        .flat_map(|p| {
+            if ch >= 3 {
+                [p[0], p[1], p[2]]
+            } else {
+                [p[0]; 3]
+            }
+        })
+        .collect();
+    Ok((rgb, w, h))
+}
+
+/// Centre-crops an RGB8 `w × h` image to the aspect ratio of `ow × oh` and resizes it there by
+/// averaging the source pixels each output pixel covers (exact for downscaling, nearest-like
+/// when upscaling). The camera path of a real robot must use this same function.
+pub fn fit_to_camera(rgb: &[u8], w: u32, h: u32, ow: u32, oh: u32) -> Vec<u8> {
+    if (w, h) == (ow, oh) {
+        // Already the camera's size: the crop is empty and each output pixel is one input pixel.
+        return rgb[..(w * h * 3) as usize].to_vec();
+    }
+    let (w, h, ow, oh) = (w as u64, h as u64, ow as u64, oh as u64);
+    // Crop: the largest centred window with aspect ow:oh.
+    let (cw, ch) = if w * oh > h * ow {
+        (h * ow / oh, h)
+    } else {
+        (w, w * oh / ow)
+    };
+    let (cw, ch) = (cw.max(1), ch.max(1));
+    let (x0, y0) = ((w - cw) / 2, (h - ch) / 2);
+    let mut out = Vec::with_capacity((ow * oh * 3) as usize);
+    for oy in 0..oh {
+        let sy0 = y0 + oy * ch / oh;
+        let sy1 = (y0 + ((oy + 1) * ch).div_ceil(oh)).max(sy0 + 1);
+        for ox in 0..ow {
+            let sx0 = x0 + ox * cw / ow;
+            let sx1 = (x0 + ((ox + 1) * cw).div_ceil(ow)).max(sx0 + 1);
+            let mut acc = [0u64; 3];
+            for sy in sy0..sy1 {
+                for sx in sx0..sx1 {
+                    let i = ((sy * w + sx) * 3) as usize;
+                    for c in 0..3 {
+                        acc[c] += rgb[i + c] as u64;
+                    }
+                }
+            }
+            let n = (sy1 - sy0) * (sx1 - sx0);
+            out.extend(acc.iter().map(|a| ((a + n / 2) / n) as u8));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fit_crops_the_centre_and_averages() {
+        // 4×2 image: left half black, right half white; camera 2×2 → crop the centre 2×2.
+        let mut rgb = Vec::new();
+        for _y in 0..2 {
+            for x in 0..4 {
+                let v = if x < 2 { 0 } else { 255 };
+                rgb.extend([v, v, v]);
+            }
+        }
+        let out = fit_to_camera(&rgb, 4, 2, 2, 2);
+        assert_eq!(out.len(), 12);
+        assert_eq!(&out[0..3], &[0, 0, 0]);
+        assert_eq!(&out[3..6], &[255, 255, 255]);
+        // Downscale 4×4 → 2×2 averages 2×2 blocks.
+        let img: Vec<u8> = (0..16u8).flat_map(|i| [i * 10; 3]).collect();
+        let out = fit_to_camera(&img, 4, 4, 2, 2);
+        // Pixels 0, 1, 4, 5 hold 0, 10, 40, 50: their rounded mean.
+        assert_eq!(out[0], (10 + 40 + 50 + 2) / 4);
+    }
 }

@@ -1,9 +1,10 @@
 //! Benchmark: control steps per second of every domain on one core, physics only and with the
 //! 64×64 render, next to the same scene XML driven through the Python `mujoco` bindings.
 //!
-//! `cargo run --release -p sim --example bench -- [--steps N] [--python /tmp/mjpy/bin/python]`
-//! Run it pinned to one core (`taskset -c 0 …`) for per-core figures. Without a Python that
-//! has `mujoco==3.17.0`, the Python columns are skipped with a note.
+//! `cargo run --release -p sim --example bench -- [--steps N]`
+//! Run it pinned to one core (`taskset -c 0 …`) for per-core figures. The Python peer is
+//! `bench/mujoco_step.py`, run through `bench/python` (the venv of `scripts/setup.sh --bench`,
+//! or `BEED_BENCH_PYTHON`); without it, the Python columns are skipped with a note.
 
 use sim::{Env, SimConfig, TabletopEnv, DOMAINS};
 use std::process::Command;
@@ -11,17 +12,15 @@ use std::time::Instant;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut steps = 2000usize;
-    let mut python =
-        std::env::var("BEED_BENCH_PYTHON").unwrap_or_else(|_| "/tmp/mjpy/bin/python".into());
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
             "--steps" => steps = args.next().ok_or("--steps needs a value")?.parse()?,
-            "--python" => python = args.next().ok_or("--python needs a value")?,
             _ => return Err(format!("unknown argument {a}").into()),
         }
     }
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/bench_mujoco.py");
+    let python = concat!(env!("CARGO_MANIFEST_DIR"), "/../bench/python");
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../bench/mujoco_step.py");
     let cfg = SimConfig::default();
     println!(
         "sim benchmark: {steps} control steps per figure, 20 Hz, 64x64 render, MuJoCo {}",
@@ -37,7 +36,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let rendered = rate(&mut env, steps, true)?;
         let xml_path = std::env::temp_dir().join(format!("beed-bench-{d}.xml"));
         std::fs::write(&xml_path, env.scene_xml())?;
-        let py = Command::new(&python)
+        let py = Command::new(python)
             .args([
                 script,
                 "--xml",
@@ -59,13 +58,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             Ok(o) => {
                 eprintln!(
-                    "python baseline failed: {}",
+                    "python peer failed: {}",
                     String::from_utf8_lossy(&o.stderr).trim()
                 );
                 (None, None)
             }
             Err(e) => {
-                eprintln!("no python baseline ({python}: {e}); see sim/scripts/bench_mujoco.py");
+                eprintln!("python peer not run ({python}: {e}); see bench/README.md");
                 (None, None)
             }
         };

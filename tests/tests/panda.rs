@@ -69,7 +69,7 @@ fn beed_collect_with_a_robot_file_fills_a_dataset_that_verifies() {
     }
 }
 
-/// The Python bridge (`daemon/panda-bridge`, the one that runs on the robot PC) with its
+/// The Python bridge (`robot/bridge`, the one that runs on the robot PC) with its
 /// stand-in robot, driven by `beed collect --robot`: the Rust client and the Python server
 /// agree on the protocol, in real time (10 Hz pacing, no simulated time).
 #[test]
@@ -90,7 +90,7 @@ fn beed_collects_through_the_python_bridge() {
         "--listen",
         "127.0.0.1:0",
     ])
-    .env("PYTHONPATH", root.join("daemon/panda-bridge"));
+    .env("PYTHONPATH", root.join("robot/bridge"));
     let bridge = Listening::start(cmd, &tmp.path().join("pybridge.log"));
     let photos = tmp.path().join("photos");
     fake_robot_examples(&photos, 4);

@@ -1,8 +1,8 @@
 //! What a run collects from: a simulated domain or a real robot behind a bridge. The loop only
 //! needs the `Env` contract; the sim also measures interaction and can render example states.
 
-use crate::robot::{PandaEnv, RobotConfig};
 use anyhow::{anyhow, Result};
+use robot::{PandaEnv, RobotConfig};
 use sim::{Env, InteractionTracker, SimConfig, TabletopEnv};
 
 /// The env of a run.

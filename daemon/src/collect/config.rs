@@ -1,9 +1,9 @@
 //! A run's configuration (`run.toml`): what to collect, with which method, into which dataset.
 //! Every default is the paper's value; the `tiny` preset shrinks the models for tests.
 
-use crate::robot::RobotConfig;
 use anyhow::{bail, Context, Result};
 use bee::{BeeConfig, Method, Preset};
+use robot::RobotConfig;
 use serde::{Deserialize, Serialize};
 use sim::SimConfig;
 use std::path::PathBuf;

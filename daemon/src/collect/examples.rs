@@ -30,10 +30,8 @@ pub fn generate(env: &mut TabletopEnv, k: usize, seed: u64) -> Result<ExampleSet
 
 /// Decodes one PNG of any size and fits it to `width × height` (centre crop, area resize).
 pub fn decode_and_fit(bytes: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
-    let (rgb, w, h) = crate::example_sets::decode_any_png(bytes).map_err(|e| anyhow::anyhow!(e))?;
-    Ok(crate::example_sets::fit_to_camera(
-        &rgb, w, h, width, height,
-    ))
+    let (rgb, w, h) = schema::image::decode_any_png(bytes).map_err(|e| anyhow::anyhow!(e))?;
+    Ok(schema::image::fit_to_camera(&rgb, w, h, width, height))
 }
 
 /// Reads every `*.png` in `dir` (sorted by name), fitting each to `width × height`.

@@ -1,0 +1,227 @@
+//! `/v1/runs`: start (a JSON run config), list, status, stop, resume, and server-sent events.
+
+use super::error::{blocking, ApiError};
+use super::AppState;
+use crate::collect::config::RunConfig;
+use crate::collect::control::StopMode;
+use crate::serve::manager::{valid_name, ServerEvent};
+use axum::body::Bytes;
+use axum::extract::{Path, Query, State};
+use axum::http::StatusCode;
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::response::IntoResponse;
+use axum::Json;
+use futures_util::stream::{self, Stream};
+use std::collections::HashMap;
+use std::convert::Infallible;
+use tokio::sync::broadcast::error::RecvError;
+
+/// Upper bounds that catch absurd requests (a typo'd extra digit) with a clear 422.
+const MAX_EPISODES: usize = 1_000_000;
+const MAX_EPISODE_LENGTH: usize = 10_000;
+const MAX_EXAMPLES: usize = 10_000;
+const MAX_IMAGE_SIDE: u32 = 512;
+
+/// Parses and validates a run config from a JSON body: 400 for malformed JSON, 422 naming the
+/// field for a wrong type, an unknown field or a bad value.
+pub fn parse_run_config(body: &[u8], data_dir: &std::path::Path) -> Result<RunConfig, ApiError> {
+    if body.iter().all(u8::is_ascii_whitespace) {
+        return Err(ApiError::bad_request(
+            "empty body: send a run config as a JSON object",
+        ));
+    }
+    let v: serde_json::Value = serde_json::from_slice(body)
+        .map_err(|e| ApiError::bad_request(format!("malformed JSON: {e}")))?;
+    if !v.is_object() {
+        return Err(ApiError::bad_request(
+            "the run config must be a JSON object",
+        ));
+    }
+    let mut cfg: RunConfig = serde_path_to_error::deserialize(v).map_err(|e| {
+        // The path names the offending key, unknown keys included (`sim.image.widthx`).
+        let field = e.path().to_string();
+        let msg = e.inner().to_string();
+        ApiError::invalid(field, format!("invalid run config: {msg}"))
+    })?;
+    let range = |field: &str, v: usize, max: usize| {
+        if v == 0 || v > max {
+            Err(ApiError::invalid(
+                field,
+                format!("{field} = {v} must be between 1 and {max}"),
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    range("episodes", cfg.episodes, MAX_EPISODES)?;
+    range("episode_length", cfg.episode_length, MAX_EPISODE_LENGTH)?;
+    range("version_every", cfg.version_every, MAX_EPISODES)?;
+    if cfg.example_set.is_none() {
+        range("examples", cfg.examples, MAX_EXAMPLES)?;
+    }
+    for (f, v) in [
+        ("sim.image.width", cfg.sim.image.width),
+        ("sim.image.height", cfg.sim.image.height),
+    ] {
+        if !(8..=MAX_IMAGE_SIDE).contains(&v) {
+            return Err(ApiError::invalid(
+                f,
+                format!("{f} = {v} must be between 8 and {MAX_IMAGE_SIDE}"),
+            ));
+        }
+    }
+    if !sim::DOMAINS.contains(&cfg.domain.as_str()) {
+        return Err(ApiError::invalid(
+            "domain",
+            format!(
+                "unknown domain '{}': use one of {}",
+                cfg.domain,
+                sim::DOMAINS.join(", ")
+            ),
+        ));
+    }
+    if cfg.examples_dir.is_some() {
+        return Err(ApiError::invalid(
+            "examples_dir",
+            "examples_dir (a server path) is not accepted over HTTP: upload the images with POST /v1/example-sets and pass its id as example_set",
+        ));
+    }
+    for (f, v) in [("run_id", &cfg.run_id), ("dataset", &cfg.dataset)] {
+        if !v.is_empty() && !valid_name(v) {
+            return Err(ApiError::invalid(
+                f,
+                format!("{f} '{v}' may hold only letters, digits, '-', '_' and '.', must not start with '.', at most 128 characters"),
+            ));
+        }
+    }
+    if let Some(id) = cfg.example_set.clone() {
+        cfg.resolve_example_set(data_dir)
+            .map_err(|e| ApiError::invalid("example_set", format!("{e:#}")))?;
+        let info = crate::serve::example_sets::load_info(data_dir, &id).ok_or_else(|| {
+            ApiError::invalid("example_set", format!("example set '{id}' is unreadable"))
+        })?;
+        let (w, h) = (cfg.sim.image.width, cfg.sim.image.height);
+        if (info.width, info.height) != (w, h) {
+            return Err(ApiError::invalid(
+                "example_set",
+                format!("example set '{id}' is {}×{}, the run's camera is {w}×{h}: make a set for this size", info.width, info.height),
+            ));
+        }
+    }
+    cfg.resolve(crate::runs::now_unix()).map_err(|e| {
+        let msg = format!("{e:#}");
+        let field = if msg.contains("bee") { "bee" } else { "sim" };
+        ApiError::invalid(field, msg)
+    })?;
+    Ok(cfg)
+}
+
+/// `POST /v1/runs`: 201 with the run once it is collecting.
+pub async fn start(State(st): State<AppState>, body: Bytes) -> Result<impl IntoResponse, ApiError> {
+    let data = st.manager.data_dir().to_path_buf();
+    let cfg = blocking(move || parse_run_config(&body, &data)).await?;
+    let view = st.manager.start(cfg).await?;
+    Ok((StatusCode::CREATED, Json(view)))
+}
+
+/// `GET /v1/runs`.
+pub async fn list(State(st): State<AppState>) -> Result<impl IntoResponse, ApiError> {
+    let reg = st.manager.clone();
+    let runs = blocking(move || Ok(reg.list()?)).await?;
+    Ok(Json(serde_json::json!({ "runs": runs })))
+}
+
+/// `GET /v1/runs/{id}`.
+pub async fn status(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<impl IntoResponse, ApiError> {
+    let reg = st.manager.clone();
+    Ok(Json(blocking(move || Ok(reg.view(&id)?)).await?))
+}
+
+/// `POST /v1/runs/{id}/stop?mode=finish|abandon`: 202; the run stops after (finish) or during
+/// (abandon) the episode in flight, commits what is complete and cuts a version.
+pub async fn stop(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Query<HashMap<String, String>>,
+) -> Result<impl IntoResponse, ApiError> {
+    let mode = match q.get("mode").map(String::as_str) {
+        None | Some("finish") => StopMode::Finish,
+        Some("abandon") => StopMode::Abandon,
+        Some(other) => {
+            return Err(ApiError::invalid(
+                "mode",
+                format!("unknown stop mode '{other}': use finish or abandon"),
+            ))
+        }
+    };
+    let reg = st.manager.clone();
+    let view = blocking(move || {
+        reg.stop(&id, mode)?;
+        Ok(reg.view(&id)?)
+    })
+    .await?;
+    Ok((StatusCode::ACCEPTED, Json(view)))
+}
+
+/// `POST /v1/runs/{id}/resume`: continues a stopped, failed or interrupted run.
+pub async fn resume(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<impl IntoResponse, ApiError> {
+    Ok(Json(st.manager.resume(&id).await?))
+}
+
+/// Where an event stream is: events queued to send first, then the live receiver, if any.
+struct Sub {
+    queued: std::collections::VecDeque<Event>,
+    rx: Option<tokio::sync::broadcast::Receiver<ServerEvent>>,
+}
+
+fn json_event(name: &str, v: &impl serde::Serialize) -> Event {
+    Event::default()
+        .event(name)
+        .json_data(v)
+        .unwrap_or_else(|_| Event::default().event(name))
+}
+
+/// `GET /v1/runs/{id}/events`: `state` first, then `started` / `episode` / `version` as they
+/// happen, and `end` with the final state when the run's thread ends (for a run that is not
+/// running: `state` and `end` at once).
+pub async fn events(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
+    let reg = st.manager.clone();
+    let rx = reg.subscribe(&id);
+    let view = blocking(move || Ok(reg.view(&id)?)).await?;
+    let mut queued = std::collections::VecDeque::from([json_event("state", &view)]);
+    if rx.is_none() {
+        queued.push_back(json_event("end", &view.state));
+    }
+    let s = stream::unfold(Sub { queued, rx }, |mut sub| async move {
+        if let Some(ev) = sub.queued.pop_front() {
+            return Some((Ok(ev), sub));
+        }
+        let rx = sub.rx.as_mut()?;
+        let ev = match rx.recv().await {
+            Ok(ServerEvent::Run(ev)) => {
+                let v = serde_json::to_value(&ev).unwrap_or_default();
+                let name = v["event"].as_str().unwrap_or("event").to_string();
+                json_event(&name, &v)
+            }
+            Ok(ServerEvent::End(state)) => {
+                sub.rx = None;
+                json_event("end", &state)
+            }
+            Err(RecvError::Lagged(n)) => {
+                Event::default().comment(format!("{n} events dropped (slow reader)"))
+            }
+            Err(RecvError::Closed) => return None,
+        };
+        Some((Ok(ev), sub))
+    });
+    Ok(Sse::new(s).keep_alive(KeepAlive::default()))
+}
