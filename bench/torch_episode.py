@@ -27,7 +27,11 @@ Options that only exist to measure differences against the Rust code (defaults =
                  v recomputed from u also in eval; y = x·Wᵀ + b as matmul + add)
   --sn torch     torch.nn.utils.parametrizations.spectral_norm on nn.Linear (1 power iteration)
 
-Usage: bench/python bench/torch_episode.py [--threads 2] [--episodes 5] [--adam torch] [--sn manual]
+  --bf16         the strongest eager CPU recipe: torch.autocast("cpu", dtype=torch.bfloat16)
+                 around forward and backward, channels_last model and inputs, and
+                 torch.optim.Adam(fused=True)
+
+Usage: bench/python bench/torch_episode.py [--threads 2] [--episodes 5] [--adam torch] [--sn manual] [--bf16]
 """
 
 import argparse
@@ -54,6 +58,15 @@ BETA = 1e-3
 LR = 1e-3
 RANDOM_ACTION_PROB = 0.1
 PLANS = 50 // 10  # episode length / replan_every
+BF16 = False  # --bf16: autocast to bfloat16, channels_last, fused Adam
+
+
+def autocast():
+    return torch.autocast("cpu", dtype=torch.bfloat16, enabled=BF16)
+
+
+def channels_last(x):
+    return x.contiguous(memory_format=torch.channels_last) if BF16 else x
 
 
 # ---------------------------------------------------------------- models
@@ -218,7 +231,7 @@ class TorchAdam:
     """torch.optim.Adam, PyTorch's defaults."""
 
     def __init__(self, module, lr):
-        self.opt = torch.optim.Adam(module.parameters(), lr=lr)
+        self.opt = torch.optim.Adam(module.parameters(), lr=lr, fused=BF16 or None)
 
     def backward_step(self, loss):
         self.opt.zero_grad()
@@ -314,6 +327,8 @@ class Explorer:
     def __init__(self, examples, adam, sn):
         opt = TorchAdam if adam == "torch" else RustAdam
         self.vae = Vae()
+        if BF16:
+            self.vae = self.vae.to(memory_format=torch.channels_last)
         self.vae_opt = opt(self.vae, LR)
         self.dyn = Dynamics()
         self.dyn_opt = opt(self.dyn, LR)
@@ -367,7 +382,7 @@ class Explorer:
         agent = replay.sample_frames(BATCH, self.rng)
         ex = sample_examples(self.examples, BATCH, self.rng)
         x = torch.cat([frames_to_tensor(agent), frames_to_tensor(ex)], 0)
-        total, _recon, _kl = self.vae.loss(random_crop(x, CROP_PAD), BETA)
+        total, _recon, _kl = self.vae.loss(channels_last(random_crop(x, CROP_PAD)), BETA)
         self.vae_opt.backward_step(total)
         return total.item()
 
@@ -385,7 +400,7 @@ class Explorer:
             neg = replay.sample_frames(BATCH, self.rng)
             x = torch.cat([frames_to_tensor(pos), frames_to_tensor(neg)], 0)
             with torch.no_grad():
-                z = self.vae.embed(random_crop(x, CROP_PAD))
+                z = self.vae.embed(channels_last(random_crop(x, CROP_PAD))).float()
             y = torch.cat([torch.ones(BATCH), torch.zeros(BATCH)], 0)
             lam = torch.rand(2 * BATCH)  # Beta(1, 1)
             perm = torch.randperm(z.shape[0])
@@ -416,7 +431,10 @@ def main():
     ap.add_argument("--episodes", type=int, default=5, help="timed episodes after 1 warm-up")
     ap.add_argument("--adam", choices=["torch", "rust"], default="torch")
     ap.add_argument("--sn", choices=["manual", "torch"], default="manual")
+    ap.add_argument("--bf16", action="store_true", help="bf16 autocast, channels_last, fused Adam")
     args = ap.parse_args()
+    global BF16
+    BF16 = args.bf16
 
     threads = args.threads or torch.get_num_threads()
     torch.set_num_threads(threads)
@@ -435,17 +453,20 @@ def main():
     print(
         f"torch_episode.py: paper models (L={LATENT}, LSTM dynamics, {DISCRIMINATORS} discriminators), "
         f"{PLANS} plans of {SAMPLES}×{HORIZON}, {UPDATES} updates, batch {BATCH}, torch threads {threads}, "
-        f"torch {torch.__version__}, adam {args.adam}, sn {args.sn}"
+        f"torch {torch.__version__}, adam {args.adam}, sn {args.sn}, "
+        f"{'bf16 autocast + channels_last + fused Adam' if BF16 else 'fp32'}"
     )
     plans, updates, totals = [], [], []
     for i in range(args.episodes + 1):
         ex.begin_episode(i)
         t0 = time.perf_counter()
-        for _ in range(PLANS):
-            ex.plan(frame)
+        with autocast():
+            for _ in range(PLANS):
+                ex.plan(frame)
         plan_ms = (time.perf_counter() - t0) * 1e3
         t1 = time.perf_counter()
-        ex.train(replay)
+        with autocast():
+            ex.train(replay)
         update_ms = (time.perf_counter() - t1) * 1e3
         if i > 0:
             plans.append(plan_ms)

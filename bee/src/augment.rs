@@ -25,6 +25,49 @@ pub fn random_crop(x: &Tensor, pad: i64) -> Tensor {
     picked_rows.gather(3, &cols, false)
 }
 
+/// The same augmentation on `n` HWC u8 frames of `h × w`, before they become tensors: each
+/// output pixel is the source pixel at the frame's offset, clamped to the edge (which is what
+/// edge replication then cropping picks). The offsets are the same libtorch draws as
+/// [`random_crop`]'s (all row offsets, then all column offsets), so the two agree pixel for pixel.
+/// Cropping bytes keeps the frames channels_last all the way into the encoder.
+pub fn random_crop_bytes(frames: &[u8], n: usize, h: usize, w: usize, pad: i64) -> Vec<u8> {
+    assert_eq!(frames.len(), n * h * w * 3, "frames are not {n}×{h}×{w}×3");
+    if pad == 0 || n == 0 {
+        return frames.to_vec();
+    }
+    let draw = || {
+        Vec::<i64>::try_from(Tensor::randint(
+            2 * pad + 1,
+            [n as i64],
+            (Kind::Int64, tch::Device::Cpu),
+        ))
+        .expect("int64 offsets")
+    };
+    let (oy, ox) = (draw(), draw());
+    let shift =
+        |v: usize, off: i64, len: usize| (v as i64 + off - pad).clamp(0, len as i64 - 1) as usize;
+    let fl = h * w * 3;
+    let mut out = vec![0u8; frames.len()];
+    for i in 0..n {
+        let (src, dst) = (
+            &frames[i * fl..(i + 1) * fl],
+            &mut out[i * fl..(i + 1) * fl],
+        );
+        for y in 0..h {
+            let sy = shift(y, oy[i], h);
+            let (srow, drow) = (
+                &src[sy * w * 3..(sy + 1) * w * 3],
+                &mut dst[y * w * 3..(y + 1) * w * 3],
+            );
+            for x in 0..w {
+                let sx = shift(x, ox[i], w);
+                drow[x * 3..x * 3 + 3].copy_from_slice(&srow[sx * 3..sx * 3 + 3]);
+            }
+        }
+    }
+    out
+}
+
 /// `n` mixup coefficients `λ ~ Beta(α, α)`.
 pub fn mixup_lambda(n: i64, alpha: f64, device: tch::Device) -> Tensor {
     if (alpha - 1.0).abs() < 1e-12 {

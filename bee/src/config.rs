@@ -2,7 +2,7 @@
 //! `tiny` preset small enough for tests. Where the authors' released code differs from the paper,
 //! the released variant is an option.
 
-use crate::device::DeviceKind;
+use crate::device::{DeviceKind, Precision};
 use crate::models::discriminator::EnsembleReward;
 use crate::models::dynamics::DynamicsKind;
 use crate::planner::cem::CemConfig;
@@ -80,8 +80,14 @@ pub struct BeeConfig {
     pub method: Method,
     /// Where tensors live.
     pub device: DeviceKind,
+    /// What the networks compute in: `auto` (bf16 where the CPU has `avx512_bf16` or AMX, else
+    /// fp32), `bf16` or `fp32`. A run records the resolved value.
+    pub precision: Precision,
     /// libtorch intra-op threads; 0 = all cores but one.
     pub torch_threads: usize,
+    /// With two or more intra-op threads, run the dynamics half of each update on a second
+    /// thread while the VAE takes its next step (same result, about half the wall time).
+    pub pipeline: bool,
     /// Latent size L.
     pub latent: i64,
     /// KL weight of the image VAE.
@@ -146,7 +152,9 @@ impl BeeConfig {
         let paper = Self {
             method: Method::Bee,
             device: DeviceKind::Cpu,
+            precision: Precision::Auto,
             torch_threads: 0,
+            pipeline: true,
             latent: 256,
             vae_beta: 1e-3,
             lr: 1e-3,

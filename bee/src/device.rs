@@ -1,7 +1,8 @@
-//! Choosing where tensors live (`device = "cpu" | "cuda"`) and how many CPU threads libtorch uses.
+//! Choosing where tensors live (`device = "cpu" | "cuda"`), in which precision the networks
+//! compute (`precision = "auto" | "bf16" | "fp32"`), and how many CPU threads libtorch uses.
 
 use serde::{Deserialize, Serialize};
-use tch::Device;
+use tch::{Device, Kind};
 
 /// The `device` setting of a run or an offline job.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -59,5 +60,102 @@ impl std::str::FromStr for DeviceKind {
             "cuda" => Ok(Self::Cuda),
             other => Err(format!("unknown device '{other}': use \"cpu\" or \"cuda\"")),
         }
+    }
+}
+
+/// The `precision` setting: what the networks' convolutions and matmuls compute in.
+///
+/// In bf16 the VAE (forward and backward), the no-grad encodes and the plan's rollouts and
+/// discriminator scores run in bfloat16 on oneDNN (AMX where the CPU has it); master weights,
+/// optimizer state, losses and reductions stay fp32, and checkpoints hold fp32 weights either way.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// bf16 where the CPU has `avx512_bf16` or AMX, else fp32 (resolved when a run starts).
+    #[default]
+    Auto,
+    /// bfloat16 compute with fp32 master weights.
+    Bf16,
+    /// float32 throughout.
+    Fp32,
+}
+
+impl Precision {
+    /// The name used in configs.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Precision::Auto => "auto",
+            Precision::Bf16 => "bf16",
+            Precision::Fp32 => "fp32",
+        }
+    }
+
+    /// The tensor kind the networks compute in (`Auto` must be resolved first; it counts as fp32).
+    pub fn kind(self) -> Kind {
+        match self {
+            Precision::Bf16 => Kind::BFloat16,
+            _ => Kind::Float,
+        }
+    }
+}
+
+impl std::str::FromStr for Precision {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "auto" => Ok(Self::Auto),
+            "bf16" => Ok(Self::Bf16),
+            "fp32" => Ok(Self::Fp32),
+            other => Err(format!(
+                "unknown precision '{other}': use \"auto\", \"bf16\" or \"fp32\""
+            )),
+        }
+    }
+}
+
+/// What a requested precision becomes on this machine, and why.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ResolvedPrecision {
+    /// `Bf16` or `Fp32`.
+    pub precision: Precision,
+    /// Set when bf16 was asked for but cannot run fast here, so fp32 is used instead.
+    pub warning: Option<String>,
+}
+
+/// Whether this CPU computes bf16 natively (`avx512_bf16` or AMX), from `/proc/cpuinfo`.
+pub fn cpu_has_bf16() -> bool {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .map(|t| cpuinfo_has_bf16(&t))
+        .unwrap_or(false)
+}
+
+/// The test behind [`cpu_has_bf16`], on the text of `/proc/cpuinfo`.
+pub fn cpuinfo_has_bf16(cpuinfo: &str) -> bool {
+    cpuinfo.lines().filter(|l| l.starts_with("flags")).any(|l| {
+        l.split_whitespace()
+            .any(|f| f == "avx512_bf16" || f == "amx_bf16")
+    })
+}
+
+/// Resolves `Auto`, and falls back from `Bf16` to fp32 (with a warning) where bf16 would be
+/// emulated: a CPU without `avx512_bf16` or AMX. On CUDA, `Auto` is fp32 and `Bf16` is kept.
+pub fn resolve_precision(p: Precision, device: DeviceKind, cpu_bf16: bool) -> ResolvedPrecision {
+    let ok = |precision| ResolvedPrecision {
+        precision,
+        warning: None,
+    };
+    match (p, device) {
+        (Precision::Fp32, _) | (Precision::Auto, DeviceKind::Cuda) => ok(Precision::Fp32),
+        (Precision::Bf16, DeviceKind::Cuda) => ok(Precision::Bf16),
+        (_, DeviceKind::Cpu) if cpu_bf16 => ok(Precision::Bf16),
+        (Precision::Auto, DeviceKind::Cpu) => ok(Precision::Fp32),
+        (Precision::Bf16, DeviceKind::Cpu) => ResolvedPrecision {
+            precision: Precision::Fp32,
+            warning: Some(
+                "precision \"bf16\" was set, but this CPU has neither avx512_bf16 nor AMX: \
+                 continuing in fp32 (the checkpoint holds fp32 weights, so nothing is lost)"
+                    .into(),
+            ),
+        },
     }
 }

@@ -7,6 +7,7 @@ pub mod augment;
 pub mod config;
 pub mod device;
 pub mod explore;
+mod ffi;
 pub mod models;
 pub mod optim;
 pub mod planner;
@@ -14,6 +15,9 @@ pub mod replay;
 pub mod world;
 
 pub use config::{BeeConfig, Method, Preset};
-pub use device::{select_device, set_torch_threads, DeviceError, DeviceKind};
+pub use device::{
+    cpu_has_bf16, resolve_precision, select_device, set_torch_threads, DeviceError, DeviceKind,
+    Precision, ResolvedPrecision,
+};
 pub use explore::{Explorer, ExplorerError, TrainStats};
 pub use replay::{EpisodeData, Replay};

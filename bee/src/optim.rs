@@ -1,16 +1,20 @@
 //! Adam with its moment estimates held in tensors we own, so that a checkpoint can save and
-//! restore them (tch's optimizers do not expose their state). Matches PyTorch's `torch.optim.Adam`
-//! without weight decay or amsgrad.
+//! restore them (tch's optimizers do not expose their state). It is `torch.optim.Adam(fused=True)`
+//! without weight decay or amsgrad: gradients come from `autograd.grad` (no zeroing, no
+//! accumulation into `.grad`), and one fused kernel per tensor updates the parameter and both
+//! moments in a single pass (`csrc/shim.cpp`).
 
 use std::collections::BTreeMap;
 use tch::nn::VarStore;
-use tch::{TchError, Tensor};
+use tch::{Kind, TchError, Tensor};
 
 /// Adam over every trainable variable of one `VarStore`.
 pub struct Adam {
     params: Vec<(String, Tensor)>,
     m: Vec<Tensor>,
     v: Vec<Tensor>,
+    /// One float step counter per parameter, as the fused kernel wants them (all equal).
+    steps: Vec<Tensor>,
     step: i64,
     /// Learning rate.
     pub lr: f64,
@@ -30,10 +34,15 @@ impl Adam {
         params.sort_by(|a, b| a.0.cmp(&b.0));
         let m = params.iter().map(|(_, p)| p.zeros_like()).collect();
         let v = params.iter().map(|(_, p)| p.zeros_like()).collect();
+        let steps = params
+            .iter()
+            .map(|(_, p)| Tensor::zeros([], (Kind::Float, p.device())))
+            .collect();
         Self {
             params,
             m,
             v,
+            steps,
             step: 0,
             lr,
             beta1: 0.9,
@@ -42,37 +51,42 @@ impl Adam {
         }
     }
 
-    /// Clears gradients, back-propagates `loss`, and applies one Adam step.
+    /// Back-propagates `loss` to the parameters and applies one Adam step.
     pub fn backward_step(&mut self, loss: &Tensor) {
-        for (_, p) in &self.params {
-            let mut g = p.grad();
-            if g.defined() {
-                let _ = g.zero_();
-            }
-        }
-        loss.backward();
+        let grads = Tensor::run_backward(&[loss], &self.inputs(), false, false);
         self.step += 1;
-        let bc1 = 1.0 - self.beta1.powi(self.step as i32);
-        let bc2 = 1.0 - self.beta2.powi(self.step as i32);
-        tch::no_grad(|| {
-            for (i, (_, p)) in self.params.iter().enumerate() {
-                let g = p.grad();
-                if !g.defined() {
-                    continue;
-                }
-                let m = &mut self.m[i];
-                let v = &mut self.v[i];
-                let _ = m
-                    .g_mul_scalar_(self.beta1)
-                    .g_add_(&(&g * (1.0 - self.beta1)));
-                let _ = v
-                    .g_mul_scalar_(self.beta2)
-                    .g_add_(&(g.square() * (1.0 - self.beta2)));
-                let denom = (&*v / bc2).sqrt() + self.eps;
-                let update = (&*m / bc1) / denom * self.lr;
-                let _ = p.shallow_clone().g_sub_(&update);
-            }
-        });
+        // A parameter the loss does not reach has no gradient: it is left as it is.
+        let used: Vec<usize> = (0..grads.len()).filter(|&i| grads[i].defined()).collect();
+        let pick = |ts: &[Tensor]| {
+            used.iter()
+                .map(|&i| ts[i].shallow_clone())
+                .collect::<Vec<_>>()
+        };
+        let params: Vec<Tensor> = used.iter().map(|&i| self.params[i].1.detach()).collect();
+        let (g, m, v, s) = (
+            pick(&grads),
+            pick(&self.m),
+            pick(&self.v),
+            pick(&self.steps),
+        );
+        fn refs(ts: &[Tensor]) -> Vec<&Tensor> {
+            ts.iter().collect()
+        }
+        crate::ffi::fused_adam(
+            &refs(&params),
+            &refs(&g),
+            &refs(&m),
+            &refs(&v),
+            &refs(&s),
+            self.lr,
+            (self.beta1, self.beta2),
+            self.eps,
+        )
+        .unwrap_or_else(|e| panic!("Adam step: {e}"));
+    }
+
+    fn inputs(&self) -> Vec<&Tensor> {
+        self.params.iter().map(|(_, p)| p).collect()
     }
 
     /// Steps taken so far.
@@ -116,6 +130,9 @@ impl Adam {
             }
         }
         self.step = step.int64_value(&[]);
+        for s in &mut self.steps {
+            let _ = s.fill_(self.step as f64);
+        }
         Ok(())
     }
 }

@@ -1,16 +1,21 @@
-//! The world model every planning method shares: the image VAE and one or more latent dynamics
-//! models (one for BEE and SMM, an ensemble for Disagreement), each with its own Adam.
+//! The world model every planning method shares: the image VAE ([`ImageModel`]) and one or more
+//! latent dynamics models (one for BEE and SMM, an ensemble for Disagreement), each with its own
+//! Adam. The two halves are separate fields so that the dynamics half of an update can run on a
+//! second thread while the VAE takes its next step (see `explore::schedule`).
 
-use crate::augment::random_crop;
+use crate::augment::random_crop_bytes;
 use crate::config::BeeConfig;
 use crate::models::dynamics::Dynamics;
 use crate::models::images_to_tensor;
-use crate::models::vae::Vae;
+use crate::models::vae::{Encoder, Vae};
 use crate::optim::Adam;
-use crate::replay::Replay;
-use rand::Rng;
+use crate::replay::SequenceBatch;
 use tch::nn::VarStore;
-use tch::{Device, Tensor};
+use tch::{Device, Kind, Tensor};
+
+/// Frames per chunk of a no-grad encode: every activation buffer stays well under glibc's
+/// mmap threshold, so it is reused from the heap instead of faulted in afresh at each update.
+const ENCODE_CHUNK: usize = 64;
 
 /// A network with its variables and optimizer.
 pub struct Trained<M> {
@@ -32,15 +37,120 @@ impl<M> Trained<M> {
     }
 }
 
+/// Where u8 frames go to become tensors: the device and the frame size.
+#[derive(Clone, Copy, Debug)]
+pub struct FrameFormat {
+    /// The models' device.
+    pub device: Device,
+    /// `(height, width)`.
+    pub image: (usize, usize),
+}
+
+impl FrameFormat {
+    /// Bytes per frame.
+    pub fn frame_len(&self) -> usize {
+        self.image.0 * self.image.1 * 3
+    }
+
+    /// `n` u8 frames as a channels_last float tensor in [0, 1] on the device.
+    pub fn frames(&self, bytes: &[u8], n: usize) -> Tensor {
+        images_to_tensor(bytes, n, self.image.0, self.image.1, self.device)
+    }
+
+    /// Encodes `n` u8 frames to latent means `[n, L]` (fp32) without gradients, in chunks.
+    pub fn encode(&self, enc: &Encoder, bytes: &[u8], n: usize) -> Tensor {
+        let fl = self.frame_len();
+        tch::no_grad(|| {
+            let parts: Vec<Tensor> = bytes[..n * fl]
+                .chunks(ENCODE_CHUNK * fl)
+                .map(|c| enc.embed(&self.frames(c, c.len() / fl)))
+                .collect();
+            match parts.len() {
+                1 => parts.into_iter().next().expect("one part"),
+                _ => Tensor::cat(&parts, 0),
+            }
+        })
+    }
+}
+
+/// The image VAE and its optimizer.
+pub struct ImageModel {
+    /// The VAE.
+    pub vae: Trained<Vae>,
+    /// How frames become its input.
+    pub format: FrameFormat,
+}
+
+impl ImageModel {
+    /// `n` u8 frames as a float tensor on the model's device.
+    pub fn frames(&self, bytes: &[u8], n: usize) -> Tensor {
+        self.format.frames(bytes, n)
+    }
+
+    /// Encodes u8 frames to latents without gradients.
+    pub fn embed(&self, bytes: &[u8], n: usize) -> Tensor {
+        let enc = tch::no_grad(|| self.vae.net.encoder());
+        self.format.encode(&enc, bytes, n)
+    }
+
+    /// Crops `n` u8 frames (the augmentation, pad `pad`), then encodes them without gradients.
+    pub fn embed_cropped(&self, bytes: &[u8], n: usize, pad: i64) -> Tensor {
+        let (h, w) = self.format.image;
+        self.embed(&random_crop_bytes(bytes, n, h, w, pad), n)
+    }
+
+    /// One VAE step on a batch of agent frames, plus example frames when given (cropped).
+    pub fn step(&mut self, agent: &[u8], examples: Option<&[u8]>, pad: i64, beta: f64) -> f64 {
+        let fl = self.format.frame_len();
+        let (h, w) = self.format.image;
+        let mut bytes = agent.to_vec();
+        if let Some(ex) = examples {
+            bytes.extend_from_slice(ex);
+        }
+        let n = bytes.len() / fl;
+        let x = self.frames(&random_crop_bytes(&bytes, n, h, w, pad), n);
+        let loss = self.vae.net.loss(&x, beta);
+        self.vae.opt.backward_step(&loss.total);
+        f64::try_from(&loss.total).unwrap_or(f64::NAN)
+    }
+}
+
+/// One step of every dynamics model on one batch of `n` sequences of horizon `h`, its frames
+/// encoded with `enc`. Returns the mean loss over the models.
+pub fn fit_dynamics(
+    models: &mut [Trained<Dynamics>],
+    enc: &Encoder,
+    format: FrameFormat,
+    batch: &SequenceBatch,
+    n: usize,
+    h: usize,
+    action_dim: usize,
+) -> f64 {
+    // One batch, encoded once, for every model of the ensemble (as Plan2Explore does): the
+    // members differ by their initialisation; encoding 32×(H+1) frames dominates the cost.
+    let z = format
+        .encode(enc, &batch.frames, n * (h + 1))
+        .view([n as i64, (h + 1) as i64, -1]);
+    let a = Tensor::from_slice(&batch.actions)
+        .view([n as i64, h as i64, action_dim as i64])
+        .to_device(format.device);
+    let mut total = 0.0;
+    for d in models.iter_mut() {
+        let loss = d.net.loss(&z, &a);
+        d.opt.backward_step(&loss);
+        total += f64::try_from(&loss).unwrap_or(f64::NAN);
+    }
+    total / models.len() as f64
+}
+
 /// VAE + dynamics ensemble.
 pub struct WorldModel {
     /// The image VAE.
-    pub vae: Trained<Vae>,
+    pub image: ImageModel,
     /// Dynamics models (≥ 1).
     pub dynamics: Vec<Trained<Dynamics>>,
-    device: Device,
-    image: (usize, usize),
-    action_dim: usize,
+    /// Actions per step.
+    pub action_dim: usize,
 }
 
 /// Losses of one world-model update.
@@ -53,15 +163,16 @@ pub struct WorldLosses {
 }
 
 impl WorldModel {
-    /// Builds the VAE and `n_dynamics` dynamics models.
+    /// Builds the VAE and `n_dynamics` dynamics models; the VAE computes in `kind`.
     pub fn new(
         cfg: &BeeConfig,
         device: Device,
+        kind: Kind,
         image: (usize, usize),
         action_dim: usize,
         n_dynamics: usize,
     ) -> Self {
-        let vae = Trained::new(device, cfg.lr, |p| Vae::new(p, cfg.latent));
+        let vae = Trained::new(device, cfg.lr, |p| Vae::with_kind(p, cfg.latent, kind));
         let dynamics = (0..n_dynamics)
             .map(|_| {
                 Trained::new(device, cfg.lr, |p| {
@@ -76,61 +187,28 @@ impl WorldModel {
             })
             .collect();
         Self {
-            vae,
+            image: ImageModel {
+                vae,
+                format: FrameFormat { device, image },
+            },
             dynamics,
-            device,
-            image,
             action_dim,
         }
     }
 
     /// `n` u8 frames as a float tensor on the model's device.
     pub fn frames(&self, bytes: &[u8], n: usize) -> Tensor {
-        images_to_tensor(bytes, n, self.image.0, self.image.1, self.device)
+        self.image.frames(bytes, n)
     }
 
     /// Encodes u8 frames to latents without gradients.
     pub fn embed(&self, bytes: &[u8], n: usize) -> Tensor {
-        tch::no_grad(|| self.vae.net.embed(&self.frames(bytes, n)))
+        self.image.embed(bytes, n)
     }
 
-    /// One VAE step on a batch of agent frames, plus example frames when given (cropped).
-    pub fn vae_step(&mut self, agent: &[u8], examples: Option<&[u8]>, pad: i64, beta: f64) -> f64 {
-        let fl = self.image.0 * self.image.1 * 3;
-        let mut x = self.frames(agent, agent.len() / fl);
-        if let Some(ex) = examples {
-            x = Tensor::cat(&[x, self.frames(ex, ex.len() / fl)], 0);
-        }
-        let loss = self.vae.net.loss(&random_crop(&x, pad), beta);
-        self.vae.opt.backward_step(&loss.total);
-        f64::try_from(&loss.total).unwrap_or(f64::NAN)
-    }
-
-    /// One step of every dynamics model on one batch of `n` sequences of horizon `h`.
-    pub fn dynamics_step(
-        &mut self,
-        replay: &Replay,
-        n: usize,
-        h: usize,
-        rng: &mut impl Rng,
-    ) -> Option<f64> {
-        // One batch, encoded once, for every model of the ensemble (as Plan2Explore does): the
-        // members differ by their initialisation; encoding 32×(H+1) frames dominates the cost.
-        let batch = replay.sample_sequences(n, h, rng)?;
-        let z = self
-            .embed(&batch.frames, n * (h + 1))
-            .view([n as i64, (h + 1) as i64, -1]);
-        let a = Tensor::from_slice(&batch.actions)
-            .view([n as i64, h as i64, self.action_dim as i64])
-            .to_device(self.device);
-        let mut total = 0.0;
-        for i in 0..self.dynamics.len() {
-            let d = &mut self.dynamics[i];
-            let loss = d.net.loss(&z, &a);
-            d.opt.backward_step(&loss);
-            total += f64::try_from(&loss).unwrap_or(f64::NAN);
-        }
-        Some(total / self.dynamics.len() as f64)
+    /// Actions per step.
+    pub fn action_dim(&self) -> usize {
+        self.action_dim
     }
 
     /// Rolls `[M, T, A]` action sequences out from `z0 [1, L]` through every dynamics model:
@@ -154,6 +232,6 @@ impl WorldModel {
 
     /// Latent size.
     pub fn latent(&self) -> i64 {
-        self.vae.net.latent
+        self.image.vae.net.latent
     }
 }

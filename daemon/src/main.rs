@@ -174,14 +174,29 @@ enum BenchCommand {
         #[arg(long, default_value_t = 10)]
         hz: u32,
     },
-    /// One BEE episode's compute (5 plans of 1000×10 + 20 updates), paper models, random data.
+    /// One episode's learning compute (5 plans of 1000×10 + 20 updates), paper models, random
+    /// data. The last line is `episode_compute_ms N`.
     Episode {
-        /// libtorch threads (0 = every core; match it when comparing with PyTorch).
+        /// libtorch threads (0 = every core; match it when comparing with PyTorch). With 2 or
+        /// more, the updates run as the two-thread pipeline.
         #[arg(long, default_value_t = 0)]
         threads: usize,
         /// Measured episodes after one warm-up; the medians are printed.
         #[arg(long, default_value_t = 5)]
         episodes: usize,
+        /// What the networks compute in: auto, bf16 or fp32.
+        #[arg(long, default_value = "auto")]
+        precision: bee::Precision,
+        /// Exploration method: bee, disagreement or smm.
+        #[arg(long, default_value = "bee")]
+        method: bee::Method,
+        /// Run the updates sequentially on all threads instead of as the two-thread pipeline.
+        #[arg(long)]
+        sequential: bool,
+        /// Also run the eager PyTorch twin (bench/torch_episode.py, BEE only) in fp32 and under
+        /// bf16 autocast, in the venv of `scripts/setup.sh --bench`, and print the ratios.
+        #[arg(long)]
+        compare: bool,
     },
 }
 
@@ -407,8 +422,23 @@ fn main() -> ExitCode {
             println!("plot: {}", out.display());
         }),
         Command::Bench {
-            what: BenchCommand::Episode { threads, episodes },
-        } => daemon::tools::bench::episode(threads, episodes),
+            what:
+                BenchCommand::Episode {
+                    threads,
+                    episodes,
+                    precision,
+                    method,
+                    sequential,
+                    compare,
+                },
+        } => daemon::tools::bench::episode(daemon::tools::bench::EpisodeBench {
+            threads,
+            episodes,
+            precision,
+            method,
+            pipeline: !sequential,
+            compare,
+        }),
         Command::Bench {
             what: BenchCommand::Bridge { bridge, steps, hz },
         } => daemon::tools::bench::bridge(bridge.as_deref(), steps, hz),

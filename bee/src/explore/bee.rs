@@ -2,7 +2,7 @@
 //! from the agent's states (0); the reward is their aggregate (max by default) probability.
 
 use super::{load_trained, save_trained, RewardModel, UpdateCtx};
-use crate::augment::{mixup_lambda, random_crop};
+use crate::augment::mixup_lambda;
 use crate::config::BeeConfig;
 use crate::models::discriminator::{bce, mixup_bce, Discriminator, EnsembleReward};
 use crate::world::Trained;
@@ -37,8 +37,9 @@ impl BeeReward {
         for m in &mut self.members {
             let pos = ctx.sample_examples(n);
             let neg = ctx.replay.sample_frames(n, ctx.rng);
-            let x = Tensor::cat(&[ctx.world.frames(&pos, n), ctx.world.frames(&neg, n)], 0);
-            let z = tch::no_grad(|| ctx.world.vae.net.embed(&random_crop(&x, ctx.cfg.crop_pad)));
+            let z = ctx
+                .image
+                .embed_cropped(&[pos, neg].concat(), 2 * n, ctx.cfg.crop_pad);
             let dev = z.device();
             let y = Tensor::cat(
                 &[

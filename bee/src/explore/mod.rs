@@ -5,13 +5,14 @@
 pub mod bee;
 pub mod disagreement;
 pub mod random;
+mod schedule;
 pub mod smm;
 
-use crate::config::{BeeConfig, DiscriminatorSchedule, Method};
-use crate::device::{select_device, DeviceError};
+use crate::config::{BeeConfig, Method};
+use crate::device::{cpu_has_bf16, resolve_precision, select_device, DeviceError, Precision};
 use crate::planner::cem;
 use crate::replay::Replay;
-use crate::world::WorldModel;
+use crate::world::{ImageModel, WorldModel};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use std::path::Path;
@@ -62,8 +63,8 @@ pub trait RewardModel {
 
 /// What a reward model may use while it trains.
 pub struct UpdateCtx<'a> {
-    /// The world model (frozen here: encode without grad).
-    pub world: &'a WorldModel,
+    /// The image model (frozen here: encode without grad).
+    pub image: &'a ImageModel,
     /// Agent data.
     pub replay: &'a Replay,
     /// Example frames (`K · frame_len` bytes).
@@ -102,6 +103,9 @@ pub struct TrainStats {
     pub reward_loss: Option<f64>,
     /// Dynamics horizon used.
     pub horizon: usize,
+    /// With the two-thread schedule: seconds the dynamics thread worked while the main thread
+    /// ran (the overlap the pipeline bought).
+    pub pipeline_overlap_s: Option<f64>,
 }
 
 /// Errors of building or restoring an explorer.
@@ -130,6 +134,7 @@ pub enum ExplorerError {
 /// An explorer: world model + reward model + planner + training schedule.
 pub struct Explorer {
     cfg: BeeConfig,
+    precision_warning: Option<String>,
     device: Device,
     action_dim: usize,
     frame_len: usize,
@@ -166,13 +171,16 @@ impl Explorer {
             return Err(ExplorerError::NoExamples(cfg.method.as_str()));
         }
         let device = select_device(cfg.device)?;
+        let resolved = resolve_precision(cfg.precision, cfg.device, cpu_has_bf16());
+        let mut cfg = cfg;
+        cfg.precision = resolved.precision;
         tch::manual_seed(seed as i64);
         let n_dyn = if cfg.method == Method::Disagreement {
             cfg.disagreement_models
         } else {
             1
         };
-        let world = WorldModel::new(&cfg, device, image, action_dim, n_dyn);
+        let world = WorldModel::new(&cfg, device, cfg.precision.kind(), image, action_dim, n_dyn);
         let reward: Box<dyn RewardModel> = match cfg.method {
             Method::Bee => Box::new(bee::BeeReward::new(&cfg, device)),
             Method::Disagreement => Box::new(disagreement::DisagreementReward),
@@ -181,6 +189,7 @@ impl Explorer {
         };
         Ok(Self {
             cfg,
+            precision_warning: resolved.warning,
             device,
             action_dim,
             frame_len,
@@ -268,61 +277,19 @@ impl Explorer {
 
     /// The training after an episode: U updates of VAE and dynamics (and the reward model when it
     /// trains every update), then the per-episode reward-model update. `episodes` is the number of
-    /// episodes collected so far (it sets the dynamics horizon). Random trains nothing.
+    /// episodes collected so far (it sets the dynamics horizon). Random trains nothing. With two
+    /// or more intra-op threads the updates run as a two-thread pipeline (`schedule`).
     pub fn train(&mut self, replay: &Replay, episodes: usize) -> TrainStats {
         let h = self.cfg.horizon_at(episodes);
-        let mut stats = TrainStats {
-            horizon: h,
-            ..Default::default()
-        };
-        if self.cfg.method == Method::Random || replay.is_empty() {
-            return stats;
-        }
-        let (mut vae, mut dyn_, mut rew) = (Vec::new(), Vec::new(), Vec::new());
-        let bs = self.cfg.batch_size;
-        for _ in 0..self.cfg.updates_per_episode {
-            let agent = replay.sample_frames(bs, &mut self.rng);
-            let ex = (self.cfg.vae_examples && !self.examples.is_empty())
-                .then(|| sample_examples(&self.examples, self.frame_len, bs, &mut self.rng));
-            vae.push(self.world.vae_step(
-                &agent,
-                ex.as_deref(),
-                self.cfg.crop_pad,
-                self.cfg.vae_beta,
-            ));
-            if let Some(l) = self.world.dynamics_step(replay, bs, h, &mut self.rng) {
-                dyn_.push(l);
-            }
-            let every = self.cfg.method == Method::Smm
-                || self.cfg.discriminator_schedule == DiscriminatorSchedule::EveryUpdate;
-            if every {
-                rew.extend(self.reward_update(replay, false));
-            }
-        }
-        if self.cfg.discriminator_schedule == DiscriminatorSchedule::PerEpisode {
-            rew.extend(self.reward_update(replay, true));
-        }
-        let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
-        stats.vae_loss = mean(&vae);
-        stats.dynamics_loss = mean(&dyn_);
-        stats.reward_loss = mean(&rew);
-        stats
-    }
-
-    /// One reward-model update: the per-update one, or with `per_episode` the end-of-episode one.
-    fn reward_update(&mut self, replay: &Replay, per_episode: bool) -> Option<f64> {
-        let mut ctx = UpdateCtx {
-            world: &self.world,
-            replay,
-            examples: &self.examples,
+        schedule::Round {
             cfg: &self.cfg,
+            world: &mut self.world,
+            reward: self.reward.as_mut(),
+            examples: &self.examples,
             rng: &mut self.rng,
-        };
-        if per_episode {
-            self.reward.update_per_episode(&mut ctx)
-        } else {
-            self.reward.update(&mut ctx)
+            frame_len: self.frame_len,
         }
+        .run(replay, h, self.cfg.pipeline)
     }
 
     /// Writes every model's variables and optimizer state into `dir` (created if needed).
@@ -332,7 +299,7 @@ impl Explorer {
             source,
         };
         std::fs::create_dir_all(dir).map_err(|e| ck(dir, tch::TchError::Io(e)))?;
-        save_trained(&self.world.vae, &dir.join("vae")).map_err(|e| ck(dir, e))?;
+        save_trained(&self.world.image.vae, &dir.join("vae")).map_err(|e| ck(dir, e))?;
         for (i, d) in self.world.dynamics.iter().enumerate() {
             save_trained(d, &dir.join(format!("dynamics{i}"))).map_err(|e| ck(dir, e))?;
         }
@@ -345,16 +312,26 @@ impl Explorer {
             path: dir.display().to_string(),
             source,
         };
-        load_trained(&mut self.world.vae, &dir.join("vae")).map_err(ck)?;
+        load_trained(&mut self.world.image.vae, &dir.join("vae")).map_err(ck)?;
         for (i, d) in self.world.dynamics.iter_mut().enumerate() {
             load_trained(d, &dir.join(format!("dynamics{i}"))).map_err(ck)?;
         }
         self.reward.load(dir).map_err(ck)
     }
 
-    /// The settings.
+    /// The settings, with `precision` resolved to what runs here.
     pub fn config(&self) -> &BeeConfig {
         &self.cfg
+    }
+
+    /// The precision the networks compute in (`Bf16` or `Fp32`).
+    pub fn precision(&self) -> Precision {
+        self.cfg.precision
+    }
+
+    /// Why the precision asked for is not the one used, if it is not.
+    pub fn precision_warning(&self) -> Option<&str> {
+        self.precision_warning.as_deref()
     }
 
     /// The world model (for diagnostics and tests).

@@ -43,8 +43,8 @@ impl RewardModel for SmmReward {
         let n = ctx.cfg.batch_size;
         let ex = ctx.sample_examples(n);
         let ag = ctx.replay.sample_frames(n, ctx.rng);
-        let z_ex = ctx.world.embed(&ex, n);
-        let z_ag = ctx.world.embed(&ag, n);
+        let z_ex = ctx.image.embed(&ex, n);
+        let z_ag = ctx.image.embed(&ag, n);
         let mut total = 0.0;
         for (model, z) in [(&mut self.examples, z_ex), (&mut self.agent, z_ag)] {
             let loss = model.net.neg_elbo(&z).mean(Kind::Float);

@@ -4,14 +4,35 @@
 //! the stride-1 convs padded as in the released code so the last map is 2×2×256, then FC
 //! 1024→512→2L (mean, log-variance). Decoder: FC [128,128,128], then transposed convs
 //! (128,5,2) (64,5,2) (32,6,2) (3,6,2) from a 1×1 map to 64×64, ReLU between, sigmoid at the end.
+//!
+//! Frames flow in channels_last (NHWC) memory order end to end, so oneDNN never reorders
+//! activations between layers. In bf16 the convolutions and matmuls run on bfloat16 casts of
+//! the fp32 master weights (the cast's backward hands fp32 gradients to them); the latent head
+//! (`enc_fc2`), the final sigmoid and the loss stay fp32.
 
-use tch::nn::{self, Module};
+use crate::models::cast;
+use tch::nn;
 use tch::{Kind, Tensor};
 
 /// Image side the architecture is built for.
 pub const IMAGE_SIZE: i64 = 64;
 
-/// The VAE's networks.
+/// Encoder convolutions: (out channels, kernel, stride).
+const ENCODER: [(i64, i64, i64); 8] = [
+    (32, 4, 2),
+    (32, 3, 1),
+    (64, 4, 2),
+    (64, 3, 1),
+    (128, 4, 2),
+    (128, 3, 1),
+    (256, 4, 2),
+    (256, 3, 1),
+];
+
+/// Decoder transposed convolutions: (out channels, kernel), stride 2.
+const DECODER: [(i64, i64); 4] = [(128, 5), (64, 5), (32, 6), (3, 6)];
+
+/// The VAE's networks (fp32 master weights).
 pub struct Vae {
     convs: Vec<nn::Conv2D>,
     fc1: nn::Linear,
@@ -20,6 +41,40 @@ pub struct Vae {
     deconvs: Vec<nn::ConvTranspose2D>,
     /// Latent size L.
     pub latent: i64,
+    kind: Kind,
+}
+
+/// The encoder's weights in the compute precision: differentiable casts of the master weights
+/// (a training step) or a detached snapshot (no-grad encodes, also on another thread).
+pub struct Encoder {
+    convs: Vec<(Tensor, Tensor)>,
+    fc1: (Tensor, Tensor),
+    fc2: (Tensor, Tensor),
+    kind: Kind,
+}
+
+impl Encoder {
+    /// `(mean, logvar)`, each `[N, L]` fp32, of `[N,3,64,64]` frames in [0,1].
+    pub fn forward(&self, x: &Tensor) -> (Tensor, Tensor) {
+        let mut h = cast(x, self.kind);
+        for ((w, b), (_, _, s)) in self.convs.iter().zip(ENCODER) {
+            let pad = if s == 1 { 1 } else { 0 };
+            h = h.conv2d(w, Some(b), [s, s], [pad, pad], [1, 1], 1).relu_();
+        }
+        // flatten follows the logical NCHW order (copying out of NHWC), as the released code.
+        let h = h.flatten(1, -1);
+        let h = h.linear(&self.fc1.0, Some(&self.fc1.1)).relu_();
+        let out = h
+            .to_kind(Kind::Float)
+            .linear(&self.fc2.0, Some(&self.fc2.1));
+        let parts = out.chunk(2, 1);
+        (parts[0].shallow_clone(), parts[1].shallow_clone())
+    }
+
+    /// The posterior mean, `[N, L]` fp32.
+    pub fn embed(&self, x: &Tensor) -> Tensor {
+        self.forward(x).0
+    }
 }
 
 /// What one VAE loss evaluation produced.
@@ -33,21 +88,16 @@ pub struct VaeLoss {
 }
 
 impl Vae {
-    /// Builds the VAE under `p` with latent size `latent`.
+    /// Builds the VAE under `p` with latent size `latent`, computing in fp32.
     pub fn new(p: nn::Path, latent: i64) -> Self {
-        let spec: [(i64, i64, i64); 8] = [
-            (32, 4, 2),
-            (32, 3, 1),
-            (64, 4, 2),
-            (64, 3, 1),
-            (128, 4, 2),
-            (128, 3, 1),
-            (256, 4, 2),
-            (256, 3, 1),
-        ];
+        Self::with_kind(p, latent, Kind::Float)
+    }
+
+    /// Builds the VAE computing in `kind` (`Float` or `BFloat16`); weights are fp32 either way.
+    pub fn with_kind(p: nn::Path, latent: i64, kind: Kind) -> Self {
         let mut convs = Vec::new();
         let mut cin = 3;
-        for (i, (cout, k, s)) in spec.into_iter().enumerate() {
+        for (i, (cout, k, s)) in ENCODER.into_iter().enumerate() {
             let padding = if s == 1 { 1 } else { 0 };
             let cfg = nn::ConvConfig {
                 stride: s,
@@ -64,10 +114,9 @@ impl Vae {
             nn::linear(&p / "dec_fc1", 128, 128, Default::default()),
             nn::linear(&p / "dec_fc2", 128, 128, Default::default()),
         ];
-        let dspec: [(i64, i64); 4] = [(128, 5), (64, 5), (32, 6), (3, 6)];
         let mut deconvs = Vec::new();
         let mut cin = 128;
-        for (i, (cout, k)) in dspec.into_iter().enumerate() {
+        for (i, (cout, k)) in DECODER.into_iter().enumerate() {
             let cfg = nn::ConvTransposeConfig {
                 stride: 2,
                 ..Default::default()
@@ -88,19 +137,53 @@ impl Vae {
             dec_fc,
             deconvs,
             latent,
+            kind,
         }
+    }
+
+    /// The compute kind.
+    pub fn kind(&self) -> Kind {
+        self.kind
+    }
+
+    /// The encoder as differentiable casts of the master weights.
+    pub fn encoder(&self) -> Encoder {
+        let c = |t: &Tensor| cast(t, self.kind);
+        fn bias(b: &Option<Tensor>) -> &Tensor {
+            b.as_ref().expect("layers have biases")
+        }
+        Encoder {
+            convs: self
+                .convs
+                .iter()
+                .map(|l| (c(&l.ws), c(bias(&l.bs))))
+                .collect(),
+            fc1: (c(&self.fc1.ws), c(bias(&self.fc1.bs))),
+            fc2: (
+                self.fc2.ws.shallow_clone(),
+                bias(&self.fc2.bs).shallow_clone(),
+            ),
+            kind: self.kind,
+        }
+    }
+
+    /// A detached copy of the encoder as it is now: later optimizer steps do not change it.
+    pub fn snapshot(&self) -> Encoder {
+        tch::no_grad(|| {
+            let e = self.encoder();
+            let own = |t: Tensor| t.detach().copy();
+            Encoder {
+                convs: e.convs.into_iter().map(|(w, b)| (own(w), own(b))).collect(),
+                fc1: (own(e.fc1.0), own(e.fc1.1)),
+                fc2: (own(e.fc2.0), own(e.fc2.1)),
+                kind: e.kind,
+            }
+        })
     }
 
     /// Encodes `[N,3,64,64]` frames in [0,1] into `(mean, logvar)`, each `[N, L]`.
     pub fn encode(&self, x: &Tensor) -> (Tensor, Tensor) {
-        let mut h = x.shallow_clone();
-        for c in &self.convs {
-            h = c.forward(&h).relu();
-        }
-        let h = self.fc1.forward(&h.flatten(1, -1)).relu();
-        let out = self.fc2.forward(&h);
-        let parts = out.chunk(2, 1);
-        (parts[0].shallow_clone(), parts[1].shallow_clone())
+        self.encoder().forward(x)
     }
 
     /// The latent used for dynamics and planning: the posterior mean.
@@ -108,17 +191,26 @@ impl Vae {
         self.encode(x).0
     }
 
-    /// Decodes `[N, L]` latents into `[N,3,64,64]` frames in [0,1].
+    /// Decodes `[N, L]` latents into `[N,3,64,64]` fp32 frames in [0,1] (channels_last).
     pub fn decode(&self, z: &Tensor) -> Tensor {
-        let mut h = z.shallow_clone();
+        let k = self.kind;
+        let mut h = cast(z, k);
         for l in &self.dec_fc {
-            h = l.forward(&h).relu();
+            h = h
+                .linear(&cast(&l.ws, k), l.bs.as_ref().map(|b| cast(b, k)))
+                .relu_();
         }
-        let mut h = h.view([-1, 128, 1, 1]);
+        // [N, 128] as a 1×1 NHWC map: channels_last strides from the first transposed conv on.
+        let mut h = h.view([-1, 1, 1, 128]).permute([0, 3, 1, 2]);
         let last = self.deconvs.len() - 1;
         for (i, d) in self.deconvs.iter().enumerate() {
-            h = d.forward(&h);
-            h = if i == last { h.sigmoid() } else { h.relu() };
+            let b = d.bs.as_ref().map(|b| cast(b, k));
+            h = h.conv_transpose2d(&cast(&d.ws, k), b, [2, 2], [0, 0], [0, 0], 1, [1, 1]);
+            h = if i == last {
+                h.to_kind(Kind::Float).sigmoid()
+            } else {
+                h.relu_()
+            };
         }
         h
     }
@@ -129,7 +221,7 @@ impl Vae {
         let std = (&logvar * 0.5).exp();
         let z = &mu + &std * std.randn_like();
         let recon_x = self.decode(&z);
-        let recon = (recon_x - x)
+        let recon = (recon_x - x.to_kind(Kind::Float))
             .square()
             .sum_dim_intlist([1i64, 2, 3].as_slice(), false, Kind::Float)
             .mean(Kind::Float);

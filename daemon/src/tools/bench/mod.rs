@@ -4,4 +4,4 @@ mod bridge;
 mod episode;
 
 pub use bridge::bridge;
-pub use episode::episode;
+pub use episode::{episode, EpisodeBench};
