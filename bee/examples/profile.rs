@@ -90,6 +90,26 @@ fn main() {
     time("one plan (1000 x 10, 3 discriminators)", 10, || {
         let _ = explorer.plan(&frame, 1000);
     });
+    let models: Vec<&bee::models::dynamics::Dynamics> =
+        world.dynamics.iter().map(|d| &d.net).collect();
+    let stack = bee::models::stack::DynamicsStack::new(&models, precision.kind());
+    let z0 = tch::Tensor::randn([1, 256], (tch::Kind::Float, tch::Device::Cpu));
+    let seqs = tch::Tensor::rand([1000, 10, 5], (tch::Kind::Float, tch::Device::Cpu));
+    time("  rollout 1000 x 10 (stacked)", 10, || {
+        let _ = stack.rollout(&z0, &seqs);
+    });
+    let preds = stack.rollout(&z0, &seqs).view([10000, 256]);
+    let d = bee::models::discriminator::Discriminator::new(
+        tch::nn::VarStore::new(tch::Device::Cpu).root(),
+        256,
+    );
+    let dstack = bee::models::stack::DiscriminatorStack::new(&[&d, &d, &d], precision.kind());
+    time("  3 discriminators on 10000 latents", 10, || {
+        let _ = dstack.probs(&preds);
+    });
+    time("  embed one frame", 10, || {
+        let _ = world.image.embed(&frame, 1);
+    });
     time("whole train()", 2, || {
         explorer.train(&replay, 1000);
     });

@@ -80,8 +80,8 @@ pub struct BeeConfig {
     pub method: Method,
     /// Where tensors live.
     pub device: DeviceKind,
-    /// What the networks compute in: `auto` (bf16 where the CPU has `avx512_bf16` or AMX, else
-    /// fp32), `bf16` or `fp32`. A run records the resolved value.
+    /// What the networks compute in: `fp32` (default), `bf16`, or `auto` (bf16 where the CPU has
+    /// `avx512_bf16` or AMX, else fp32). A run records the resolved value.
     pub precision: Precision,
     /// libtorch intra-op threads; 0 = all cores but one.
     pub torch_threads: usize,
@@ -152,7 +152,7 @@ impl BeeConfig {
         let paper = Self {
             method: Method::Bee,
             device: DeviceKind::Cpu,
-            precision: Precision::Auto,
+            precision: Precision::Fp32,
             torch_threads: 0,
             pipeline: true,
             latent: 256,

@@ -36,20 +36,41 @@ pub fn select_device(kind: DeviceKind) -> Result<Device, DeviceError> {
     }
 }
 
-/// Caps libtorch's intra-op threads, so that the async runtime and the renderer keep a core.
-///
-/// `0` means "all cores but one" (at least one).
-pub fn set_torch_threads(threads: usize) -> usize {
+/// Sets libtorch's intra-op threads and returns the count. `0` means every core, or with
+/// `leave_a_core` every core but one (at least one), so that an HTTP runtime keeps a core.
+pub fn set_torch_threads(threads: usize, leave_a_core: bool) -> usize {
     let n = if threads == 0 {
-        std::thread::available_parallelism()
-            .map_or(1, |n| n.get())
-            .saturating_sub(1)
-            .max(1)
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        if leave_a_core {
+            cores.saturating_sub(1).max(1)
+        } else {
+            cores
+        }
     } else {
         threads
     };
     tch::set_num_threads(n as i32);
     n
+}
+
+/// Makes the process run with `OMP_WAIT_POLICY=PASSIVE`, re-executing itself once when the
+/// variable is unset. libgomp reads it when libtorch loads, before `main`, so setting it later
+/// has no effect; by default its threads spin at every barrier and burn a core that the other
+/// half of the training pipeline (or the renderer) needs. An explicit value is kept.
+pub fn ensure_passive_omp_wait() {
+    if std::env::var_os("OMP_WAIT_POLICY").is_some() {
+        return;
+    }
+    use std::os::unix::process::CommandExt;
+    let Ok(exe) = std::env::current_exe() else {
+        return;
+    };
+    let err = std::process::Command::new(exe)
+        .args(std::env::args_os().skip(1))
+        .env("OMP_WAIT_POLICY", "PASSIVE")
+        .exec();
+    // Only reached when exec failed: go on with libgomp's default.
+    eprintln!("warning: could not re-execute with OMP_WAIT_POLICY=PASSIVE ({err}); continuing");
 }
 
 impl std::str::FromStr for DeviceKind {
@@ -72,11 +93,12 @@ impl std::str::FromStr for DeviceKind {
 #[serde(rename_all = "lowercase")]
 pub enum Precision {
     /// bf16 where the CPU has `avx512_bf16` or AMX, else fp32 (resolved when a run starts).
-    #[default]
     Auto,
     /// bfloat16 compute with fp32 master weights.
     Bf16,
-    /// float32 throughout.
+    /// float32 throughout: the default until a full-length run has shown that bf16 learns the
+    /// same (the fixed-batch check in `bee/tests/precision.rs` passes; see `docs/results`).
+    #[default]
     Fp32,
 }
 
@@ -157,5 +179,41 @@ pub fn resolve_precision(p: Precision, device: DeviceKind, cpu_bf16: bool) -> Re
                     .into(),
             ),
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bf16_is_found_in_cpuinfo_flags_and_resolved_per_device() {
+        let amx = "processor\t: 0\nflags\t\t: fpu sse2 avx512f amx_bf16 amx_tile\n";
+        let avx = "flags\t\t: fpu avx512f avx512_bf16\n";
+        let none = "flags\t\t: fpu sse2 avx2 avx512f\nbugs\t\t: amx_bf16\n";
+        assert!(cpuinfo_has_bf16(amx) && cpuinfo_has_bf16(avx));
+        assert!(!cpuinfo_has_bf16(none), "only the flags line counts");
+        let r = |p, d, b| resolve_precision(p, d, b);
+        assert_eq!(
+            r(Precision::Auto, DeviceKind::Cpu, true).precision,
+            Precision::Bf16
+        );
+        assert_eq!(
+            r(Precision::Auto, DeviceKind::Cpu, false).precision,
+            Precision::Fp32
+        );
+        assert_eq!(
+            r(Precision::Auto, DeviceKind::Cuda, true).precision,
+            Precision::Fp32
+        );
+        assert_eq!(
+            r(Precision::Fp32, DeviceKind::Cpu, true).precision,
+            Precision::Fp32
+        );
+        let fallback = r(Precision::Bf16, DeviceKind::Cpu, false);
+        assert_eq!(fallback.precision, Precision::Fp32);
+        assert!(fallback.warning.unwrap().contains("continuing in fp32"));
+        assert!(r(Precision::Bf16, DeviceKind::Cpu, true).warning.is_none());
+        assert!("bf17".parse::<Precision>().unwrap_err().contains("bf16"));
     }
 }

@@ -7,13 +7,16 @@ use bee::{BeeConfig, Explorer, Method, Precision, Preset, Replay, TrainStats};
 use common::{episode, examples, frame, FL};
 use rand::SeedableRng;
 
+/// Losses of each round, the plan made afterwards, and `(name, bytes)` of each checkpoint file.
+type Outcome = (Vec<TrainStats>, Vec<f32>, Vec<(String, Vec<u8>)>);
+
 /// Trains one tiny explorer for three rounds with `threads` intra-op threads; returns the
 /// losses, a plan made afterwards, and every checkpoint file's bytes.
 fn run(
     method: Method,
     precision: Precision,
     threads: i32,
-) -> (Vec<TrainStats>, Vec<f32>, Vec<(String, Vec<u8>)>) {
+) -> Outcome {
     tch::set_num_threads(threads);
     let mut rng = rand::rngs::StdRng::seed_from_u64(1);
     let mut replay = Replay::new(500, FL, 5);

@@ -53,11 +53,13 @@ fn rpath(dir: &Path) {
 }
 
 /// Exposes the native library folders and the git revision to the crate as compile-time
-/// environment variables (`BEED_LIBTORCH_LIB`, `BEED_MUJOCO_LIB`, `BEED_GIT_REV`), for `doctor`
-/// and for dataset provenance.
+/// environment variables (`BEED_LIBTORCH_LIB`, `BEED_TORCH_CUDA` = 1 for a build against the
+/// CUDA libtorch, `BEED_MUJOCO_LIB`, `BEED_GIT_REV`), for `doctor` and for dataset provenance.
 pub fn provenance() {
     if let Some(dir) = dir_from_env("LIBTORCH", Some("lib")) {
         println!("cargo:rustc-env=BEED_LIBTORCH_LIB={}", dir.display());
+        let cuda = dir.join("libtorch_cuda.so").exists();
+        println!("cargo:rustc-env=BEED_TORCH_CUDA={}", u8::from(cuda));
     }
     if let Some(dir) = dir_from_env("MUJOCO_DYNAMIC_LINK_DIR", None) {
         println!("cargo:rustc-env=BEED_MUJOCO_LIB={}", dir.display());

@@ -210,7 +210,7 @@ fn refuse_overwrite(out: &std::path::Path, force: bool) -> Result<()> {
 
 fn train_sv2p_cmd(a: TrainSv2p) -> Result<()> {
     refuse_overwrite(&a.out, a.force)?;
-    let threads = bee::set_torch_threads(a.compute.threads);
+    let threads = bee::set_torch_threads(a.compute.threads, false);
     let device = bee::select_device(a.compute.device)?;
     let arg: DatasetArg = a.data.dataset.parse()?;
     let reader = arg.open(&a.data.data_dir)?;
@@ -263,7 +263,7 @@ fn train_sv2p_cmd(a: TrainSv2p) -> Result<()> {
 fn train_reward_cmd(a: TrainReward) -> Result<()> {
     use offline::reward::{from_dataset, from_folders, save_reward, train_reward, RewardConfig};
     refuse_overwrite(&a.out, a.force)?;
-    let threads = bee::set_torch_threads(a.compute.threads);
+    let threads = bee::set_torch_threads(a.compute.threads, false);
     let device = bee::select_device(a.compute.device)?;
     let (set, dref) = match (&a.positives, &a.negatives, &a.dataset, &a.task) {
         (Some(p), Some(n), None, _) => (from_folders(p, n)?, None),
@@ -306,7 +306,7 @@ fn foresight_cmd(a: EvalForesight) -> Result<()> {
         TrialResult,
     };
     use offline::train::load_sv2p;
-    bee::set_torch_threads(a.threads);
+    bee::set_torch_threads(a.threads, false);
     let task = sim::DownstreamTask::by_name(&a.task)?;
     let cfg = ForesightConfig {
         cem: bee::planner::cem::CemConfig {

@@ -5,6 +5,7 @@ use super::{load_trained, save_trained, RewardModel, UpdateCtx};
 use crate::augment::mixup_lambda;
 use crate::config::BeeConfig;
 use crate::models::discriminator::{bce, mixup_bce, Discriminator, EnsembleReward};
+use crate::models::stack::DiscriminatorStack;
 use crate::world::Trained;
 use std::path::Path;
 use tch::{Device, Kind, Tensor};
@@ -13,6 +14,8 @@ use tch::{Device, Kind, Tensor};
 pub struct BeeReward {
     members: Vec<Trained<Discriminator>>,
     mode: EnsembleReward,
+    /// The members frozen for planning (dropped whenever they train or load).
+    stack: Option<DiscriminatorStack>,
 }
 
 impl BeeReward {
@@ -24,6 +27,7 @@ impl BeeReward {
         Self {
             members,
             mode: cfg.ensemble_reward,
+            stack: None,
         }
     }
 
@@ -32,6 +36,7 @@ impl BeeReward {
         if ctx.examples.is_empty() || ctx.replay.is_empty() {
             return None;
         }
+        self.stack = None;
         let n = ctx.cfg.batch_size;
         let mut total = 0.0;
         for m in &mut self.members {
@@ -60,28 +65,33 @@ impl BeeReward {
         Some(total / self.members.len() as f64)
     }
 
-    /// Reward aggregated over the members (also used by tests).
+    /// Reward aggregated over the members (also used by tests): through the frozen batched
+    /// copy when planning has prepared one, else member by member in fp32.
     pub fn reward(&self, z: &Tensor) -> Tensor {
-        let probs: Vec<Tensor> = self
-            .members
-            .iter()
-            .map(|m| m.net.logits(z, false).sigmoid())
-            .collect();
-        match self.mode {
-            EnsembleReward::Single => probs[0].shallow_clone(),
-            EnsembleReward::Max => Tensor::stack(&probs, 0).amax([0i64].as_slice(), false),
-            EnsembleReward::MeanVar => {
-                let p = Tensor::stack(&probs, 0);
-                p.mean_dim([0i64].as_slice(), false, Kind::Float)
-                    + p.var_dim([0i64].as_slice(), false, false)
-            }
-        }
+        let p = match &self.stack {
+            Some(s) => s.probs(z),
+            None => Tensor::stack(
+                &self
+                    .members
+                    .iter()
+                    .map(|m| m.net.logits(z, false).sigmoid())
+                    .collect::<Vec<_>>(),
+                0,
+            ),
+        };
+        self.mode.aggregate(&p)
     }
 }
 
 impl RewardModel for BeeReward {
     fn latent_reward(&self, z: &Tensor) -> Option<Tensor> {
         Some(self.reward(z))
+    }
+    fn prepare_plan(&mut self, kind: Kind) {
+        if self.stack.is_none() {
+            let members: Vec<&Discriminator> = self.members.iter().map(|m| &m.net).collect();
+            self.stack = Some(DiscriminatorStack::new(&members, kind));
+        }
     }
     fn update(&mut self, ctx: &mut UpdateCtx) -> Option<f64> {
         self.step(ctx)
@@ -96,6 +106,7 @@ impl RewardModel for BeeReward {
         Ok(())
     }
     fn load(&mut self, dir: &Path) -> Result<(), tch::TchError> {
+        self.stack = None;
         for (i, m) in self.members.iter_mut().enumerate() {
             load_trained(m, &dir.join(format!("discriminator{i}")))?;
         }

@@ -10,6 +10,9 @@ pub mod smm;
 
 use crate::config::{BeeConfig, Method};
 use crate::device::{cpu_has_bf16, resolve_precision, select_device, DeviceError, Precision};
+use crate::models::dynamics::Dynamics;
+use crate::models::stack::DynamicsStack;
+use crate::models::vae::Encoder;
 use crate::planner::cem;
 use crate::replay::Replay;
 use crate::world::{ImageModel, WorldModel};
@@ -43,6 +46,10 @@ pub trait RewardModel {
     fn transition_rewards(&self, next_z: &Tensor, _one_step: &Tensor) -> Tensor {
         self.latent_reward(next_z).expect("state-reward model")
     }
+
+    /// Makes whatever planning reuses until the next update (frozen copies in `kind`); called
+    /// before the plans of an episode. Updates and loads must drop it.
+    fn prepare_plan(&mut self, _kind: Kind) {}
 
     /// Called in each of the U updates after an episode; returns a loss when it trained.
     fn update(&mut self, _ctx: &mut UpdateCtx) -> Option<f64> {
@@ -134,6 +141,9 @@ pub enum ExplorerError {
 /// An explorer: world model + reward model + planner + training schedule.
 pub struct Explorer {
     cfg: BeeConfig,
+    /// The encoder and dynamics frozen for planning, made at the first plan after a round of
+    /// training (the weights do not change within an episode).
+    plan_models: Option<(Encoder, DynamicsStack)>,
     precision_warning: Option<String>,
     device: Device,
     action_dim: usize,
@@ -189,6 +199,7 @@ impl Explorer {
         };
         Ok(Self {
             cfg,
+            plan_models: None,
             precision_warning: resolved.warning,
             device,
             action_dim,
@@ -227,11 +238,18 @@ impl Explorer {
                 .map(|_| self.rng.gen_range(-1.0f32..=1.0))
                 .collect();
         }
-        let z0 = self.world.embed(frame, 1);
-        let world = &self.world;
+        let kind = self.cfg.precision.kind();
+        if self.plan_models.is_none() {
+            let models: Vec<&Dynamics> = self.world.dynamics.iter().map(|d| &d.net).collect();
+            let encoder = self.world.image.vae.net.snapshot();
+            self.plan_models = Some((encoder, DynamicsStack::new(&models, kind)));
+            self.reward.prepare_plan(kind);
+        }
+        let (encoder, dynamics) = self.plan_models.as_ref().expect("just made");
+        let z0 = self.world.image.format.encode(encoder, frame, 1);
         let reward = &self.reward;
         let plan = cem::plan(&self.cfg.planner, a, -1.0, 1.0, self.device, |seqs| {
-            reward.trajectory_score(&world.rollout(&z0, seqs))
+            reward.trajectory_score(&dynamics.rollout(&z0, seqs))
         });
         let mut actions: Vec<f32> =
             Vec::<f32>::try_from(plan.actions.flatten(0, -1)).expect("f32 plan");
@@ -281,6 +299,7 @@ impl Explorer {
     /// or more intra-op threads the updates run as a two-thread pipeline (`schedule`).
     pub fn train(&mut self, replay: &Replay, episodes: usize) -> TrainStats {
         let h = self.cfg.horizon_at(episodes);
+        self.plan_models = None;
         schedule::Round {
             cfg: &self.cfg,
             world: &mut self.world,
@@ -312,6 +331,7 @@ impl Explorer {
             path: dir.display().to_string(),
             source,
         };
+        self.plan_models = None;
         load_trained(&mut self.world.image.vae, &dir.join("vae")).map_err(ck)?;
         for (i, d) in self.world.dynamics.iter_mut().enumerate() {
             load_trained(d, &dir.join(format!("dynamics{i}"))).map_err(ck)?;

@@ -34,7 +34,12 @@ impl SmmReward {
 
 impl RewardModel for SmmReward {
     fn latent_reward(&self, z: &Tensor) -> Option<Tensor> {
-        Some(self.examples.net.log_density(z) * self.example_weight - self.agent.net.log_density(z))
+        // The densities are fp32 models; planned latents may come in bf16.
+        let z = z.to_kind(Kind::Float);
+        Some(
+            self.examples.net.log_density(&z) * self.example_weight
+                - self.agent.net.log_density(&z),
+        )
     }
     fn update(&mut self, ctx: &mut UpdateCtx) -> Option<f64> {
         if ctx.examples.is_empty() || ctx.replay.is_empty() {

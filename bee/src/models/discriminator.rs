@@ -55,43 +55,15 @@ impl Discriminator {
     }
 }
 
-/// The ensemble, each member in its own variable namespace.
-pub struct Ensemble {
-    /// The members.
-    pub members: Vec<Discriminator>,
-    /// Reward aggregation.
-    pub reward: EnsembleReward,
-}
-
-impl Ensemble {
-    /// Builds `n` members under `p`.
-    pub fn new(p: nn::Path, latent: i64, n: usize, reward: EnsembleReward) -> Self {
-        let members = (0..n)
-            .map(|i| Discriminator::new(&p / format!("d{i}"), latent))
-            .collect();
-        Self { members, reward }
-    }
-
-    /// Exploration reward `[N]` for latents `[N, L]`: probabilities aggregated over members.
-    pub fn reward(&self, z: &Tensor) -> Tensor {
-        match self.reward {
-            EnsembleReward::Single => self.members[0].logits(z, false).sigmoid(),
-            _ => {
-                let p = Tensor::stack(
-                    &self
-                        .members
-                        .iter()
-                        .map(|m| m.logits(z, false).sigmoid())
-                        .collect::<Vec<_>>(),
-                    0,
-                );
-                match self.reward {
-                    EnsembleReward::Max => p.amax([0i64].as_slice(), false),
-                    _ => {
-                        p.mean_dim([0i64].as_slice(), false, Kind::Float)
-                            + p.var_dim([0i64].as_slice(), false, false)
-                    }
-                }
+impl EnsembleReward {
+    /// The reward `[N]` from the members' probabilities `[D, N]`.
+    pub fn aggregate(self, p: &Tensor) -> Tensor {
+        match self {
+            EnsembleReward::Single => p.select(0, 0),
+            EnsembleReward::Max => p.amax([0i64].as_slice(), false),
+            EnsembleReward::MeanVar => {
+                p.mean_dim([0i64].as_slice(), false, Kind::Float)
+                    + p.var_dim([0i64].as_slice(), false, false)
             }
         }
     }

@@ -3,9 +3,14 @@
 //!
 //! Two architectures: the paper's LSTM [128] followed by FC [128,128,128,L] (the default), and the
 //! released code's non-recurrent MLP (L+A)→128→128→128→L (`dynamics = "mlp"`).
+//!
+//! The LSTM cell is written out (one `addmm` on `[x, h]` per step, PyTorch's gate order i, f, g,
+//! o) instead of going through oneDNN's RNN primitive, which reorders the weights at every step
+//! and falls back to its reference kernel for training. Its variables keep `nn::lstm`'s names,
+//! so older checkpoints load.
 
 use serde::{Deserialize, Serialize};
-use tch::nn::{self, Module, RNN};
+use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
 
 /// Which dynamics network.
@@ -21,17 +26,59 @@ pub enum DynamicsKind {
 
 /// The recurrent state carried through a rollout (empty for the MLP).
 pub enum DynState {
-    /// LSTM hidden and cell state.
-    Lstm(nn::LSTMState),
+    /// LSTM hidden and cell state, each `[N, hidden]`.
+    Lstm(Tensor, Tensor),
     /// No state.
     None,
+}
+
+/// An LSTM layer's weights, named as `nn::lstm` names them.
+pub struct LstmWeights {
+    /// `[4H, in]`.
+    pub w_ih: Tensor,
+    /// `[4H, H]`.
+    pub w_hh: Tensor,
+    /// `[4H]`.
+    pub b_ih: Tensor,
+    /// `[4H]`.
+    pub b_hh: Tensor,
+}
+
+impl LstmWeights {
+    fn new(p: nn::Path, input: i64, hidden: i64) -> Self {
+        let g = 4 * hidden;
+        let k = nn::init::DEFAULT_KAIMING_UNIFORM;
+        Self {
+            w_ih: p.var("weight_ih_l0", &[g, input], k),
+            w_hh: p.var("weight_hh_l0", &[g, hidden], k),
+            b_ih: p.var("bias_ih_l0", &[g], nn::Init::Const(0.0)),
+            b_hh: p.var("bias_hh_l0", &[g], nn::Init::Const(0.0)),
+        }
+    }
+
+    /// `([W_ih, W_hh]ᵀ [in + H, 4H], b_ih + b_hh [4H])`: one matmul per step on `[x, h]`.
+    pub fn fused(&self) -> (Tensor, Tensor) {
+        (
+            Tensor::cat(&[&self.w_ih, &self.w_hh], 1).tr(),
+            &self.b_ih + &self.b_hh,
+        )
+    }
+}
+
+/// One LSTM step from the gate pre-activations `[.., 4H]`: the new `(h, c)`.
+pub fn lstm_gates(gates: &Tensor, c: &Tensor) -> (Tensor, Tensor) {
+    let g = gates.chunk(4, -1);
+    let c2 = g[1].sigmoid() * c + g[0].sigmoid() * g[2].tanh();
+    let h2 = g[3].sigmoid() * c2.tanh();
+    (h2, c2)
 }
 
 /// One dynamics model.
 pub struct Dynamics {
     kind: DynamicsKind,
-    lstm: Option<nn::LSTM>,
+    lstm: Option<LstmWeights>,
     head: nn::Sequential,
+    head_layers: Vec<(Tensor, Tensor)>,
     hidden: i64,
 }
 
@@ -40,28 +87,43 @@ impl Dynamics {
     pub fn new(p: nn::Path, kind: DynamicsKind, latent: i64, action: i64, hidden: i64) -> Self {
         let (lstm, head_in) = match kind {
             DynamicsKind::Lstm => (
-                Some(nn::lstm(
-                    &p / "lstm",
-                    latent + action,
-                    hidden,
-                    Default::default(),
-                )),
+                Some(LstmWeights::new(&p / "lstm", latent + action, hidden)),
                 hidden,
             ),
             DynamicsKind::Mlp => (None, latent + action),
         };
-        let head = nn::seq()
-            .add(nn::linear(&p / "fc0", head_in, hidden, Default::default()))
-            .add_fn(|x| x.relu())
-            .add(nn::linear(&p / "fc1", hidden, hidden, Default::default()))
-            .add_fn(|x| x.relu())
-            .add(nn::linear(&p / "fc2", hidden, hidden, Default::default()))
-            .add_fn(|x| x.relu())
-            .add(nn::linear(&p / "fc3", hidden, latent, Default::default()));
+        let sizes = [head_in, hidden, hidden, hidden, latent];
+        let fcs: Vec<nn::Linear> = (0..4)
+            .map(|i| {
+                nn::linear(
+                    &p / format!("fc{i}"),
+                    sizes[i],
+                    sizes[i + 1],
+                    Default::default(),
+                )
+            })
+            .collect();
+        let head_layers = fcs
+            .iter()
+            .map(|l| {
+                (
+                    l.ws.shallow_clone(),
+                    l.bs.as_ref().expect("bias").shallow_clone(),
+                )
+            })
+            .collect();
+        let mut head = nn::seq();
+        for (i, l) in fcs.into_iter().enumerate() {
+            head = head.add(l);
+            if i < 3 {
+                head = head.add_fn(|x| x.relu());
+            }
+        }
         Self {
             kind,
             lstm,
             head,
+            head_layers,
             hidden,
         }
     }
@@ -69,39 +131,66 @@ impl Dynamics {
     /// A fresh state for a batch of `n` rollouts.
     pub fn initial_state(&self, n: i64) -> DynState {
         match &self.lstm {
-            Some(l) => DynState::Lstm(l.zero_state(n)),
+            Some(_) => {
+                let z = || {
+                    Tensor::zeros(
+                        [n, self.hidden],
+                        (Kind::Float, self.head_layers[0].0.device()),
+                    )
+                };
+                DynState::Lstm(z(), z())
+            }
             None => DynState::None,
         }
     }
 
     /// One step: `[N, L]` latents and `[N, A]` actions → next latents and the new state.
     pub fn step(&self, z: &Tensor, a: &Tensor, state: &DynState) -> (Tensor, DynState) {
-        let x = Tensor::cat(&[z, a], 1);
-        match (&self.lstm, state) {
-            (Some(l), DynState::Lstm(s)) => {
-                let s2 = l.step(&x, s);
-                (
-                    self.head.forward(&s2.h().squeeze_dim(0)),
-                    DynState::Lstm(s2),
-                )
+        let fused = self.lstm.as_ref().map(|l| l.fused());
+        self.step_fused(fused.as_ref(), z, a, state)
+    }
+
+    fn step_fused(
+        &self,
+        fused: Option<&(Tensor, Tensor)>,
+        z: &Tensor,
+        a: &Tensor,
+        state: &DynState,
+    ) -> (Tensor, DynState) {
+        match (fused, state) {
+            (Some((w, b)), DynState::Lstm(h, c)) => {
+                let gates = b.addmm(&Tensor::cat(&[z, a, h], 1), w);
+                let (h2, c2) = lstm_gates(&gates, c);
+                (self.head.forward(&h2), DynState::Lstm(h2, c2))
             }
-            _ => (self.head.forward(&x), DynState::None),
+            _ => (self.head.forward(&Tensor::cat(&[z, a], 1)), DynState::None),
         }
     }
 
     /// Open-loop rollout from `z0 [N, L]` through actions `[N, T, A]`: predicted `[N, T, L]`.
     pub fn rollout(&self, z0: &Tensor, actions: &Tensor) -> Tensor {
         let t = actions.size()[1];
+        let fused = self.lstm.as_ref().map(|l| l.fused());
         let mut state = self.initial_state(z0.size()[0]);
         let mut z = z0.shallow_clone();
         let mut out = Vec::with_capacity(t as usize);
         for i in 0..t {
-            let (zn, s) = self.step(&z, &actions.select(1, i), &state);
+            let (zn, s) = self.step_fused(fused.as_ref(), &z, &actions.select(1, i), &state);
             state = s;
             out.push(zn.shallow_clone());
             z = zn;
         }
         Tensor::stack(&out, 1)
+    }
+
+    /// The LSTM's weights (none for the MLP).
+    pub fn lstm(&self) -> Option<&LstmWeights> {
+        self.lstm.as_ref()
+    }
+
+    /// The head's `(weight [out, in], bias [out])` per layer, ReLU between.
+    pub fn head_layers(&self) -> &[(Tensor, Tensor)] {
+        &self.head_layers
     }
 
     /// Open-loop MSE over the horizon: latents `[N, H+1, L]` (encoded, no grad), actions `[N, H, A]`.
@@ -125,6 +214,7 @@ impl Dynamics {
 /// Variance across an ensemble of predictions `[M, N, T, L]`, averaged over latent dims: `[N, T]`.
 pub fn ensemble_variance(preds: &Tensor) -> Tensor {
     preds
+        .to_kind(Kind::Float)
         .var_dim([0i64].as_slice(), false, false)
         .mean_dim([-1i64].as_slice(), false, Kind::Float)
 }

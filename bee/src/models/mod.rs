@@ -4,6 +4,7 @@ pub mod discriminator;
 pub mod dynamics;
 pub mod smm;
 pub mod spectral;
+pub mod stack;
 pub mod vae;
 
 use tch::{Device, Kind, Tensor};

@@ -200,10 +200,18 @@ impl Vae {
                 .linear(&cast(&l.ws, k), l.bs.as_ref().map(|b| cast(b, k)))
                 .relu_();
         }
-        // [N, 128] as a 1×1 NHWC map: channels_last strides from the first transposed conv on.
-        let mut h = h.view([-1, 1, 1, 128]).permute([0, 3, 1, 2]);
+        // The first transposed conv sees a 1×1 map, so it is exactly a matmul: out[n, co, y, x]
+        // = Σ_ci h[n, ci] · W[ci, co, y, x] + b[co]. As one (a fast GEMM, where oneDNN's
+        // deconvolution kernels are slow on a 1×1 input), with the output laid out NHWC.
+        let d0 = &self.deconvs[0];
+        let (cout, kh, kw) = (d0.ws.size()[1], d0.ws.size()[2], d0.ws.size()[3]);
+        let w0 = cast(&d0.ws.permute([0, 2, 3, 1]).reshape([128, -1]), k);
+        let b0 = cast(d0.bs.as_ref().expect("bias"), k);
+        let mut h = (h.mm(&w0).view([-1, kh, kw, cout]) + b0)
+            .permute([0, 3, 1, 2])
+            .relu_();
         let last = self.deconvs.len() - 1;
-        for (i, d) in self.deconvs.iter().enumerate() {
+        for (i, d) in self.deconvs.iter().enumerate().skip(1) {
             let b = d.bs.as_ref().map(|b| cast(b, k));
             h = h.conv_transpose2d(&cast(&d.ws, k), b, [2, 2], [0, 0], [0, 0], 1, [1, 1]);
             h = if i == last {

@@ -161,6 +161,17 @@ impl RunConfig {
                 _ => "explore the drawer".into(),
             };
         }
+        // The precision is resolved once, here, and recorded in the run's config.toml; a resume
+        // on a CPU without bf16 falls back to fp32 with a warning (bee::resolve_precision).
+        let bee = self.bee_config()?;
+        let p = bee::resolve_precision(bee.precision, bee.device, bee::cpu_has_bf16());
+        if let Some(w) = &p.warning {
+            tracing::warn!("{w}");
+        }
+        self.bee.insert(
+            "precision".into(),
+            toml::Value::String(p.precision.as_str().into()),
+        );
         if self.run_id.is_empty() {
             self.run_id = format!(
                 "{}-{}-{}-s{}",

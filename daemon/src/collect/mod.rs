@@ -177,7 +177,7 @@ fn run_inner(
     state: &mut RunState,
 ) -> Result<()> {
     let bee_cfg = cfg.bee_config()?;
-    bee::set_torch_threads(bee_cfg.torch_threads);
+    let threads = bee::set_torch_threads(bee_cfg.torch_threads, control.leaves_a_core());
     let mut env = backend::Backend::open(&cfg.domain, &cfg.sim, cfg.robot.as_ref())?;
     let is_robot = cfg.robot.is_some();
     let spec = env.env().spec();
@@ -198,6 +198,16 @@ fn run_inner(
     )?;
     let recent = bee_cfg.recent_episodes;
     let mut explorer = Explorer::new(bee_cfg, (h, w), spec.action_dim(), ex.frames, cfg.seed)?;
+    state.warning = explorer.precision_warning().map(str::to_string);
+    if let Some(w) = &state.warning {
+        tracing::warn!(run = %cfg.run_id, "{w}");
+    }
+    tracing::info!(
+        run = %cfg.run_id,
+        precision = explorer.precision().as_str(),
+        threads,
+        "models ready"
+    );
     let start = match find_checkpoint(run) {
         Some((dir, n)) => {
             explorer

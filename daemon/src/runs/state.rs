@@ -45,6 +45,9 @@ pub struct RunState {
     pub interaction_rate_100: Option<f64>,
     /// Newest dataset version it cut.
     pub last_version: Option<String>,
+    /// Something the run works around (e.g. bf16 asked for on a CPU without it: fp32 instead).
+    #[serde(default)]
+    pub warning: Option<String>,
     /// Last update, seconds since the Unix epoch.
     pub updated_unix: u64,
 }
@@ -61,6 +64,7 @@ impl RunState {
             error: None,
             interaction_rate_100: None,
             last_version: None,
+            warning: None,
             updated_unix: now_unix(),
         }
     }

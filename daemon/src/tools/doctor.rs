@@ -57,10 +57,20 @@ pub fn run(out: &Path, robot: Option<&robot::RobotConfig>) -> ExitCode {
 }
 
 fn check_torch(r: &mut Report) {
-    let threads = bee::set_torch_threads(0);
+    let threads = bee::set_torch_threads(0, false);
     r.info(
         "torch threads",
-        format!("{threads} (all cores but one, so the server keeps a core)"),
+        format!("{threads} for `beed collect` (`beed serve` leaves the HTTP runtime a core)"),
+    );
+    let bf16 = bee::cpu_has_bf16();
+    let auto = bee::resolve_precision(bee::Precision::Auto, bee::DeviceKind::Cpu, bf16);
+    r.info(
+        "precision",
+        format!(
+            "CPU bf16 (avx512_bf16 or AMX): {}; precision = \"auto\" runs {} here (the default is \"fp32\")",
+            if bf16 { "yes" } else { "no" },
+            auto.precision.as_str()
+        ),
     );
     // A product whose answer is known: ones(256×256) @ ones(256×256) has every entry = 256.
     let t = Instant::now();
@@ -92,6 +102,11 @@ fn check_torch(r: &mut Report) {
                 tch::Cuda::cudnn_is_available(),
                 f64::try_from(ok).unwrap_or(f64::NAN)
             ),
+        );
+    } else if option_env!("BEED_TORCH_CUDA") == Some("1") {
+        r.info(
+            "CUDA",
+            "CUDA build, but no CUDA device: check the driver and `nvidia-smi`",
         );
     } else {
         r.info(
