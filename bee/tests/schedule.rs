@@ -12,11 +12,7 @@ type Outcome = (Vec<TrainStats>, Vec<f32>, Vec<(String, Vec<u8>)>);
 
 /// Trains one tiny explorer for three rounds with `threads` intra-op threads; returns the
 /// losses, a plan made afterwards, and every checkpoint file's bytes.
-fn run(
-    method: Method,
-    precision: Precision,
-    threads: i32,
-) -> Outcome {
+fn run(method: Method, precision: Precision, threads: i32) -> Outcome {
     tch::set_num_threads(threads);
     let mut rng = rand::rngs::StdRng::seed_from_u64(1);
     let mut replay = Replay::new(500, FL, 5);
