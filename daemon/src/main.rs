@@ -42,7 +42,8 @@ enum Command {
         robot: Option<PathBuf>,
     },
     /// Compare runs: one PNG with each run's interaction rate over its last 100 episodes (the
-    /// paper's figure) and a Markdown table of the final rates.
+    /// paper's figure), one with their VAE and dynamics losses (`<out>-losses.png`), and a
+    /// Markdown table of the final rates.
     Compare {
         /// Data folder holding the runs.
         #[arg(long, default_value = "data")]
@@ -421,6 +422,10 @@ fn main() -> ExitCode {
         } => daemon::tools::compare::compare(&data_dir, &runs, &out).map(|s| {
             print!("{}", daemon::tools::compare::markdown(&s));
             println!("plot: {}", out.display());
+            println!(
+                "losses: {}",
+                daemon::tools::compare::losses_path(&out).display()
+            );
         }),
         Command::Bench {
             what:
