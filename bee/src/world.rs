@@ -196,38 +196,9 @@ impl WorldModel {
         }
     }
 
-    /// `n` u8 frames as a float tensor on the model's device.
-    pub fn frames(&self, bytes: &[u8], n: usize) -> Tensor {
-        self.image.frames(bytes, n)
-    }
-
     /// Encodes u8 frames to latents without gradients.
     pub fn embed(&self, bytes: &[u8], n: usize) -> Tensor {
         self.image.embed(bytes, n)
-    }
-
-    /// Actions per step.
-    pub fn action_dim(&self) -> usize {
-        self.action_dim
-    }
-
-    /// Rolls `[M, T, A]` action sequences out from `z0 [1, L]` through every dynamics model:
-    /// `[K, M, T, L]` for K models.
-    pub fn rollout(&self, z0: &Tensor, actions: &Tensor) -> Tensor {
-        let m = actions.size()[0];
-        let z = z0.expand([m, z0.size()[1]], false);
-        if let [d] = self.dynamics.as_slice() {
-            // A single model: no stacking copy of the whole rollout.
-            return d.net.rollout(&z, actions).unsqueeze(0);
-        }
-        Tensor::stack(
-            &self
-                .dynamics
-                .iter()
-                .map(|d| d.net.rollout(&z, actions))
-                .collect::<Vec<_>>(),
-            0,
-        )
     }
 
     /// Latent size.

@@ -11,10 +11,9 @@
 
 use super::{sample_examples, RewardModel, TrainStats, UpdateCtx};
 use crate::config::{BeeConfig, DiscriminatorSchedule, Method};
-use crate::models::dynamics::Dynamics;
-use crate::models::vae::Encoder;
+use crate::models::vae::{Encoder, Vae};
 use crate::replay::{Replay, SequenceBatch};
-use crate::world::{fit_dynamics, ImageModel, Trained, WorldModel};
+use crate::world::{fit_dynamics, ImageModel, WorldModel};
 use rand::rngs::StdRng;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
@@ -83,13 +82,20 @@ impl Round<'_> {
                     let mut out = (Vec::new(), Duration::ZERO);
                     for job in rx {
                         let t = Instant::now();
-                        out.0
-                            .push(fit(dynamics, &job, format, bs, horizon, action_dim));
+                        let (enc, batch) = (&job.enc, &job.batch);
+                        out.0.push(fit_dynamics(
+                            dynamics, enc, format, batch, bs, horizon, action_dim,
+                        ));
                         out.1 += t.elapsed();
                     }
                     out
                 });
-                main.updates(|job| tx.send(job).expect("the dynamics thread ended early"));
+                // The side needs its own copy: VAE step k+1 changes the weights in place.
+                main.updates(|vae, batch| {
+                    let enc = vae.snapshot();
+                    tx.send(Job { enc, batch })
+                        .expect("the dynamics thread ended early")
+                });
                 drop(tx);
                 // The per-episode reward update overlaps the last dynamics job.
                 main.per_episode();
@@ -102,7 +108,12 @@ impl Round<'_> {
             losses
         } else {
             let mut losses = Vec::new();
-            main.updates(|job| losses.push(fit(dynamics, &job, format, bs, horizon, action_dim)));
+            main.updates(|vae, batch| {
+                let enc = tch::no_grad(|| vae.encoder());
+                losses.push(fit_dynamics(
+                    dynamics, &enc, format, &batch, bs, horizon, action_dim,
+                ))
+            });
             main.per_episode();
             losses
         };
@@ -112,19 +123,6 @@ impl Round<'_> {
         stats.reward_loss = mean(&main.rew);
         stats
     }
-}
-
-fn fit(
-    dynamics: &mut [Trained<Dynamics>],
-    job: &Job,
-    format: crate::world::FrameFormat,
-    bs: usize,
-    horizon: usize,
-    action_dim: usize,
-) -> f64 {
-    fit_dynamics(
-        dynamics, &job.enc, format, &job.batch, bs, horizon, action_dim,
-    )
 }
 
 /// What a reward-model update sees, borrowed field by field from a [`Main`] (so that the
@@ -157,8 +155,9 @@ struct Main<'a> {
 }
 
 impl Main<'_> {
-    /// The U updates; each update's dynamics half goes to `dynamics`, in order.
-    fn updates(&mut self, mut dynamics: impl FnMut(Job)) {
+    /// The U updates; each update's dynamics half (its sequence batch, with the VAE as it is
+    /// after that update's step) goes to `dynamics`, in order.
+    fn updates(&mut self, mut dynamics: impl FnMut(&Vae, SequenceBatch)) {
         let (cfg, bs) = (self.cfg, self.cfg.batch_size);
         for _ in 0..cfg.updates_per_episode {
             let agent = self.replay.sample_frames(bs, self.rng);
@@ -169,10 +168,7 @@ impl Main<'_> {
                     .step(&agent, ex.as_deref(), cfg.crop_pad, cfg.vae_beta),
             );
             if let Some(batch) = self.replay.sample_sequences(bs, self.horizon, self.rng) {
-                dynamics(Job {
-                    enc: self.image.vae.net.snapshot(),
-                    batch,
-                });
+                dynamics(&self.image.vae.net, batch);
             }
             if self.every {
                 let l = self.reward.update(&mut ctx!(self));

@@ -10,7 +10,7 @@
 //! so older checkpoints load.
 
 use serde::{Deserialize, Serialize};
-use tch::nn::{self, Module};
+use tch::nn;
 use tch::{Kind, Tensor};
 
 /// Which dynamics network.
@@ -77,8 +77,8 @@ pub fn lstm_gates(gates: &Tensor, c: &Tensor) -> (Tensor, Tensor) {
 pub struct Dynamics {
     kind: DynamicsKind,
     lstm: Option<LstmWeights>,
-    head: nn::Sequential,
-    head_layers: Vec<(Tensor, Tensor)>,
+    /// FC layers `(weight [out, in], bias [out])`, ReLU between.
+    head: Vec<(Tensor, Tensor)>,
     hidden: i64,
 }
 
@@ -93,37 +93,21 @@ impl Dynamics {
             DynamicsKind::Mlp => (None, latent + action),
         };
         let sizes = [head_in, hidden, hidden, hidden, latent];
-        let fcs: Vec<nn::Linear> = (0..4)
+        let head = (0..4)
             .map(|i| {
-                nn::linear(
+                let l = nn::linear(
                     &p / format!("fc{i}"),
                     sizes[i],
                     sizes[i + 1],
                     Default::default(),
-                )
+                );
+                (l.ws, l.bs.expect("linear layers have a bias"))
             })
             .collect();
-        let head_layers = fcs
-            .iter()
-            .map(|l| {
-                (
-                    l.ws.shallow_clone(),
-                    l.bs.as_ref().expect("bias").shallow_clone(),
-                )
-            })
-            .collect();
-        let mut head = nn::seq();
-        for (i, l) in fcs.into_iter().enumerate() {
-            head = head.add(l);
-            if i < 3 {
-                head = head.add_fn(|x| x.relu());
-            }
-        }
         Self {
             kind,
             lstm,
             head,
-            head_layers,
             hidden,
         }
     }
@@ -132,12 +116,7 @@ impl Dynamics {
     pub fn initial_state(&self, n: i64) -> DynState {
         match &self.lstm {
             Some(_) => {
-                let z = || {
-                    Tensor::zeros(
-                        [n, self.hidden],
-                        (Kind::Float, self.head_layers[0].0.device()),
-                    )
-                };
+                let z = || Tensor::zeros([n, self.hidden], (Kind::Float, self.head[0].0.device()));
                 DynState::Lstm(z(), z())
             }
             None => DynState::None,
@@ -161,9 +140,9 @@ impl Dynamics {
             (Some((w, b)), DynState::Lstm(h, c)) => {
                 let gates = b.addmm(&Tensor::cat(&[z, a, h], 1), w);
                 let (h2, c2) = lstm_gates(&gates, c);
-                (self.head.forward(&h2), DynState::Lstm(h2, c2))
+                (self.head_forward(&h2), DynState::Lstm(h2, c2))
             }
-            _ => (self.head.forward(&Tensor::cat(&[z, a], 1)), DynState::None),
+            _ => (self.head_forward(&Tensor::cat(&[z, a], 1)), DynState::None),
         }
     }
 
@@ -190,7 +169,19 @@ impl Dynamics {
 
     /// The head's `(weight [out, in], bias [out])` per layer, ReLU between.
     pub fn head_layers(&self) -> &[(Tensor, Tensor)] {
-        &self.head_layers
+        &self.head
+    }
+
+    fn head_forward(&self, x: &Tensor) -> Tensor {
+        let mut h = x.shallow_clone();
+        let last = self.head.len() - 1;
+        for (i, (w, b)) in self.head.iter().enumerate() {
+            h = h.linear(w, Some(b));
+            if i != last {
+                h = h.relu();
+            }
+        }
+        h
     }
 
     /// Open-loop MSE over the horizon: latents `[N, H+1, L]` (encoded, no grad), actions `[N, H, A]`.

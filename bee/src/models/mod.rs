@@ -18,12 +18,6 @@ pub fn cast(t: &Tensor, kind: Kind) -> Tensor {
     }
 }
 
-/// An `[N, C, H, W]` tensor with channels_last (NHWC) strides, which oneDNN runs without
-/// reordering; a view when it already has them.
-pub fn channels_last(x: &Tensor) -> Tensor {
-    x.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2])
-}
-
 /// Converts `n` HWC u8 RGB images (row-major, concatenated) into an `[n, 3, h, w]` float tensor
 /// in [0, 1]. It is a permuted view of the HWC data, so it is channels_last in memory.
 pub fn images_to_tensor(bytes: &[u8], n: usize, h: usize, w: usize, device: Device) -> Tensor {
