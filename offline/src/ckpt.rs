@@ -29,6 +29,14 @@ pub struct TrainingInfo {
     pub threads: usize,
     /// Seed of the run.
     pub seed: u64,
+    /// What the convolutions computed in (`fp32` or `bf16`; checkpoints from before the
+    /// switch were fp32). The weights are fp32 either way.
+    #[serde(default = "fp32")]
+    pub precision: String,
+}
+
+fn fp32() -> String {
+    "fp32".into()
 }
 
 /// The sidecar of a checkpoint.

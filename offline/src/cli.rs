@@ -1,7 +1,7 @@
 //! The command line: argument definitions and the thin glue from flags to the library.
 
 use anyhow::{bail, Context, Result};
-use bee::DeviceKind;
+use bee::{DeviceKind, Precision};
 use clap::{Args, Parser, Subcommand};
 use offline::data::{DatasetArg, DatasetRef, Sequences};
 use offline::models::sv2p::Sv2pConfig;
@@ -126,6 +126,10 @@ struct EvalForesight {
     /// libtorch threads (0 = all cores but one).
     #[arg(long, default_value_t = 1)]
     threads: usize,
+    /// What the models' convolutions compute in: fp32, bf16 or auto (as for training; any
+    /// checkpoint loads into either).
+    #[arg(long, default_value = "fp32")]
+    precision: Precision,
     /// Seed of trial t is seed + t (CEM samples and latents).
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -152,6 +156,11 @@ struct ComputeArgs {
     /// Device: cpu or cuda (cuda needs a GPU build of libtorch).
     #[arg(long, default_value = "cpu")]
     device: DeviceKind,
+    /// What the convolutions compute in: fp32, bf16 (bfloat16 over fp32 master weights, AMX
+    /// where the CPU has it; falls back to fp32 with a warning where it has no native bf16) or
+    /// auto (bf16 where native). The checkpoint holds fp32 weights either way.
+    #[arg(long, default_value = "fp32")]
+    precision: Precision,
     /// Seed of initialisation, batches and samples.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -208,6 +217,15 @@ fn refuse_overwrite(out: &std::path::Path, force: bool) -> Result<()> {
     Ok(())
 }
 
+/// The precision to train in on this machine, with a warning where bf16 falls back.
+fn resolve(precision: Precision, device: DeviceKind) -> Precision {
+    let r = bee::resolve_precision(precision, device, bee::cpu_has_bf16());
+    if let Some(w) = r.warning {
+        eprintln!("warning: {w}");
+    }
+    r.precision
+}
+
 fn train_sv2p_cmd(a: TrainSv2p) -> Result<()> {
     refuse_overwrite(&a.out, a.force)?;
     let threads = bee::set_torch_threads(a.compute.threads, false);
@@ -245,6 +263,7 @@ fn train_sv2p_cmd(a: TrainSv2p) -> Result<()> {
         device,
         holdout_episodes: holdout,
         threads,
+        precision: resolve(a.compute.precision, a.compute.device),
     };
     let trained = train_sv2p(&seqs, &cfg, &opts)?;
     save_sv2p(&a.out, &trained, dref)?;
@@ -289,7 +308,16 @@ fn train_reward_cmd(a: TrainReward) -> Result<()> {
         iterations: a.iterations,
         ..Default::default()
     };
-    let t = train_reward(&set, &cfg, a.compute.seed, device, !a.quiet, threads)?;
+    let precision = resolve(a.compute.precision, a.compute.device);
+    let t = train_reward(
+        &set,
+        &cfg,
+        a.compute.seed,
+        device,
+        !a.quiet,
+        threads,
+        precision,
+    )?;
     save_reward(&a.out, &t, &cfg, &set, dref)?;
     println!(
         "trained in {:.1} s; balanced accuracy on every 10th frame of each class (held out) {:.3}; checkpoint {}",
@@ -307,6 +335,7 @@ fn foresight_cmd(a: EvalForesight) -> Result<()> {
     };
     use offline::train::load_sv2p;
     bee::set_torch_threads(a.threads, false);
+    let kind = resolve(a.precision, DeviceKind::Cpu).kind();
     let task = sim::DownstreamTask::by_name(&a.task)?;
     let cfg = ForesightConfig {
         cem: bee::planner::cem::CemConfig {
@@ -324,7 +353,7 @@ fn foresight_cmd(a: EvalForesight) -> Result<()> {
     let reward = match (a.cost.as_str(), &a.reward) {
         ("pixel", None) => None,
         ("pixel", Some(_)) => bail!("--reward is only used with --cost reward"),
-        ("reward", Some(r)) => Some(offline::reward::load_reward(r, tch::Device::Cpu)?),
+        ("reward", Some(r)) => Some(offline::reward::load_reward(r, tch::Device::Cpu, kind)?),
         ("reward", None) => {
             bail!("--cost reward needs --reward CKPT (from `bee-offline train reward`)")
         }
@@ -333,7 +362,7 @@ fn foresight_cmd(a: EvalForesight) -> Result<()> {
     // Load every model first, so that a bad checkpoint fails before any trial runs.
     let mut models = Vec::new();
     for m in &a.model {
-        let (model, vs, meta) = load_sv2p(m, tch::Device::Cpu)?;
+        let (model, vs, meta) = load_sv2p(m, tch::Device::Cpu, kind)?;
         if let Some(d) = meta.dataset.as_ref().and_then(|d| d.domain.as_deref()) {
             if d != task.domain && !a.allow_domain_mismatch {
                 bail!(

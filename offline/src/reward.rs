@@ -222,7 +222,8 @@ fn float(images: &Tensor, idx: &[i64], device: Device) -> Tensor {
         / 255.0
 }
 
-/// Trains on balanced batches with crop augmentation; holds out a tenth of each class.
+/// Trains on balanced batches with crop augmentation; holds out a tenth of each class. The
+/// convolutions compute in `precision` (resolved: `Fp32` or `Bf16`).
 pub fn train_reward(
     set: &LabelledSet,
     cfg: &RewardConfig,
@@ -230,6 +231,7 @@ pub fn train_reward(
     device: Device,
     progress: bool,
     threads: usize,
+    precision: bee::Precision,
 ) -> Result<TrainedReward> {
     tch::manual_seed(seed as i64);
     let mut rng = StdRng::seed_from_u64(seed);
@@ -259,7 +261,7 @@ pub fn train_reward(
         ));
     }
     let vs = VarStore::new(device);
-    let net = RewardNet::new(&vs.root());
+    let net = RewardNet::with_kind(&vs.root(), precision.kind());
     let mut adam = Adam::new(&vs, cfg.lr);
     let bar = progress_bar(progress, cfg.iterations as u64);
     let t0 = Instant::now();
@@ -307,6 +309,7 @@ pub fn train_reward(
         final_loss: tail.iter().sum::<f64>() / tail.len().max(1) as f64,
         threads,
         seed,
+        precision: precision.as_str().into(),
     };
     Ok(TrainedReward {
         net,
@@ -369,14 +372,15 @@ pub fn save_reward(
     Ok(())
 }
 
-/// Loads a reward checkpoint folder.
+/// Loads a reward checkpoint folder, its convolutions computing in `kind`.
 pub fn load_reward(
     dir: &Path,
     device: Device,
+    kind: Kind,
 ) -> Result<(RewardNet, VarStore, Meta<RewardConfig>)> {
     let meta: Meta<RewardConfig> = ckpt::load_meta(dir, "reward")?;
     let mut vs = VarStore::new(device);
-    let net = RewardNet::new(&vs.root());
+    let net = RewardNet::with_kind(&vs.root(), kind);
     ckpt::load_weights(dir, &mut vs)?;
     vs.freeze();
     Ok((net, vs, meta))

@@ -7,6 +7,7 @@ use crate::data::{resize, DatasetRef, Sequences};
 use crate::error::{io, OfflineError, Result};
 use crate::models::sv2p::{kl_to_prior, sample, Sv2p, Sv2pConfig};
 use bee::optim::Adam;
+use bee::Precision;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -28,6 +29,9 @@ pub struct TrainOptions {
     pub holdout_episodes: usize,
     /// libtorch threads (recorded in the checkpoint).
     pub threads: usize,
+    /// What the convolutions compute in: `Fp32` or `Bf16` (resolved, see
+    /// [`bee::resolve_precision`]); recorded in the checkpoint.
+    pub precision: Precision,
 }
 
 /// Mean squared pixel error of predicted frames against the truth, for the model and for the
@@ -127,7 +131,7 @@ pub fn train_sv2p(seqs: &Sequences, cfg: &Sv2pConfig, opts: &TrainOptions) -> Re
     tch::manual_seed(opts.seed as i64);
     let mut rng = StdRng::seed_from_u64(opts.seed);
     let vs = VarStore::new(opts.device);
-    let model = Sv2p::new(&vs.root(), cfg);
+    let model = Sv2p::with_kind(&vs.root(), cfg, opts.precision.kind());
     let mut adam = Adam::new(&vs, cfg.lr);
     let (mut train_idx, mut val_idx) = seqs.split(opts.holdout_episodes);
     if train_idx.is_empty() {
@@ -208,6 +212,7 @@ pub fn train_sv2p(seqs: &Sequences, cfg: &Sv2pConfig, opts: &TrainOptions) -> Re
         final_loss: tail.iter().map(|r| r.loss).sum::<f64>() / tail.len().max(1) as f64,
         threads: opts.threads,
         seed: opts.seed,
+        precision: opts.precision.as_str().into(),
     };
     Ok(Trained {
         model,
@@ -297,8 +302,13 @@ pub fn save_sv2p(out: &Path, t: &Trained, dataset: DatasetRef) -> Result<()> {
     Ok(())
 }
 
-/// Loads an SV2P checkpoint folder for inference on `device`.
-pub fn load_sv2p(dir: &Path, device: Device) -> Result<(Sv2p, VarStore, Meta<Sv2pConfig>)> {
+/// Loads an SV2P checkpoint folder for inference on `device`, its convolutions computing in
+/// `kind` (`Float` or `BFloat16`; a checkpoint loads into either).
+pub fn load_sv2p(
+    dir: &Path,
+    device: Device,
+    kind: Kind,
+) -> Result<(Sv2p, VarStore, Meta<Sv2pConfig>)> {
     let meta: Meta<Sv2pConfig> = ckpt::load_meta(dir, "sv2p")?;
     meta.config
         .validate()
@@ -307,7 +317,7 @@ pub fn load_sv2p(dir: &Path, device: Device) -> Result<(Sv2p, VarStore, Meta<Sv2
             problem: format!("its config is invalid: {e}"),
         })?;
     let mut vs = VarStore::new(device);
-    let model = Sv2p::new(&vs.root(), &meta.config);
+    let model = Sv2p::with_kind(&vs.root(), &meta.config, kind);
     ckpt::load_weights(dir, &mut vs)?;
     vs.freeze();
     Ok((model, vs, meta))

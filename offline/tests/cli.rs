@@ -248,11 +248,21 @@ fn every_command_rejects_bad_datasets_and_checkpoints_clearly() {
         root.join("neg").to_str().unwrap(),
         "--iterations",
         "3",
+        "--precision",
+        "bf16",
         "--out",
         rk.to_str().unwrap(),
         "--quiet",
     ]);
     assert!(out.contains("checkpoint"), "{out}");
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rk.join("model.json")).unwrap()).unwrap();
+    let want = if bee::cpu_has_bf16() { "bf16" } else { "fp32" };
+    assert_eq!(meta["training"]["precision"], want, "{meta}");
+    fails_with(
+        &["train", "reward", "--precision", "bf17", "--out", "x"],
+        &["bf16"],
+    );
     ev(
         rk.to_str().unwrap(),
         &[],

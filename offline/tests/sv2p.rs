@@ -59,6 +59,7 @@ fn shared() -> &'static Shared {
             device: Device::Cpu,
             holdout_episodes: 0,
             threads: 1,
+            precision: bee::Precision::Fp32,
         };
         let t0 = Instant::now();
         let trained = train_sv2p(&seqs, &cfg, &opts).unwrap();
@@ -81,7 +82,7 @@ fn shared() -> &'static Shared {
 fn sv2p_predicts_action_driven_motion_far_better_than_copying_the_last_frame() {
     let sh = shared();
     let cfg = quick_cfg();
-    let (model, _vs, meta) = load_sv2p(&sh.ckpt, Device::Cpu).unwrap();
+    let (model, _vs, meta) = load_sv2p(&sh.ckpt, Device::Cpu, Kind::Float).unwrap();
     let _rng = RNG.lock().unwrap_or_else(|e| e.into_inner());
     tch::manual_seed(11);
     let dir = &sh.dir;
@@ -127,7 +128,7 @@ fn sv2p_predicts_action_driven_motion_far_better_than_copying_the_last_frame() {
     assert_eq!(meta.dataset.as_ref().unwrap().name, "train");
     assert_eq!(meta.config, cfg);
     // Loading is exact: both loads predict the same frames for the same latent.
-    let (m2, _vs2, _) = load_sv2p(&sh.ckpt, Device::Cpu).unwrap();
+    let (m2, _vs2, _) = load_sv2p(&sh.ckpt, Device::Cpu, Kind::Float).unwrap();
     let (f, a) = hseqs.batch(&[0, 1, 2], Device::Cpu);
     let f = offline::train::to_model_frames(&f, cfg.image_size);
     let c = cfg.context as i64;
@@ -147,7 +148,7 @@ fn sv2p_predicts_action_driven_motion_far_better_than_copying_the_last_frame() {
 #[test]
 fn foresight_with_the_trained_model_solves_the_easy_task_far_more_often_than_random_actions() {
     let sh = shared();
-    let (model, _vs, _) = load_sv2p(&sh.ckpt, Device::Cpu).unwrap();
+    let (model, _vs, _) = load_sv2p(&sh.ckpt, Device::Cpu, Kind::Float).unwrap();
     let goal = offline::data::resize(
         &bee::models::images_to_tensor(&common::SquareTask::goal_image(), 1, 64, 64, Device::Cpu),
         model.cfg.image_size,

@@ -2,29 +2,35 @@
 //! generator stacks seven of: one convolution over `[input, h]` gives the four gates, forget
 //! bias 1, followed (outside the cell, as in the released code) by layer normalisation.
 
+use super::mixed::Conv2d;
 use tch::nn::{self, Module};
-use tch::Tensor;
+use tch::{Kind, Tensor};
 
 /// Hidden and cell state `(h, c)`, each `[B, channels, H, W]`.
 pub type LstmState = (Tensor, Tensor);
 
 /// One conv-LSTM layer plus the layer norm applied to its output.
 pub struct ConvLstm {
-    conv: nn::Conv2D,
+    conv: Conv2d,
     norm: nn::GroupNorm,
     /// Hidden channels.
     pub channels: i64,
 }
 
 impl ConvLstm {
-    /// A cell taking `cin` input channels, with `channels` hidden channels and a `k`×`k` kernel.
-    pub fn new(p: nn::Path, cin: i64, channels: i64, k: i64) -> Self {
-        let cfg = nn::ConvConfig {
-            padding: k / 2,
-            ..Default::default()
-        };
+    /// A cell taking `cin` input channels, with `channels` hidden channels and a `k`×`k` kernel;
+    /// the gate convolution computes in `kind`, the state stays fp32.
+    pub fn new(p: nn::Path, cin: i64, channels: i64, k: i64, kind: Kind) -> Self {
         ConvLstm {
-            conv: nn::conv2d(&p / "gates", cin + channels, 4 * channels, k, cfg),
+            conv: Conv2d::new(
+                &p / "gates",
+                cin + channels,
+                4 * channels,
+                k,
+                1,
+                k / 2,
+                kind,
+            ),
             // One group over all channels = TF's layer_norm over (H, W, C) with per-channel affine.
             norm: nn::group_norm(&p / "ln", 1, channels, Default::default()),
             channels,

@@ -2,5 +2,6 @@
 
 pub mod cdna;
 pub mod convlstm;
+pub mod mixed;
 pub mod reward;
 pub mod sv2p;

@@ -12,6 +12,7 @@
 
 use super::cdna::Cdna;
 use super::convlstm::{ConvLstm, LstmState};
+use super::mixed::{Conv2d, Upsample};
 use serde::{Deserialize, Serialize};
 use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
@@ -180,25 +181,6 @@ impl Sv2pConfig {
     }
 }
 
-fn conv(p: nn::Path, cin: i64, cout: i64, k: i64, stride: i64) -> nn::Conv2D {
-    let cfg = nn::ConvConfig {
-        stride,
-        padding: k / 2,
-        ..Default::default()
-    };
-    nn::conv2d(p, cin, cout, k, cfg)
-}
-
-fn deconv(p: nn::Path, cin: i64, cout: i64) -> nn::ConvTranspose2D {
-    let cfg = nn::ConvTransposeConfig {
-        stride: 2,
-        padding: 1,
-        output_padding: 1,
-        ..Default::default()
-    };
-    nn::conv_transpose2d(p, cin, cout, 3, cfg)
-}
-
 fn ln(p: nn::Path, c: i64) -> nn::GroupNorm {
     nn::group_norm(p, 1, c, Default::default())
 }
@@ -227,22 +209,33 @@ impl Default for GenState {
 pub struct Sv2p {
     /// Settings.
     pub cfg: Sv2pConfig,
-    enc: [nn::Conv2D; 4],
+    enc: [Conv2d; 4],
     enc_ln: [nn::GroupNorm; 4],
-    dec: [nn::ConvTranspose2D; 3],
+    dec: [Upsample; 3],
     dec_ln: [nn::GroupNorm; 3],
     lstm: Vec<ConvLstm>,
-    mask: nn::Conv2D,
+    mask: Conv2d,
     cdna: Cdna,
-    post: [nn::Conv2D; 3],
+    post: [Conv2d; 3],
     post_ln: [nn::GroupNorm; 3],
-    post_mean: nn::Conv2D,
-    post_logvar: nn::Conv2D,
+    post_mean: Conv2d,
+    post_logvar: Conv2d,
+    kind: Kind,
 }
 
 impl Sv2p {
-    /// Builds the model under `p`.
+    /// Builds the model under `p`, computing in fp32.
     pub fn new(p: &nn::Path, cfg: &Sv2pConfig) -> Self {
+        Self::with_kind(p, cfg, Kind::Float)
+    }
+
+    /// Builds the model under `p`, its convolutions computing in `kind` (`Float` or
+    /// `BFloat16`; see [`super::mixed`]); the weights are fp32 either way.
+    pub fn with_kind(p: &nn::Path, cfg: &Sv2pConfig, kind: Kind) -> Self {
+        let conv = |p: nn::Path, cin, cout, k: i64, stride| {
+            Conv2d::new(p, cin, cout, k, stride, k / 2, kind)
+        };
+        let deconv = |p: nn::Path, cin, cout| Upsample::new(p, cin, cout, kind);
         let l = cfg.lstm;
         let k = cfg.lstm_kernel;
         let a = cfg.action_dim;
@@ -260,7 +253,7 @@ impl Sv2p {
         let lstm = cells
             .iter()
             .enumerate()
-            .map(|(i, &(cin, ch))| ConvLstm::new(p / format!("lstm{}", i + 1), cin, ch, k))
+            .map(|(i, &(cin, ch))| ConvLstm::new(p / format!("lstm{}", i + 1), cin, ch, k, kind))
             .collect();
         let pc = cfg.posterior;
         let t = cfg.seq_len() as i64;
@@ -308,7 +301,13 @@ impl Sv2p {
             ],
             post_mean: conv(p / "post_mean", pc[2], lc, 3, 2),
             post_logvar: conv(p / "post_logvar", pc[2], lc, 3, 2),
+            kind,
         }
+    }
+
+    /// The kind the convolutions compute in.
+    pub fn kind(&self) -> Kind {
+        self.kind
     }
 
     /// One generator step: frame `[B,3,S,S]`, action `[B,A]`, latent `[B,lc,S/8,S/8]` → the
