@@ -83,7 +83,7 @@ pub struct BeeConfig {
     /// What the networks compute in: `fp32` (default), `bf16`, or `auto` (bf16 where the CPU has
     /// `avx512_bf16` or AMX, else fp32). A run records the resolved value.
     pub precision: Precision,
-    /// libtorch intra-op threads; 0 = all cores but one.
+    /// libtorch intra-op threads; 0 = every core.
     pub torch_threads: usize,
     /// With two or more intra-op threads, run the dynamics half of each update on a second
     /// thread while the VAE takes its next step (same result, about half the wall time).

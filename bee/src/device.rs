@@ -36,16 +36,12 @@ pub fn select_device(kind: DeviceKind) -> Result<Device, DeviceError> {
     }
 }
 
-/// Sets libtorch's intra-op threads and returns the count. `0` means every core, or with
-/// `leave_a_core` every core but one (at least one), so that an HTTP runtime keeps a core.
-pub fn set_torch_threads(threads: usize, leave_a_core: bool) -> usize {
+/// Sets libtorch's intra-op threads and returns the count; `0` means every core. (`beed serve`
+/// takes every core too: with both cores training, its load test keeps the p99 of a status
+/// request under 5 ms; see `docs/results/precision.md`.)
+pub fn set_torch_threads(threads: usize) -> usize {
     let n = if threads == 0 {
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        if leave_a_core {
-            cores.saturating_sub(1).max(1)
-        } else {
-            cores
-        }
+        std::thread::available_parallelism().map_or(1, |n| n.get())
     } else {
         threads
     };
@@ -53,12 +49,21 @@ pub fn set_torch_threads(threads: usize, leave_a_core: bool) -> usize {
     n
 }
 
-/// Makes the process run with `OMP_WAIT_POLICY=PASSIVE`, re-executing itself once when the
-/// variable is unset. libgomp reads it when libtorch loads, before `main`, so setting it later
-/// has no effect; by default its threads spin at every barrier and burn a core that the other
-/// half of the training pipeline (or the renderer) needs. An explicit value is kept.
-pub fn ensure_passive_omp_wait() {
-    if std::env::var_os("OMP_WAIT_POLICY").is_some() {
+/// libgomp's spin count at barriers that [`ensure_bounded_omp_spin`] sets: about 0.2 ms of
+/// spinning before a thread sleeps (a `pause` takes 13–24 ns here; libgomp's default of
+/// 300,000 spins 4–7 ms).
+pub const OMP_SPIN_COUNT: &str = "10000";
+
+/// Bounds how long libtorch's OpenMP threads spin at barriers, re-executing the process once
+/// with `GOMP_SPINCOUNT` set when neither it nor `OMP_WAIT_POLICY` is. libgomp reads them when
+/// libtorch loads, before `main`, so setting them later has no effect. By default, idle threads
+/// spin for several milliseconds and burn a core that the other half of the training pipeline,
+/// the renderer or another run needs; fully passive waiting (`OMP_WAIT_POLICY=PASSIVE`) makes
+/// every small op of a plan wake sleeping threads and doubles the plan's time
+/// (`docs/results/precision.md`). An explicit value of either variable is kept.
+pub fn ensure_bounded_omp_spin() {
+    if std::env::var_os("OMP_WAIT_POLICY").is_some() || std::env::var_os("GOMP_SPINCOUNT").is_some()
+    {
         return;
     }
     use std::os::unix::process::CommandExt;
@@ -67,10 +72,12 @@ pub fn ensure_passive_omp_wait() {
     };
     let err = std::process::Command::new(exe)
         .args(std::env::args_os().skip(1))
-        .env("OMP_WAIT_POLICY", "PASSIVE")
+        .env("GOMP_SPINCOUNT", OMP_SPIN_COUNT)
         .exec();
     // Only reached when exec failed: go on with libgomp's default.
-    eprintln!("warning: could not re-execute with OMP_WAIT_POLICY=PASSIVE ({err}); continuing");
+    eprintln!(
+        "warning: could not re-execute with GOMP_SPINCOUNT={OMP_SPIN_COUNT} ({err}); continuing"
+    );
 }
 
 impl std::str::FromStr for DeviceKind {

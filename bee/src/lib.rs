@@ -16,8 +16,8 @@ pub mod world;
 
 pub use config::{BeeConfig, Method, Preset};
 pub use device::{
-    cpu_has_bf16, ensure_passive_omp_wait, resolve_precision, select_device, set_torch_threads,
-    DeviceError, DeviceKind, Precision, ResolvedPrecision,
+    cpu_has_bf16, ensure_bounded_omp_spin, resolve_precision, select_device, set_torch_threads,
+    DeviceError, DeviceKind, Precision, ResolvedPrecision, OMP_SPIN_COUNT,
 };
 pub use explore::{Explorer, ExplorerError, TrainStats};
 pub use replay::{EpisodeData, Replay};

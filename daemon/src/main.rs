@@ -388,7 +388,7 @@ fn ctrlc_stop(f: impl Fn() + Send + 'static) {
 }
 
 fn main() -> ExitCode {
-    bee::ensure_passive_omp_wait();
+    bee::ensure_bounded_omp_spin();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()

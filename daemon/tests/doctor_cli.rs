@@ -25,6 +25,33 @@ fn doctor_passes_and_writes_a_png_frame() {
     assert_eq!(&png[16..24], &[0, 0, 0, 64, 0, 0, 0, 64]);
 }
 
+/// `beed` bounds libgomp's barrier spin by re-executing itself, and keeps a value you set.
+#[test]
+fn doctor_reports_the_openmp_wait_that_beed_set_or_kept() {
+    let doctor = |env: &[(&str, &str)]| {
+        let out = tempfile::tempdir().unwrap();
+        let mut c = Command::new(env!("CARGO_BIN_EXE_beed"));
+        c.args(["doctor", "--out"]).arg(out.path());
+        c.env_remove("OMP_WAIT_POLICY").env_remove("GOMP_SPINCOUNT");
+        for (k, v) in env {
+            c.env(k, v);
+        }
+        String::from_utf8_lossy(&c.output().unwrap().stdout).into_owned()
+    };
+    let bare = doctor(&[]);
+    assert!(
+        bare.contains("OpenMP waiting: GOMP_SPINCOUNT=10000 (beed's bounded spin)"),
+        "{bare}"
+    );
+    let passive = doctor(&[("OMP_WAIT_POLICY", "PASSIVE")]);
+    assert!(
+        passive.contains("OpenMP waiting: OMP_WAIT_POLICY=PASSIVE (set by you)"),
+        "{passive}"
+    );
+    let mine = doctor(&[("GOMP_SPINCOUNT", "500")]);
+    assert!(mine.contains("GOMP_SPINCOUNT=500 (set by you)"), "{mine}");
+}
+
 #[test]
 fn doctor_help_explains_itself() {
     let run = Command::new(env!("CARGO_BIN_EXE_beed"))

@@ -123,7 +123,7 @@ struct EvalForesight {
     /// Folder for foresight.md, foresight.csv and trials.csv.
     #[arg(long, default_value = "foresight")]
     out: PathBuf,
-    /// libtorch threads (0 = all cores but one).
+    /// libtorch threads (0 = every core).
     #[arg(long, default_value_t = 1)]
     threads: usize,
     /// What the models' convolutions compute in: fp32, bf16 or auto (as for training; any
@@ -150,7 +150,7 @@ struct DataArgs {
 /// How to compute.
 #[derive(Args)]
 struct ComputeArgs {
-    /// libtorch threads (0 = all cores but one). Default 1 leaves the machine to other work.
+    /// libtorch threads (0 = every core). Default 1 leaves the machine to other work.
     #[arg(long, default_value_t = 1)]
     threads: usize,
     /// Device: cpu or cuda (cuda needs a GPU build of libtorch).
@@ -228,7 +228,7 @@ fn resolve(precision: Precision, device: DeviceKind) -> Precision {
 
 fn train_sv2p_cmd(a: TrainSv2p) -> Result<()> {
     refuse_overwrite(&a.out, a.force)?;
-    let threads = bee::set_torch_threads(a.compute.threads, false);
+    let threads = bee::set_torch_threads(a.compute.threads);
     let device = bee::select_device(a.compute.device)?;
     let arg: DatasetArg = a.data.dataset.parse()?;
     let reader = arg.open(&a.data.data_dir)?;
@@ -282,7 +282,7 @@ fn train_sv2p_cmd(a: TrainSv2p) -> Result<()> {
 fn train_reward_cmd(a: TrainReward) -> Result<()> {
     use offline::reward::{from_dataset, from_folders, save_reward, train_reward, RewardConfig};
     refuse_overwrite(&a.out, a.force)?;
-    let threads = bee::set_torch_threads(a.compute.threads, false);
+    let threads = bee::set_torch_threads(a.compute.threads);
     let device = bee::select_device(a.compute.device)?;
     let (set, dref) = match (&a.positives, &a.negatives, &a.dataset, &a.task) {
         (Some(p), Some(n), None, _) => (from_folders(p, n)?, None),
@@ -334,7 +334,7 @@ fn foresight_cmd(a: EvalForesight) -> Result<()> {
         TrialResult,
     };
     use offline::train::load_sv2p;
-    bee::set_torch_threads(a.threads, false);
+    bee::set_torch_threads(a.threads);
     let kind = resolve(a.precision, DeviceKind::Cpu).kind();
     let task = sim::DownstreamTask::by_name(&a.task)?;
     let cfg = ForesightConfig {

@@ -7,7 +7,7 @@ mod cli;
 use clap::Parser;
 
 fn main() {
-    bee::ensure_passive_omp_wait();
+    bee::ensure_bounded_omp_spin();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()),

@@ -30,6 +30,12 @@ fn status_and_downloads_stay_fast_while_a_run_trains() {
     } else {
         (1, 10)
     };
+    // BEED_LOAD_TORCH_THREADS=2 measures with both cores training (serve's `torch_threads = 0`
+    // leaves the HTTP runtime a core).
+    if let Ok(t) = std::env::var("BEED_LOAD_TORCH_THREADS") {
+        run["bee"] =
+            serde_json::json!({ "torch_threads": t.parse::<u64>().expect("a thread count") });
+    }
     if preset != "tiny" {
         run["version_every"] = 1.into();
         run["episode_length"] = 50.into();

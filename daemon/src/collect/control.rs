@@ -1,6 +1,6 @@
 //! How a running collection is told to stop, from another thread (HTTP handler, signal).
 
-use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
+use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::OnceLock;
 
 /// A check the loop runs before each episode (the daemon's free-space check).
@@ -20,7 +20,6 @@ pub enum StopMode {
 pub struct RunControl {
     mode: AtomicU8,
     preflight: OnceLock<Preflight>,
-    leave_a_core: AtomicBool,
 }
 
 impl std::fmt::Debug for RunControl {
@@ -55,17 +54,6 @@ impl RunControl {
     /// (`beed serve` uses it to keep a free-space reserve). Only the first call has an effect.
     pub fn set_preflight(&self, f: impl Fn() -> Result<(), String> + Send + Sync + 'static) {
         let _ = self.preflight.set(Box::new(f));
-    }
-
-    /// Says that the run shares the machine with an HTTP runtime (`beed serve`): then
-    /// `torch_threads = 0` leaves it a core instead of taking every core.
-    pub fn share_cores_with_http(&self) {
-        self.leave_a_core.store(true, Ordering::SeqCst);
-    }
-
-    /// Whether `torch_threads = 0` must leave a core free.
-    pub fn leaves_a_core(&self) -> bool {
-        self.leave_a_core.load(Ordering::SeqCst)
     }
 
     /// Runs the installed check (Ok when there is none).

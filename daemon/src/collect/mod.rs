@@ -177,7 +177,7 @@ fn run_inner(
     state: &mut RunState,
 ) -> Result<()> {
     let bee_cfg = cfg.bee_config()?;
-    let threads = bee::set_torch_threads(bee_cfg.torch_threads, control.leaves_a_core());
+    let threads = bee::set_torch_threads(bee_cfg.torch_threads);
     let mut env = backend::Backend::open(&cfg.domain, &cfg.sim, cfg.robot.as_ref())?;
     let is_robot = cfg.robot.is_some();
     let spec = env.env().spec();

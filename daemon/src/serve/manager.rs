@@ -240,7 +240,6 @@ impl RunManager {
             )));
         }
         let control = Arc::new(RunControl::default());
-        control.share_cores_with_http();
         act.insert(
             id.to_string(),
             Active {

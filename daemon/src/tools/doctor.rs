@@ -57,10 +57,24 @@ pub fn run(out: &Path, robot: Option<&robot::RobotConfig>) -> ExitCode {
 }
 
 fn check_torch(r: &mut Report) {
-    let threads = bee::set_torch_threads(0, false);
+    let threads = bee::set_torch_threads(0);
     r.info(
         "torch threads",
-        format!("{threads} for `beed collect` (`beed serve` leaves the HTTP runtime a core)"),
+        format!(
+            "{threads} with `torch_threads = 0` (every core, for `beed collect` and `beed serve`)"
+        ),
+    );
+    let var = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty());
+    r.info(
+        "OpenMP waiting",
+        match (var("OMP_WAIT_POLICY"), var("GOMP_SPINCOUNT")) {
+            (Some(p), _) => format!("OMP_WAIT_POLICY={p} (set by you)"),
+            (None, Some(c)) if c == bee::OMP_SPIN_COUNT => {
+                format!("GOMP_SPINCOUNT={c} (beed's bounded spin)")
+            }
+            (None, Some(c)) => format!("GOMP_SPINCOUNT={c} (set by you)"),
+            (None, None) => "libgomp's default spin (an empty OMP_WAIT_POLICY was set)".into(),
+        },
     );
     let bf16 = bee::cpu_has_bf16();
     let auto = bee::resolve_precision(bee::Precision::Auto, bee::DeviceKind::Cpu, bf16);
