@@ -12,6 +12,7 @@ fn main() {
 /// that torch-sys builds with, with the same C++ ABI.
 fn shim() {
     println!("cargo:rerun-if-changed=csrc/shim.cpp");
+    println!("cargo:rerun-if-changed=csrc/lstm.cpp");
     println!("cargo:rerun-if-env-changed=LIBTORCH");
     println!("cargo:rerun-if-env-changed=LIBTORCH_CXX11_ABI");
     let libtorch = std::env::var_os("LIBTORCH").map(PathBuf::from).expect(
@@ -35,4 +36,16 @@ fn shim() {
         .flag_if_supported("-Wno-unused-parameter")
         .warnings(false)
         .compile("beed_shim");
+    // The LSTM kernel alone is built with fast math, so that tanhf vectorises through libmvec
+    // (csrc/lstm.cpp says why that is safe there); it includes no libtorch header.
+    cc::Build::new()
+        .cpp(true)
+        .file("csrc/lstm.cpp")
+        .flag("-std=c++17")
+        .flag("-ffast-math")
+        .flag("-fopenmp-simd")
+        .opt_level(3)
+        .warnings(false)
+        .compile("beed_lstm");
+    println!("cargo:rustc-link-lib=dylib=mvec");
 }

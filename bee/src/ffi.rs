@@ -18,6 +18,49 @@ extern "C" {
         err: *mut c_char,
         err_len: c_int,
     ) -> c_int;
+    fn beed_lstm_cell(
+        gates: *mut c_void,
+        c: *mut c_void,
+        h: *mut c_void,
+        c2: *mut c_void,
+        err: *mut c_char,
+        err_len: c_int,
+    ) -> c_int;
+}
+
+/// Turns the shim's return code and message buffer into a `Result`.
+fn checked(rc: c_int, err: &[c_char]) -> Result<(), String> {
+    if rc == 0 {
+        Ok(())
+    } else {
+        // SAFETY: the shim wrote a NUL-terminated message into the buffer.
+        let msg = unsafe { std::ffi::CStr::from_ptr(err.as_ptr()) };
+        Err(msg.to_string_lossy().into_owned())
+    }
+}
+
+/// The LSTM cell's pointwise half in one pass (`csrc/lstm.cpp`): gates `[.., 4H]` (fp32 or bf16,
+/// chunks i, f, g, o) and cell state `c [.., H]` (fp32) give `h [.., H]` in the gates' kind and
+/// `c' [.., H]` in fp32: `c' = σ(f)·c + σ(i)·tanh(g)`, `h = σ(o)·tanh(c')`. No autograd.
+pub(crate) fn lstm_cell(gates: &Tensor, c: &Tensor) -> Result<(Tensor, Tensor), String> {
+    let gates = gates.contiguous();
+    let c = c.contiguous();
+    let h = Tensor::empty(c.size(), (gates.kind(), c.device()));
+    let c2 = Tensor::empty(c.size(), (tch::Kind::Float, c.device()));
+    let mut err = vec![0 as c_char; 512];
+    // SAFETY: the four handles point at live tensors for the duration of the call; the shim
+    // checks their shapes, kinds and contiguity before it writes into `h` and `c2`.
+    let rc = unsafe {
+        beed_lstm_cell(
+            gates.as_ptr() as *mut c_void,
+            c.as_ptr() as *mut c_void,
+            h.as_ptr() as *mut c_void,
+            c2.as_ptr() as *mut c_void,
+            err.as_mut_ptr(),
+            err.len() as c_int,
+        )
+    };
+    checked(rc, &err).map(|_| (h, c2))
 }
 
 fn handles(ts: &[&Tensor]) -> Vec<*mut c_void> {
@@ -73,11 +116,5 @@ pub(crate) fn fused_adam(
             err.len() as c_int,
         )
     };
-    if rc == 0 {
-        Ok(())
-    } else {
-        // SAFETY: the shim wrote a NUL-terminated message into the buffer.
-        let msg = unsafe { std::ffi::CStr::from_ptr(err.as_ptr()) };
-        Err(msg.to_string_lossy().into_owned())
-    }
+    checked(rc, &err)
 }

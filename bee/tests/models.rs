@@ -3,6 +3,7 @@
 use bee::models::discriminator::{mixup_bce, Discriminator};
 use bee::models::dynamics::{Dynamics, DynamicsKind};
 use bee::models::spectral::SnLinear;
+use bee::models::stack::DynamicsStack;
 use bee::models::vae::Vae;
 use bee::optim::Adam;
 use tch::nn::{self, OptimizerConfig, VarStore};
@@ -186,4 +187,49 @@ fn vae_has_the_papers_shapes_and_its_loss_falls() {
     }
     let last = vae.loss(&x, 1e-3).recon;
     assert!(last < first * 0.5, "reconstruction error {first} -> {last}");
+}
+
+/// The plan's batched rollout (one `baddbmm` per layer over the ensemble, the LSTM cell's
+/// pointwise half fused in C++) predicts what each model's own eager rollout predicts.
+#[test]
+fn stacked_rollout_matches_each_models_own_rollout() {
+    tch::manual_seed(4);
+    let vs = VarStore::new(Device::Cpu);
+    let (latent, action, hidden) = (16, 3, 32);
+    let models: Vec<Dynamics> = (0..3)
+        .map(|i| {
+            Dynamics::new(
+                vs.root() / format!("m{i}"),
+                DynamicsKind::Lstm,
+                latent,
+                action,
+                hidden,
+            )
+        })
+        .collect();
+    let refs: Vec<&Dynamics> = models.iter().collect();
+    // Large inputs drive the gates into saturation too (sigmoid → 0 or 1, tanh → ±1).
+    let z0 = Tensor::randn([1, latent], (Kind::Float, Device::Cpu)) * 3.0;
+    let actions = Tensor::randn([50, 7, action], (Kind::Float, Device::Cpu)) * 3.0;
+    let want = tch::no_grad(|| {
+        Tensor::stack(
+            &models
+                .iter()
+                .map(|m| m.rollout(&z0.expand([50, latent], false), &actions))
+                .collect::<Vec<_>>(),
+            0,
+        )
+    });
+    let got = DynamicsStack::new(&refs, Kind::Float).rollout(&z0, &actions);
+    assert_eq!(got.size(), [3, 50, 7, latent]);
+    let err = f(&(&got - &want).abs().max());
+    assert!(err < 1e-4, "fp32 stacked rollout differs by {err}");
+    let bf = DynamicsStack::new(&refs, Kind::BFloat16).rollout(&z0, &actions);
+    assert_eq!(bf.kind(), Kind::BFloat16);
+    let rel = f(&((bf.to_kind(Kind::Float) - &want).norm() / want.norm()));
+    // bf16 rounds every matmul input to 8 significant bits over 7 steps of 5 layers.
+    assert!(
+        rel < 0.03,
+        "bf16 stacked rollout differs by {rel} (relative)"
+    );
 }

@@ -6,7 +6,7 @@
 
 use super::cast;
 use super::discriminator::Discriminator;
-use super::dynamics::{lstm_gates, Dynamics};
+use super::dynamics::Dynamics;
 use tch::{Kind, Tensor};
 
 /// `[K, in, out]` weights and `[K, 1, out]` biases of one batched layer.
@@ -48,21 +48,33 @@ fn mlp(layers: &[Layer], x: &Tensor) -> Tensor {
 /// K dynamics models, frozen, for rollouts.
 pub struct DynamicsStack {
     lstm: Option<Layer>,
+    /// Zero columns that round the LSTM's input `[z, a, h]` up to a multiple of 32, where
+    /// oneDNN's AMX bf16 kernels need no tail handling (389 → 416 is 25–30% faster here).
+    pad: i64,
     head: Vec<Layer>,
     hidden: i64,
     kind: Kind,
+}
+
+/// Columns that round `n` up to a multiple of 32.
+fn pad_to_32(n: i64) -> i64 {
+    (32 - n % 32) % 32
 }
 
 impl DynamicsStack {
     /// A frozen copy of `models` computing in `kind`.
     pub fn new(models: &[&Dynamics], kind: Kind) -> Self {
         tch::no_grad(|| {
+            let mut pad = 0;
             let lstm = models[0].lstm().map(|_| {
                 let parts: Vec<(Tensor, Tensor)> = models
                     .iter()
                     .map(|m| {
                         let (w, b) = m.lstm().expect("every member has an LSTM").fused();
-                        (w.tr(), b)
+                        let w = w.tr(); // [4H, in]
+                        pad = pad_to_32(w.size()[1]);
+                        let zeros = Tensor::zeros([w.size()[0], pad], (w.kind(), w.device()));
+                        (Tensor::cat(&[&w, &zeros], 1), b)
                     })
                     .collect();
                 Layer::stack(&parts, kind)
@@ -81,6 +93,7 @@ impl DynamicsStack {
                 .collect();
             Self {
                 lstm,
+                pad,
                 head,
                 hidden: models[0].hidden(),
                 kind,
@@ -103,15 +116,17 @@ impl DynamicsStack {
                 let zero = || Tensor::zeros([k, m, self.hidden], (Kind::Float, dev));
                 (cast(&zero(), self.kind), zero())
             });
+            let pad = Tensor::zeros([k, m, self.pad], (self.kind, dev));
             let mut out = Vec::with_capacity(t as usize);
             for i in 0..t {
                 let a = actions.select(1, i).unsqueeze(0).expand([k, m, -1], false);
                 let x = match (&self.lstm, state.take()) {
                     (Some(l), Some((h, c))) => {
-                        // Gates in fp32: the cell state accumulates over the horizon.
-                        let gates = l.forward(&Tensor::cat(&[&z, &a, &h], 2));
-                        let (h2, c2) = lstm_gates(&gates.to_kind(Kind::Float), &c);
-                        let h2 = cast(&h2, self.kind);
+                        // The cell's pointwise half in one fused pass, in fp32: the cell
+                        // state accumulates over the horizon.
+                        let gates = l.forward(&Tensor::cat(&[&z, &a, &h, &pad], 2));
+                        let (h2, c2) = crate::ffi::lstm_cell(&gates, &c)
+                            .unwrap_or_else(|e| panic!("fused LSTM cell: {e}"));
                         state = Some((h2.shallow_clone(), c2));
                         h2
                     }
