@@ -94,12 +94,14 @@ impl Adam {
         self.step
     }
 
-    /// The state as named tensors (`m.<var>`, `v.<var>`, `step`), for a checkpoint.
+    /// The state as named tensors (`m.<var>`, `v.<var>`, `step`, and `step.<var>` for each
+    /// parameter: one the loss did not reach in some step has taken fewer), for a checkpoint.
     pub fn state(&self) -> Vec<(String, Tensor)> {
         let mut out = Vec::new();
         for (i, (name, _)) in self.params.iter().enumerate() {
             out.push((format!("m.{name}"), self.m[i].shallow_clone()));
             out.push((format!("v.{name}"), self.v[i].shallow_clone()));
+            out.push((format!("step.{name}"), self.steps[i].shallow_clone()));
         }
         out.push(("step".into(), Tensor::from(self.step)));
         out
@@ -130,8 +132,14 @@ impl Adam {
             }
         }
         self.step = step.int64_value(&[]);
-        for s in &mut self.steps {
-            let _ = s.fill_(self.step as f64);
+        for (i, (name, _)) in self.params.iter().enumerate() {
+            // Checkpoints from before per-parameter counters hold only the common one.
+            match map.get(&format!("step.{name}")) {
+                Some(t) => tch::no_grad(|| self.steps[i].copy_(t)),
+                None => {
+                    let _ = self.steps[i].fill_(self.step as f64);
+                }
+            }
         }
         Ok(())
     }

@@ -121,6 +121,33 @@ fn adam_state_round_trips() {
     assert!(Adam::new(&vs2, 1e-2).load_state(opt.state()).is_err());
 }
 
+/// A parameter that a step's loss did not reach has taken fewer steps (its bias correction
+/// differs); a restored optimizer continues exactly as the original does.
+#[test]
+fn restored_adam_continues_bit_identically_after_a_step_that_skipped_a_parameter() {
+    tch::manual_seed(6);
+    let vs = VarStore::new(Device::Cpu);
+    let a = nn::linear(vs.root() / "a", 3, 1, Default::default());
+    let b = nn::linear(vs.root() / "b", 3, 1, Default::default());
+    let x = Tensor::randn([4, 3], (Kind::Float, Device::Cpu));
+    let both = |a: &nn::Linear, b: &nn::Linear| (x.apply(a) + x.apply(b)).square().sum(Kind::Float);
+    let mut opt = Adam::new(&vs, 1e-2);
+    opt.backward_step(&both(&a, &b));
+    opt.backward_step(&x.apply(&a).square().sum(Kind::Float)); // b takes no step
+    let mut vs2 = VarStore::new(Device::Cpu);
+    let a2 = nn::linear(vs2.root() / "a", 3, 1, Default::default());
+    let b2 = nn::linear(vs2.root() / "b", 3, 1, Default::default());
+    vs2.copy(&vs).unwrap();
+    let mut opt2 = Adam::new(&vs2, 1e-2);
+    opt2.load_state(opt.state()).unwrap();
+    opt.backward_step(&both(&a, &b));
+    opt2.backward_step(&both(&a2, &b2));
+    for (name, t) in vs.variables() {
+        let t2 = &vs2.variables()[&name];
+        assert!(t.equal(t2), "{name} differs after the restored step");
+    }
+}
+
 #[test]
 fn discriminator_learns_to_separate_example_from_agent_latents() {
     tch::manual_seed(5);

@@ -104,3 +104,44 @@ fn bf16_and_fp32_learn_alike_on_the_same_batches() {
         println!("{name}: {:.4} → bf16 {b:.4}, fp32 {f:.4}", fp[0]);
     }
 }
+
+/// The bf16 VAE's gradients point where fp32's do, layer by layer, from the same weights on the
+/// same frames (a wrong bf16 kernel or cast would show as a low cosine in one layer).
+#[test]
+fn vae_gradients_agree_between_bf16_and_fp32() {
+    use bee::models::vae::Vae;
+    use tch::nn::VarStore;
+    use tch::{Device, Kind};
+    let _g = TORCH_RNG.lock().unwrap();
+    tch::manual_seed(3);
+    let vs_f = VarStore::new(Device::Cpu);
+    let f = Vae::new(vs_f.root(), 256);
+    let mut vs_b = VarStore::new(Device::Cpu);
+    let b = Vae::with_kind(vs_b.root(), 256, Kind::BFloat16);
+    vs_b.copy(&vs_f).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+    let ep = episode(&mut rng, 31);
+    let x = bee::models::images_to_tensor(&ep.frames, 32, 64, 64, Device::Cpu);
+    for (vae, _) in [(&f, "fp32"), (&b, "bf16")] {
+        tch::manual_seed(9);
+        vae.loss(&x, 1.0).total.backward();
+    }
+    let (gf, gb) = (vs_f.variables(), vs_b.variables());
+    let mut names: Vec<&String> = gf.keys().collect();
+    names.sort();
+    for name in names {
+        let (g1, g2) = (gf[name].grad(), gb[name].grad());
+        let n1 = f64::try_from(g1.norm()).unwrap();
+        let n2 = f64::try_from(g2.norm()).unwrap();
+        let cos = f64::try_from((&g1 * &g2).sum(Kind::Float)).unwrap() / (n1 * n2).max(1e-30);
+        // Measured 0.997-1.000 for every layer (the least: dec_fc0.weight, enc2.bias).
+        assert!(
+            cos > 0.99,
+            "{name}: gradient cosine {cos:.4} (|g| fp32 {n1:.3e}, bf16 {n2:.3e})"
+        );
+        assert!(
+            (n2 / n1 - 1.0).abs() < 0.05,
+            "{name}: |g| fp32 {n1:.3e}, bf16 {n2:.3e}"
+        );
+    }
+}

@@ -94,6 +94,7 @@ fn episode(s: &EnvSpec, k: u64, len: usize) -> Episode {
             start_unix_ns: 1_700_000_000_000_000_000,
         },
         steps,
+        final_observation: None,
     }
 }
 

@@ -50,13 +50,29 @@ pub struct EpisodeMeta {
     pub start_unix_ns: u64,
 }
 
-/// An episode: its metadata and its steps (length = `steps.len()`).
+/// The observation after an episode's last action (the `s'` of its last transition).
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct FinalObservation {
+    /// Camera image, `height × width × channels` u8, row-major RGB (size from the spec).
+    pub image: Vec<u8>,
+    /// Proprio state (spec `state_names` order).
+    pub state: Vec<f32>,
+    /// Environment state (spec `env_state_names`; empty on a real robot).
+    pub env_state: Vec<f32>,
+    /// Seconds since the start of the episode (not before the last step's timestamp).
+    pub timestamp: f32,
+}
+
+/// An episode: its metadata, its steps (length = `steps.len()`) and what the last action led to.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Episode {
     /// Metadata.
     pub meta: EpisodeMeta,
     /// The steps, in time order.
     pub steps: Vec<Step>,
+    /// The observation after the last step's action; `None` only for episodes stored before
+    /// beed kept it (schema 1.0), whose last transition has no `s'`.
+    pub final_observation: Option<FinalObservation>,
 }
 
 impl Episode {
@@ -139,6 +155,38 @@ impl Episode {
                 }
                 check_finite(v)
                     .map_err(|j| bad(format!("step {i}: {}[{j}] is not finite", f.key)))?;
+            }
+        }
+        if let Some(o) = &self.final_observation {
+            let at = "final observation";
+            if o.image.len() != spec.image_len() {
+                return Err(bad(format!(
+                    "{at}: image has {} bytes, the spec's {}x{}x{} needs {}",
+                    o.image.len(),
+                    spec.image.height,
+                    spec.image.width,
+                    spec.image.channels,
+                    spec.image_len()
+                )));
+            }
+            let dims = [
+                ("state", &o.state, spec.state_names.len()),
+                ("env_state", &o.env_state, spec.env_state_names.len()),
+            ];
+            for (name, v, n) in dims {
+                if v.len() != n {
+                    return Err(bad(format!(
+                        "{at}: {name} has {} values, the spec declares {n}",
+                        v.len()
+                    )));
+                }
+                check_finite(v).map_err(|j| bad(format!("{at}: {name}[{j}] is not finite")))?;
+            }
+            if !o.timestamp.is_finite() || o.timestamp < last_t {
+                return Err(bad(format!(
+                    "{at}: timestamp {} is not finite or is before the last step's {last_t}",
+                    o.timestamp
+                )));
             }
         }
         Ok(())

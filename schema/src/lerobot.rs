@@ -1,15 +1,15 @@
-//! The LeRobot v3.0 files of a version: `meta/info.json`, the data and episodes Parquet files,
-//! `meta/tasks.parquet` and `meta/stats.json` (see `../shared/docs/lerobot-v3.md`).
+//! The LeRobot v3.0 files of a version: `meta/info.json`, the data Parquet files and
+//! `meta/stats.json` (the episodes and tasks tables are in `tables.rs`; see
+//! `../shared/docs/lerobot-v3.md`).
 
 use crate::episode::EpisodeMeta;
 use crate::error::{Error, Result};
 use crate::mcap::RawEpisode;
 use crate::spec::EnvSpec;
 use crate::stats::FeatureStats;
-use arrow_array::builder::{ListBuilder, StringBuilder};
 use arrow_array::{
-    Array, ArrayRef, BinaryArray, BooleanArray, FixedSizeListArray, Float32Array, Int64Array,
-    RecordBatch, StringArray, StructArray, UInt64Array,
+    ArrayRef, BinaryArray, BooleanArray, FixedSizeListArray, Float32Array, Int64Array, RecordBatch,
+    StringArray, StructArray,
 };
 use arrow_schema::{DataType, Field, Fields, Schema, SchemaRef};
 use parquet::arrow::ArrowWriter;
@@ -113,22 +113,30 @@ pub(crate) fn features(spec: &EnvSpec) -> Vec<Feature> {
     f
 }
 
-fn image_fields() -> Fields {
+/// The fields of an image column: `struct<bytes: binary, path: string>` (LeRobot's `image`).
+pub(crate) fn image_fields() -> Fields {
     Fields::from(vec![
         Field::new("bytes", DataType::Binary, true),
         Field::new("path", DataType::Utf8, true),
     ])
 }
 
-fn item_field() -> Arc<Field> {
+/// The item field of the float vector columns.
+pub(crate) fn item_field() -> Arc<Field> {
     Arc::new(Field::new("item", DataType::Float32, true))
 }
 
 /// The Arrow schema of the data files, with the `huggingface` features metadata.
 pub(crate) fn data_schema(spec: &EnvSpec) -> SchemaRef {
+    arrow_schema(features(spec))
+}
+
+/// An Arrow schema of nullable columns for `features`, with the `huggingface` features metadata
+/// (so `datasets` decodes the images of any file written with it).
+pub(crate) fn arrow_schema(features: Vec<Feature>) -> SchemaRef {
     let mut fields = Vec::new();
     let mut hf = serde_json::Map::new();
-    for f in features(spec) {
+    for f in features {
         let (dt, hfv) = match &f.kind {
             Kind::Image => (DataType::Struct(image_fields()), json!({"_type": "Image"})),
             Kind::Vector(n) => (
@@ -355,142 +363,6 @@ pub(crate) fn write_parquet(
     }
     let f = w.into_inner().map_err(perr)?;
     f.sync_all().at(path, "fsync")
-}
-
-const META_COLS: [&str; 6] = [
-    "uuid",
-    "run_id",
-    "method",
-    "domain",
-    "seed",
-    "run_episode_index",
-];
-
-/// Writes the episodes table (`meta/episodes/chunk-000/file-000.parquet`).
-pub(crate) fn write_episodes(path: &Path, rows: &[EpisodeInfo], tasks: &[String]) -> Result<()> {
-    let i64col = |f: &dyn Fn(&EpisodeInfo) -> u64| -> ArrayRef {
-        Arc::new(Int64Array::from(
-            rows.iter().map(|r| f(r) as i64).collect::<Vec<_>>(),
-        ))
-    };
-    let strcol = |f: &dyn Fn(&EpisodeInfo) -> Option<String>| -> ArrayRef {
-        Arc::new(StringArray::from(rows.iter().map(f).collect::<Vec<_>>()))
-    };
-    let mut tasks_b = ListBuilder::new(StringBuilder::new());
-    for r in rows {
-        tasks_b.values().append_value(&tasks[r.task_index as usize]);
-        tasks_b.append(true);
-    }
-    let mut cols: Vec<(String, ArrayRef)> = vec![
-        ("episode_index".into(), i64col(&|r| r.episode_index)),
-        ("tasks".into(), Arc::new(tasks_b.finish())),
-        ("length".into(), i64col(&|r| r.length)),
-        ("data/chunk_index".into(), i64col(&|r| r.data_chunk)),
-        ("data/file_index".into(), i64col(&|r| r.data_file)),
-        ("dataset_from_index".into(), i64col(&|r| r.from_index)),
-        ("dataset_to_index".into(), i64col(&|r| r.to_index)),
-        ("meta/episodes/chunk_index".into(), i64col(&|_| 0)),
-        ("meta/episodes/file_index".into(), i64col(&|_| 0)),
-        ("task_index".into(), i64col(&|r| r.task_index)),
-        ("uuid".into(), strcol(&|r| Some(r.meta.uuid.to_string()))),
-        ("run_id".into(), strcol(&|r| Some(r.meta.run_id.clone()))),
-        ("method".into(), strcol(&|r| Some(r.meta.method.clone()))),
-        ("domain".into(), strcol(&|r| Some(r.meta.domain.clone()))),
-        (
-            "seed".into(),
-            Arc::new(UInt64Array::from(
-                rows.iter().map(|r| r.meta.seed).collect::<Vec<_>>(),
-            )),
-        ),
-        (
-            "run_episode_index".into(),
-            i64col(&|r| r.meta.run_episode_index),
-        ),
-        (
-            "interaction".into(),
-            Arc::new(BooleanArray::from(
-                rows.iter().map(|r| r.meta.interaction).collect::<Vec<_>>(),
-            )),
-        ),
-        ("truncation".into(), strcol(&|r| r.meta.truncation.clone())),
-        (
-            "start_unix_ns".into(),
-            Arc::new(UInt64Array::from(
-                rows.iter()
-                    .map(|r| r.meta.start_unix_ns)
-                    .collect::<Vec<_>>(),
-            )),
-        ),
-    ];
-    debug_assert!(META_COLS.iter().all(|c| cols.iter().any(|(k, _)| k == c)));
-    if let Some(first) = rows.first() {
-        for (key, s0) in &first.stats {
-            let mut count_b = ListBuilder::new(arrow_array::builder::Int64Builder::new());
-            for r in rows {
-                let c = r.stats.get(key).map(|s| s.count).unwrap_or(0);
-                count_b.values().append_value(c as i64);
-                count_b.append(true);
-            }
-            for (si, (name, _)) in s0.named().into_iter().enumerate() {
-                let mut b = ListBuilder::new(arrow_array::builder::Float64Builder::new());
-                for r in rows {
-                    let s = r.stats.get(key).ok_or_else(|| {
-                        Error::corrupt(
-                            path,
-                            format!("episode {} has no stats for {key}", r.episode_index),
-                        )
-                    })?;
-                    b.values().append_slice(s.named()[si].1);
-                    b.append(true);
-                }
-                cols.push((format!("stats/{key}/{name}"), Arc::new(b.finish())));
-            }
-            cols.push((format!("stats/{key}/count"), Arc::new(count_b.finish())));
-        }
-    }
-    let fields: Vec<Field> = cols
-        .iter()
-        .map(|(k, a)| Field::new(k, a.data_type().clone(), true))
-        .collect();
-    let schema = Arc::new(Schema::new(fields));
-    let batch = RecordBatch::try_new(schema.clone(), cols.into_iter().map(|(_, a)| a).collect())
-        .map_err(|e| Error::corrupt(path, format!("building the episodes table: {e}")))?;
-    write_parquet(path, &schema, &[batch], false)
-}
-
-/// Writes `meta/tasks.parquet`: a pandas frame indexed by task text with a `task_index` column.
-pub(crate) fn write_tasks(path: &Path, tasks: &[String]) -> Result<()> {
-    let pandas = json!({
-        "index_columns": ["task"],
-        "column_indexes": [{"name": null, "field_name": null, "pandas_type": "unicode", "numpy_type": "object", "metadata": {"encoding": "UTF-8"}}],
-        "columns": [
-            {"name": "task_index", "field_name": "task_index", "pandas_type": "int64", "numpy_type": "int64", "metadata": null},
-            {"name": "task", "field_name": "task", "pandas_type": "unicode", "numpy_type": "object", "metadata": null}
-        ],
-        "creator": {"library": "beed-schema", "version": env!("CARGO_PKG_VERSION")},
-        "pandas_version": "2.2.3"
-    });
-    let schema = Arc::new(
-        Schema::new(vec![
-            Field::new("task_index", DataType::Int64, true),
-            Field::new("task", DataType::Utf8, true),
-        ])
-        .with_metadata(std::collections::HashMap::from([(
-            "pandas".to_string(),
-            pandas.to_string(),
-        )])),
-    );
-    let batch = RecordBatch::try_new(
-        schema.clone(),
-        vec![
-            Arc::new(Int64Array::from(
-                (0..tasks.len() as i64).collect::<Vec<_>>(),
-            )),
-            Arc::new(StringArray::from(tasks.to_vec())),
-        ],
-    )
-    .map_err(|e| Error::corrupt(path, format!("building the tasks table: {e}")))?;
-    write_parquet(path, &schema, &[batch], false)
 }
 
 /// `meta/stats.json`: every feature's stats aggregated over all episodes.

@@ -10,6 +10,7 @@
 
 pub mod episode;
 pub mod error;
+mod final_obs;
 mod fsutil;
 pub mod image;
 pub mod lerobot;
@@ -24,7 +25,7 @@ mod tables;
 mod version;
 pub mod writer;
 
-pub use episode::{Episode, EpisodeMeta, Step};
+pub use episode::{Episode, EpisodeMeta, FinalObservation, Step};
 pub use error::{Error, Result};
 pub use lerobot::EpisodeInfo;
 pub use manifest::{FileEntry, Manifest, Provenance, VersionId};
@@ -34,10 +35,24 @@ pub use spec::{EnvSpec, FeatureSpec, ImageSpec};
 pub use writer::{CommitInfo, CutInfo, Dataset, Writer, WriterInfo};
 
 /// Semver of the on-disk format this build writes; it reads any version with the same major.
-pub const SCHEMA_VERSION: &str = "1.0.0";
+/// 1.1 added the final observation of each episode (MCAP `/final/*`, `meta/final_observations/`).
+pub const SCHEMA_VERSION: &str = "1.1.0";
 
 /// Major version of [`SCHEMA_VERSION`].
 pub const SCHEMA_MAJOR: u64 = 1;
+
+/// Minor version of [`SCHEMA_VERSION`].
+pub const SCHEMA_MINOR: u64 = 1;
+
+/// True when `found` (a semver already checked by [`check_schema_version`]) has this build's
+/// major and a higher minor: written by a newer build that only added optional data.
+pub(crate) fn is_newer_minor(found: &str) -> bool {
+    let mut parts = found.split('.').map(|p| p.parse::<u64>().ok());
+    matches!(
+        (parts.next(), parts.next()),
+        (Some(Some(SCHEMA_MAJOR)), Some(Some(minor))) if minor > SCHEMA_MINOR
+    )
+}
 
 /// Fails with [`Error::UnsupportedSchema`] unless `found` is a semver with this build's major.
 pub(crate) fn check_schema_version(path: &std::path::Path, found: &str) -> Result<()> {
@@ -52,5 +67,19 @@ pub(crate) fn check_schema_version(path: &std::path::Path, found: &str) -> Resul
             found: found.to_string(),
             supported: SCHEMA_MAJOR,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn schema_version_constants_agree_and_minor_order() {
+        assert_eq!(SCHEMA_VERSION, format!("{SCHEMA_MAJOR}.{SCHEMA_MINOR}.0"));
+        assert!(!is_newer_minor(SCHEMA_VERSION));
+        assert!(!is_newer_minor("1.0.0"));
+        assert!(is_newer_minor("1.2.0"));
+        assert!(!is_newer_minor("2.5.0"));
     }
 }

@@ -3,8 +3,12 @@
 //! Channels: `/camera` carries the step images as `foxglove.RawImage` (rgb8) or
 //! `foxglove.CompressedImage` (png); `/step` carries `beed.Step` (descriptor embedded, see
 //! `proto/beed_step.proto`). Both use sequence = frame index and log time = episode start +
-//! step timestamp. A `beed.episode` metadata record holds the episode metadata and the indexes
-//! assigned at commit, a `beed.dataset` record the env spec and versions. zstd chunks.
+//! step timestamp. The observation after the last action is one message on `/final/camera`
+//! (same image schema) and one `beed.FinalObservation` on `/final/observation`, sequence =
+//! length (dedicated topics, so the step channels keep exactly one message per step and files
+//! without them read as before). A `beed.episode` metadata record holds the episode metadata
+//! and the indexes assigned at commit, a `beed.dataset` record the env spec and versions. zstd
+//! chunks.
 
 use crate::episode::{Episode, EpisodeMeta, Step};
 use crate::error::{Error, IoContext, Result};
@@ -18,12 +22,16 @@ use std::fs::{self, File};
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
+mod read;
+pub use read::read_episode;
+
 /// Generated from `proto/beed_step.proto`.
 pub(crate) mod pb {
     include!(concat!(env!("OUT_DIR"), "/beed.rs"));
 }
 
-/// The serialized `FileDescriptorSet` of `beed.Step`, embedded as the `/step` schema.
+/// The serialized `FileDescriptorSet` of `beed.Step` and `beed.FinalObservation`, embedded as
+/// the `/step` and `/final/observation` schemas.
 pub const STEP_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/beed_step.fds"));
 
 /// How images are stored in the raw MCAP files.
@@ -62,6 +70,10 @@ pub struct RawEpisode {
 }
 
 const EPISODE_MD: &str = "beed.episode";
+/// Topic of the final observation's image.
+pub const FINAL_CAMERA_TOPIC: &str = "/final/camera";
+/// Topic of the final observation's state (`beed.FinalObservation`).
+pub const FINAL_OBSERVATION_TOPIC: &str = "/final/observation";
 const DATASET_MD: &str = "beed.dataset";
 
 /// Path of the raw file of `uuid` inside a dataset's `raw/` folder.
@@ -117,35 +129,12 @@ pub(crate) fn write_episode(
         .add_channel(step_sid, "/step", "protobuf", &none)
         .map_err(mcap_err)?;
 
-    let (h, wd) = (spec.image.height, spec.image.width);
     let mut buf = Vec::with_capacity(spec.image_len() + 64);
+    let log_time = |timestamp: f32| ep.meta.start_unix_ns + (timestamp as f64 * 1e9).round() as u64;
     for (i, s) in ep.steps.iter().enumerate() {
-        let t = ep.meta.start_unix_ns + (s.timestamp as f64 * 1e9).round() as u64;
-        let ts = Some(Timestamp::new(
-            (t / 1_000_000_000) as u32,
-            (t % 1_000_000_000) as u32,
-        ));
-        buf.clear();
-        match images {
-            McapImage::Raw => RawImage {
-                timestamp: ts,
-                frame_id: "camera".into(),
-                width: wd,
-                height: h,
-                encoding: "rgb8".into(),
-                step: wd * 3,
-                data: bytes::Bytes::copy_from_slice(&s.image),
-            }
-            .encode(&mut buf),
-            McapImage::Png => CompressedImage {
-                timestamp: ts,
-                frame_id: "camera".into(),
-                data: crate::image::encode_png(&s.image, wd, h)?.into(),
-                format: "png".into(),
-            }
-            .encode(&mut buf),
-        }
-        .map_err(|e| Error::io(&partial, "encoding image", std::io::Error::other(e)))?;
+        let t = log_time(s.timestamp);
+        encode_image(images, spec, t, &s.image, &mut buf)
+            .map_err(|e| Error::io(&partial, "encoding image", e))?;
         let header = |channel_id| ::mcap::records::MessageHeader {
             channel_id,
             sequence: i as u32,
@@ -159,6 +148,47 @@ pub(crate) fn write_episode(
             .encode(&mut buf)
             .map_err(|e| Error::io(&partial, "encoding step", std::io::Error::other(e)))?;
         w.write_to_known_channel(&header(stp), &buf)
+            .map_err(mcap_err)?;
+    }
+    if let Some(o) = &ep.final_observation {
+        // Channels of their own, added only when there is a final observation: a file
+        // without one has exactly the layout of schema 1.0.
+        let fcam = w
+            .add_channel(img_sid, FINAL_CAMERA_TOPIC, "protobuf", &none)
+            .map_err(mcap_err)?;
+        let fobs_sid = w
+            .add_schema("beed.FinalObservation", "protobuf", STEP_DESCRIPTOR_SET)
+            .map_err(mcap_err)?;
+        let fobs = w
+            .add_channel(fobs_sid, FINAL_OBSERVATION_TOPIC, "protobuf", &none)
+            .map_err(mcap_err)?;
+        let t = log_time(o.timestamp);
+        let header = |channel_id| ::mcap::records::MessageHeader {
+            channel_id,
+            sequence: ep.len() as u32,
+            log_time: t,
+            publish_time: t,
+        };
+        encode_image(images, spec, t, &o.image, &mut buf)
+            .map_err(|e| Error::io(&partial, "encoding the final image", e))?;
+        w.write_to_known_channel(&header(fcam), &buf)
+            .map_err(mcap_err)?;
+        buf.clear();
+        pb::FinalObservation {
+            frame_index: ep.len() as u32,
+            timestamp: o.timestamp,
+            state: o.state.clone(),
+            env_state: o.env_state.clone(),
+        }
+        .encode(&mut buf)
+        .map_err(|e| {
+            Error::io(
+                &partial,
+                "encoding the final observation",
+                std::io::Error::other(e),
+            )
+        })?;
+        w.write_to_known_channel(&header(fobs), &buf)
             .map_err(mcap_err)?;
     }
     w.write_metadata(&::mcap::records::Metadata {
@@ -187,6 +217,44 @@ pub(crate) fn write_episode(
     fs::rename(&partial, final_path).at(final_path, "renaming into place")?;
     fsync_parent(final_path)?;
     Ok(bytes)
+}
+
+/// Encodes `rgb` as the configured foxglove image message (log time `t`) into `buf`.
+fn encode_image(
+    images: McapImage,
+    spec: &EnvSpec,
+    t: u64,
+    rgb: &[u8],
+    buf: &mut Vec<u8>,
+) -> std::io::Result<()> {
+    let (h, wd) = (spec.image.height, spec.image.width);
+    let ts = Some(Timestamp::new(
+        (t / 1_000_000_000) as u32,
+        (t % 1_000_000_000) as u32,
+    ));
+    buf.clear();
+    match images {
+        McapImage::Raw => RawImage {
+            timestamp: ts,
+            frame_id: "camera".into(),
+            width: wd,
+            height: h,
+            encoding: "rgb8".into(),
+            step: wd * 3,
+            data: bytes::Bytes::copy_from_slice(rgb),
+        }
+        .encode(buf),
+        McapImage::Png => CompressedImage {
+            timestamp: ts,
+            frame_id: "camera".into(),
+            data: crate::image::encode_png(rgb, wd, h)
+                .map_err(std::io::Error::other)?
+                .into(),
+            format: "png".into(),
+        }
+        .encode(buf),
+    }
+    .map_err(std::io::Error::other)
 }
 
 fn fsync_parent(p: &Path) -> Result<()> {
@@ -234,161 +302,4 @@ fn meta_to_map(m: &EpisodeMeta, len: usize, a: Assigned) -> BTreeMap<String, Str
     put("episode_index", a.episode_index.to_string());
     put("dataset_from_index", a.from_index.to_string());
     md
-}
-
-/// Reads an episode's MCAP file back, checking chunk CRCs and every record.
-pub fn read_episode(path: &Path) -> Result<RawEpisode> {
-    let bytes = fsutil::read(path)?;
-    let bad = |p: String| Error::corrupt(path, p);
-    let mut topics: BTreeMap<u16, String> = BTreeMap::new();
-    let mut steps: Vec<Option<Step>> = Vec::new();
-    let mut images: BTreeMap<u32, Vec<u8>> = BTreeMap::new();
-    let mut ep_md = None;
-    let mut ds_md = None;
-    let recs = ::mcap::read::ChunkFlattener::new_with_options(
-        &bytes,
-        ::mcap::read::Options::ValidateChunkCrcs.into(),
-    )
-    .map_err(|e| bad(format!("not an MCAP file: {e}")))?;
-    let mut saw_footer = false;
-    for rec in recs {
-        match rec.map_err(|e| bad(format!("MCAP: {e}")))? {
-            ::mcap::records::Record::Channel(c) => {
-                topics.insert(c.id, c.topic);
-            }
-            ::mcap::records::Record::Message { header, data } => {
-                let topic = topics.get(&header.channel_id).map(String::as_str);
-                let seq = header.sequence;
-                match topic {
-                    Some("/step") => {
-                        let s = pb::Step::decode(&*data)
-                            .map_err(|e| bad(format!("/step message {seq}: {e}")))?;
-                        let i = s.frame_index as usize;
-                        if i >= 1 << 24 {
-                            return Err(bad(format!("/step frame index {i} out of range")));
-                        }
-                        if steps.len() <= i {
-                            steps.resize(i + 1, None);
-                        }
-                        steps[i] = Some(Step {
-                            image: Vec::new(),
-                            state: s.state,
-                            env_state: s.env_state,
-                            action: s.action,
-                            reward: s.reward,
-                            timestamp: s.timestamp,
-                            extras: s.extras.into_iter().map(|e| (e.key, e.values)).collect(),
-                        });
-                    }
-                    Some("/camera") => {
-                        let img = decode_image(&data)
-                            .map_err(|e| bad(format!("/camera message {seq}: {e}")))?;
-                        images.insert(seq, img);
-                    }
-                    _ => {
-                        return Err(bad(format!(
-                            "message on unknown channel {}",
-                            header.channel_id
-                        )))
-                    }
-                }
-            }
-            ::mcap::records::Record::Metadata(m) if m.name == EPISODE_MD => {
-                ep_md = Some(m.metadata)
-            }
-            ::mcap::records::Record::Metadata(m) if m.name == DATASET_MD => {
-                ds_md = Some(m.metadata)
-            }
-            ::mcap::records::Record::Footer(_) => saw_footer = true,
-            _ => {}
-        }
-    }
-    if !saw_footer {
-        return Err(bad("no footer: the file is truncated".into()));
-    }
-    let md = ep_md.ok_or_else(|| bad(format!("no {EPISODE_MD} metadata record")))?;
-    let ds = ds_md.ok_or_else(|| bad(format!("no {DATASET_MD} metadata record")))?;
-    let get = |k: &str| {
-        md.get(k)
-            .cloned()
-            .ok_or_else(|| bad(format!("{EPISODE_MD} metadata has no {k:?}")))
-    };
-    let num = |k: &str| -> Result<u64> {
-        get(k)?
-            .parse::<u64>()
-            .map_err(|e| bad(format!("{EPISODE_MD} metadata {k:?}: {e}")))
-    };
-    let length = num("length")? as usize;
-    let interaction = match get("interaction")?.as_str() {
-        "" => None,
-        "true" => Some(true),
-        "false" => Some(false),
-        other => {
-            return Err(bad(format!(
-                "interaction {other:?} is not true/false/empty"
-            )))
-        }
-    };
-    let truncation = Some(get("truncation")?).filter(|s| !s.is_empty());
-    let meta = EpisodeMeta {
-        uuid: get("uuid")?
-            .parse()
-            .map_err(|e| bad(format!("uuid: {e}")))?,
-        run_id: get("run_id")?,
-        method: get("method")?,
-        domain: get("domain")?,
-        task: get("task")?,
-        seed: num("seed")?,
-        run_episode_index: num("run_episode_index")?,
-        interaction,
-        truncation,
-        start_unix_ns: num("start_unix_ns")?,
-    };
-    if steps.len() != length || images.len() != length {
-        return Err(bad(format!(
-            "metadata says {length} steps, found {} steps and {} images",
-            steps.len(),
-            images.len()
-        )));
-    }
-    let mut out = Vec::with_capacity(length);
-    for (i, (s, img)) in steps.into_iter().zip(images.into_values()).enumerate() {
-        let mut s = s.ok_or_else(|| bad(format!("step {i} is missing")))?;
-        s.image = img;
-        out.push(s);
-    }
-    let spec: EnvSpec = serde_json::from_str(
-        ds.get("env_spec")
-            .ok_or_else(|| bad("no env_spec in metadata".into()))?,
-    )
-    .map_err(|e| bad(format!("env_spec: {e}")))?;
-    let schema_version = ds.get("schema_version").cloned().unwrap_or_default();
-    crate::check_schema_version(path, &schema_version)?;
-    let episode = Episode { meta, steps: out };
-    episode.validate(&spec).map_err(|e| bad(e.to_string()))?;
-    Ok(RawEpisode {
-        assigned: Assigned {
-            episode_index: num("episode_index")?,
-            from_index: num("dataset_from_index")?,
-        },
-        episode,
-        spec,
-        schema_version,
-        writer: ds.get("writer").cloned().unwrap_or_default(),
-    })
-}
-
-fn decode_image(data: &[u8]) -> std::result::Result<Vec<u8>, String> {
-    // Both foxglove image messages start with a timestamp; try RawImage (fixed32 width at tag 2)
-    // and fall back to CompressedImage (bytes at tag 2): their field 2 wire types differ.
-    if let Ok(r) = RawImage::decode(data) {
-        if r.encoding == "rgb8" {
-            return Ok(r.data.to_vec());
-        }
-    }
-    let c = CompressedImage::decode(data).map_err(|e| e.to_string())?;
-    if c.format != "png" {
-        return Err(format!("image format {:?} is not rgb8 or png", c.format));
-    }
-    crate::image::decode_png(&c.data).map(|(px, _, _)| px)
 }

@@ -1,15 +1,15 @@
 //! Reading a published version: its episodes, random-access step windows from the Parquet
 //! data (one row group per episode, so a window decodes only its own rows), checksum
-//! verification, and the raw MCAP episodes.
+//! verification, the raw MCAP episodes, and each episode's final observation.
 
-use crate::episode::Step;
+use crate::episode::{FinalObservation, Step};
 use crate::error::{Error, IoContext, Result};
 use crate::lerobot::{self, EpisodeInfo, IMAGE_KEY};
 use crate::manifest::{Manifest, VersionId};
 use crate::mcap::{self, RawEpisode};
 use crate::spec::EnvSpec;
 use crate::tables::Cols;
-use crate::{fsutil, recover};
+use crate::{final_obs, fsutil, recover};
 use arrow_array::{
     Array, BinaryArray, BooleanArray, FixedSizeListArray, Float32Array, Int64Array, StructArray,
 };
@@ -19,7 +19,7 @@ use parquet::arrow::arrow_reader::{
 };
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 /// Which version to open.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -90,6 +90,8 @@ pub struct DatasetReader {
     tasks: Vec<String>,
     /// Per data file: the first episode it holds, and its cached Parquet metadata.
     files: Mutex<HashMap<(u64, u64), ArrowReaderMetadata>>,
+    /// Per final observation file (by manifest path): its metadata and row → episode map.
+    finals: Mutex<HashMap<String, Arc<final_obs::FileIndex>>>,
 }
 
 impl DatasetReader {
@@ -125,10 +127,13 @@ impl DatasetReader {
         }
         let manifest = Manifest::load(&vdir)?;
         manifest.check_sizes(&vdir)?;
+        // The small metadata files are hashed at every open; the final observation files hold
+        // an image per episode, so like the data files they are size-checked here and hashed
+        // by `verify`.
         for f in manifest
             .files
             .iter()
-            .filter(|f| f.path.starts_with("meta/"))
+            .filter(|f| f.path.starts_with("meta/") && !final_obs::is_final_file(&f.path))
         {
             f.verify(&vdir)?;
         }
@@ -146,6 +151,7 @@ impl DatasetReader {
             episodes: p.rows,
             tasks: p.tasks,
             files: Mutex::new(HashMap::new()),
+            finals: Mutex::new(HashMap::new()),
         })
     }
 
@@ -199,6 +205,59 @@ impl DatasetReader {
         let len = self.episode(episode)?.length;
         let w = self.window(episode, 0, len as usize)?;
         Ok((0..w.len).map(|i| w.step(i, &self.spec)).collect())
+    }
+
+    /// Whether any episode of this version has a final observation (false for versions written
+    /// before beed kept them, schema 1.0, and for datasets whose episodes all predate it).
+    pub fn has_final_observations(&self) -> bool {
+        self.manifest
+            .files
+            .iter()
+            .any(|f| final_obs::is_final_file(&f.path))
+    }
+
+    /// The observation after the last action of `episode` (image decoded to `height × width × 3`
+    /// u8, like [`DatasetReader::episode_steps`]), or `None` when the episode was stored without
+    /// one (before schema 1.1). Fails with [`Error::NotFound`] for an episode the version lacks.
+    pub fn final_observation(&self, episode: u64) -> Result<Option<FinalObservation>> {
+        let length = self.episode(episode)?.length;
+        let mut entry = None;
+        for f in self
+            .manifest
+            .files
+            .iter()
+            .filter(|f| final_obs::is_final_file(&f.path))
+        {
+            let [first, end] = f.episodes.ok_or_else(|| {
+                Error::corrupt(
+                    self.vdir.join(crate::manifest::MANIFEST),
+                    format!("{} has no episode range", f.path),
+                )
+            })?;
+            if (first..end).contains(&episode) {
+                entry = Some(f);
+                break;
+            }
+        }
+        let Some(f) = entry else {
+            return Ok(None);
+        };
+        let path = self.vdir.join(&f.path);
+        let index = {
+            let mut cache = self.finals.lock().unwrap_or_else(|e| e.into_inner());
+            match cache.get(&f.path) {
+                Some(i) => i.clone(),
+                None => {
+                    let i = Arc::new(final_obs::load_index(&path)?);
+                    cache.insert(f.path.clone(), i.clone());
+                    i
+                }
+            }
+        };
+        match index.episodes.binary_search(&episode) {
+            Ok(row) => final_obs::read_row(&path, &index, row, &self.spec, length).map(Some),
+            Err(_) => Ok(None),
+        }
     }
 
     fn episode(&self, episode: u64) -> Result<&EpisodeInfo> {

@@ -3,11 +3,11 @@
 //! by `CURRENT`.
 
 use crate::error::{Error, IoContext, Result};
-use crate::fsutil;
 use crate::lerobot::{self, EpisodeInfo};
 use crate::manifest::{FileEntry, Manifest, Provenance, VersionId};
 use crate::mcap;
 use crate::writer::{Published, Writer};
+use crate::{final_obs, fsutil, tables};
 use std::collections::BTreeSet;
 use std::fs;
 use std::path::Path;
@@ -35,14 +35,16 @@ pub(crate) fn cut(w: &Writer, provenance: Provenance) -> Result<Published> {
     let mut rows: Vec<EpisodeInfo> = parent.map(|p| p.rows.clone()).unwrap_or_default();
     let mut tasks: Vec<String> = parent.map(|p| p.tasks.clone()).unwrap_or_default();
     let mut data_files = 0u64;
+    let mut final_files = 0u64;
     let mut chunk_dirs = BTreeSet::new();
     if let Some(p) = parent {
         let pdir = versions.join(p.id.to_string());
+        // Data and final observation files never change: the new version links the parent's.
         for f in p
             .manifest
             .files
             .iter()
-            .filter(|f| f.path.starts_with("data/"))
+            .filter(|f| f.path.starts_with("data/") || final_obs::is_final_file(&f.path))
         {
             let dst = tmp.join(&f.path);
             if let Some(d) = dst.parent() {
@@ -53,7 +55,11 @@ pub(crate) fn cut(w: &Writer, provenance: Provenance) -> Result<Published> {
             let src = pdir.join(&f.path);
             fs::hard_link(&src, &dst).at(&src, "hard-linking into the new version")?;
             files.push(f.clone());
-            data_files += 1;
+            if final_obs::is_final_file(&f.path) {
+                final_files += 1;
+            } else {
+                data_files += 1;
+            }
         }
     }
 
@@ -80,6 +86,32 @@ pub(crate) fn cut(w: &Writer, provenance: Provenance) -> Result<Published> {
         lerobot::write_parquet(&path, &schema, batches, true)?;
         files.push(entry(&tmp, &rel, Some(rows as u64), Some(eps))?);
         batches.clear();
+        Ok(())
+    };
+    // New final observation files: the pending episodes that have one (a cut whose episodes
+    // have none writes none, so such versions keep the schema 1.0 layout).
+    let mut finals: Vec<final_obs::Row> = Vec::new();
+    let mut final_bytes = 0usize;
+    let flush_finals = |finals: &mut Vec<final_obs::Row>,
+                        n: u64,
+                        files: &mut Vec<FileEntry>,
+                        dirs: &mut BTreeSet<std::path::PathBuf>|
+     -> Result<()> {
+        let rel = final_obs::file_path(n);
+        let path = tmp.join(&rel);
+        let d = path
+            .parent()
+            .expect("final observation files live in a chunk directory");
+        if dirs.insert(d.to_path_buf()) {
+            fs::create_dir_all(d).at(d, "creating directory")?;
+        }
+        final_obs::write_file(&path, &w.spec, finals)?;
+        let eps = [
+            finals[0].episode_index,
+            finals[finals.len() - 1].episode_index + 1,
+        ];
+        files.push(entry(&tmp, &rel, Some(finals.len() as u64), Some(eps))?);
+        finals.clear();
         Ok(())
     };
     for (uuid, _assigned, _len) in &w.pending {
@@ -112,6 +144,20 @@ pub(crate) fn cut(w: &Writer, provenance: Provenance) -> Result<Published> {
         };
         let (batch, png_bytes, stats) = lerobot::episode_batch(&schema, &w.spec, &r, &info)?;
         info.stats = stats;
+        if let Some(obs) = r.episode.final_observation {
+            final_bytes += obs.image.len();
+            finals.push(final_obs::Row {
+                episode_index: info.episode_index,
+                length: info.length,
+                obs,
+            });
+            // Rolled on raw pixels (PNG is smaller): a file stays under the data target.
+            if final_bytes >= lerobot::DATA_FILE_TARGET_BYTES {
+                flush_finals(&mut finals, final_files, &mut files, &mut chunk_dirs)?;
+                final_files += 1;
+                final_bytes = 0;
+            }
+        }
         frames = info.to_index;
         rows.push(info);
         batches.push(batch);
@@ -138,10 +184,14 @@ pub(crate) fn cut(w: &Writer, provenance: Provenance) -> Result<Published> {
             &mut chunk_dirs,
         )?;
     }
+    if !finals.is_empty() {
+        flush_finals(&mut finals, final_files, &mut files, &mut chunk_dirs)?;
+        final_files += 1;
+    }
 
     // Metadata files.
-    lerobot::write_episodes(&tmp.join(lerobot::EPISODES_PATH), &rows, &tasks)?;
-    lerobot::write_tasks(&tmp.join("meta/tasks.parquet"), &tasks)?;
+    tables::write_episodes(&tmp.join(lerobot::EPISODES_PATH), &rows, &tasks)?;
+    tables::write_tasks(&tmp.join("meta/tasks.parquet"), &tasks)?;
     let info = lerobot::info_json(&w.spec, rows.len() as u64, frames, tasks.len() as u64);
     write_json(&tmp.join("meta/info.json"), &info)?;
     write_json(&tmp.join("meta/stats.json"), &lerobot::stats_json(&rows))?;
@@ -186,6 +236,9 @@ pub(crate) fn cut(w: &Writer, provenance: Provenance) -> Result<Published> {
     // Make every directory entry durable, then publish with one rename.
     for d in &chunk_dirs {
         fsutil::fsync_dir(d)?;
+    }
+    if final_files > 0 {
+        fsutil::fsync_dir(&tmp.join(final_obs::DIR))?;
     }
     for rel in [
         "meta/episodes/chunk-000",

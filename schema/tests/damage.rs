@@ -116,10 +116,9 @@ fn edited_manifest_and_unknown_schema_major_are_refused() {
     );
 
     // A consistent manifest (checksum updated) from a future major version.
-    let future = orig.replace(
-        "\"schema_version\": \"1.0.0\"",
-        "\"schema_version\": \"2.0.0\"",
-    );
+    let current = format!("\"schema_version\": \"{}\"", schema::SCHEMA_VERSION);
+    assert!(orig.contains(&current), "{orig}");
+    let future = orig.replace(&current, "\"schema_version\": \"2.0.0\"");
     std::fs::write(&m, &future).unwrap();
     let sha = {
         use sha2::Digest;

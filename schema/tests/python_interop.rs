@@ -1,5 +1,7 @@
 //! Python users' view: pyarrow, pandas, Pillow and the mcap readers (from the test venv that
-//! `scripts/setup.sh --test` builds) read the Rust-written files and check every value.
+//! `scripts/setup.sh --test` builds) read the Rust-written files and check every value, final
+//! observations included; `examples/transitions.py` builds the (s, a, r, s', done) transitions;
+//! where the venv has `lerobot`, `LeRobotDataset` loads the version.
 
 mod common;
 
@@ -64,20 +66,28 @@ fn pyarrow_pandas_pillow_and_mcap_read_what_rust_wrote() {
                 "reward": e.steps.iter().map(|s| s.reward).collect::<Vec<_>>(),
                 "timestamp": e.steps.iter().map(|s| s.timestamp).collect::<Vec<_>>(),
                 "image_sha256": e.steps.iter().map(|s| format!("{:x}", sha2::Sha256::digest(&s.image))).collect::<Vec<_>>(),
+                "final": e.final_observation.as_ref().map(|o| json!({
+                    "observation.state": o.state,
+                    "observation.environment_state": o.env_state,
+                    "timestamp": o.timestamp,
+                    "image_sha256": format!("{:x}", sha2::Sha256::digest(&o.image)),
+                })),
             })
         })
         .collect();
     let exp_path = root.path().join("expected.json");
     std::fs::write(
         &exp_path,
-        serde_json::to_vec(&json!({"episodes": expected, "data_files": 2})).unwrap(),
+        serde_json::to_vec(&json!({"episodes": expected, "data_files": 2, "final_files": 2}))
+            .unwrap(),
     )
     .unwrap();
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/interop.py");
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let out = Command::new(&py)
-        .arg(&script)
+        .arg(dir.join("tests/interop.py"))
         .arg(Dataset::dir(root.path(), "d"))
         .arg(&exp_path)
+        .arg(dir.join("examples/transitions.py"))
         .output()
         .unwrap_or_else(|e| panic!("running {}: {e}: run scripts/setup.sh --test", py.display()));
     let text = format!(
@@ -90,4 +100,6 @@ fn pyarrow_pandas_pillow_and_mcap_read_what_rust_wrote() {
         "the Python readers disagree with Rust:\n{text}"
     );
     assert!(text.contains("interop: ok"), "{text}");
+    // Shown with --nocapture: says whether the LeRobotDataset check ran.
+    println!("{text}");
 }

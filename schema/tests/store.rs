@@ -65,8 +65,11 @@ fn round_trip_two_versions_bit_exact() {
         );
         let raw = r.read_raw_episode(&e.meta.uuid).unwrap();
         assert_eq!(raw.episode, *e);
+        assert!(raw.episode.final_observation.is_some());
         assert_eq!(raw.assigned.episode_index, k as u64);
+        assert_eq!(r.final_observation(k as u64).unwrap(), e.final_observation);
     }
+    assert!(r.has_final_observations());
     assert_eq!(r.total_frames(), from);
     let win = r.window(5, 3, 4).unwrap();
     assert_eq!(win.len, 4);

@@ -212,13 +212,20 @@ impl Explorer {
         })
     }
 
-    /// Reseeds every random source for episode `index`, so a resumed run repeats exactly what an
-    /// uninterrupted one would have done.
+    /// Reseeds every random source of planning for episode `index`, so a resumed run repeats
+    /// exactly what an uninterrupted one would have done. Training reseeds on its own (see
+    /// [`Self::train`]), so what planning drew never shifts what training draws.
     pub fn begin_episode(&mut self, index: u64) {
+        self.reseed(index, 0);
+    }
+
+    /// Seeds libtorch's generator and ours from (run seed, episode index, stream).
+    fn reseed(&mut self, index: u64, stream: u64) {
         let s = self
             .seed
             .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-            .wrapping_add(index.wrapping_mul(0xD1B5_4A32_D192_ED03));
+            .wrapping_add(index.wrapping_mul(0xD1B5_4A32_D192_ED03))
+            .wrapping_add(stream.wrapping_mul(0x94D0_49BB_1331_11EB));
         tch::manual_seed((s >> 1) as i64);
         self.rng = StdRng::seed_from_u64(s);
     }
@@ -297,7 +304,12 @@ impl Explorer {
     /// trains every update), then the per-episode reward-model update. `episodes` is the number of
     /// episodes collected so far (it sets the dynamics horizon). Random trains nothing. With two
     /// or more intra-op threads the updates run as a two-thread pipeline (`schedule`).
+    ///
+    /// Every random draw of training comes from streams seeded by (run seed, `episodes`) here,
+    /// so the round is a function of the models, their optimizer state and the replay buffer:
+    /// a resumed run can redo the training of an episode committed just before a crash exactly.
     pub fn train(&mut self, replay: &Replay, episodes: usize) -> TrainStats {
+        self.reseed(episodes as u64, 1);
         let h = self.cfg.horizon_at(episodes);
         self.plan_models = None;
         schedule::Round {

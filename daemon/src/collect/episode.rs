@@ -6,7 +6,7 @@ use crate::collect::backend::Backend;
 use crate::collect::control::{RunControl, StopMode};
 use anyhow::Result;
 use bee::Explorer;
-use schema::{Episode, EpisodeMeta, Step};
+use schema::{Episode, EpisodeMeta, FinalObservation, Step};
 use sim::EnvError;
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -141,6 +141,13 @@ pub fn collect(
         obs = res.obs;
     }
     frames.extend_from_slice(&obs.image);
+    // The outcome of the last action: kept, so every transition has its s'.
+    let final_observation = FinalObservation {
+        image: obs.image,
+        state: obs.state,
+        env_state: obs.env_state,
+        timestamp: steps.len() as f32 / fps,
+    };
     if paused.is_none() {
         if let Err(e) = backend.stop() {
             // The bridge's watchdog stops the arm anyway; the next reset reports a lasting fault.
@@ -170,7 +177,14 @@ pub fn collect(
         start_unix_ns,
     };
     Ok(Some(Collected {
-        episode: Episode { meta, steps },
+        episode: Episode {
+            meta,
+            steps,
+            // Test-only: write the episode as a build from before final observations did.
+            final_observation: std::env::var_os("BEED_TEST_OMIT_FINAL_OBSERVATIONS")
+                .is_none()
+                .then_some(final_observation),
+        },
         frames,
         actions,
         interaction: tracker.as_ref().map(|t| t.interacted()),

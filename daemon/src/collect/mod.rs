@@ -83,43 +83,75 @@ fn find_checkpoint(run: &RunDir) -> Option<(std::path::PathBuf, usize)> {
         .find_map(|d| checkpoint_meta(&d).map(|n| (d, n)))
 }
 
-/// Refills the replay buffer from the dataset with this run's episodes before `before`.
-fn rebuild_replay(
+/// This run's committed episodes with index in `range`, as the replay buffer holds them, with
+/// each one's mean reward, read back from the dataset (cutting a version first if some are not yet published). The second
+/// value is false when some episode predates stored final observations: it then gives T − 1
+/// transitions where the live buffer held T, and a resume cannot be exact.
+fn committed_episodes(
     writer: &mut Writer,
     data_dir: &Path,
     dataset: &str,
     run_id: &str,
-    before: usize,
-    replay: &mut Replay,
-) -> Result<()> {
+    range: std::ops::Range<usize>,
+) -> Result<(Vec<(EpisodeData, f32)>, bool)> {
+    if range.is_empty() {
+        return Ok((Vec::new(), true));
+    }
     if writer.pending_count() > 0 {
         writer.cut_version(provenance(run_id, "resume", serde_json::Value::Null, None))?;
     }
     if writer.current_version().is_none() {
-        return Ok(());
+        return Ok((Vec::new(), true));
     }
     let reader = DatasetReader::open(data_dir, dataset, VersionSel::Current)?;
-    let mine: Vec<_> = reader
+    let mut out = Vec::new();
+    let mut exact = true;
+    for e in reader
         .episodes()
         .iter()
-        .filter(|e| e.meta.run_id == run_id && (e.meta.run_episode_index as usize) < before)
-        .collect();
-    let skip = mine.len().saturating_sub(replay.capacity());
-    for e in &mine[skip..] {
+        .filter(|e| e.meta.run_id == run_id && range.contains(&(e.meta.run_episode_index as usize)))
+    {
         let steps = reader.episode_steps(e.episode_index)?;
-        if steps.len() < 2 {
+        let last = reader.final_observation(e.episode_index)?;
+        exact &= last.is_some();
+        let mut frames: Vec<u8> = steps.iter().flat_map(|s| s.image.iter().copied()).collect();
+        let acted = match &last {
+            Some(f) => {
+                frames.extend_from_slice(&f.image);
+                steps.len()
+            }
+            // Without the final observation the last action has no outcome.
+            None => steps.len().saturating_sub(1),
+        };
+        if acted == 0 {
             continue;
         }
-        // The dataset keeps the observation before each action, not the one after the last:
-        // T frames give T − 1 complete transitions.
-        let frames = steps.iter().flat_map(|s| s.image.iter().copied()).collect();
-        let actions = steps[..steps.len() - 1]
+        let actions = steps[..acted]
             .iter()
             .flat_map(|s| s.action.iter().copied())
             .collect();
-        replay.push(EpisodeData { frames, actions });
+        let mean_reward = steps.iter().map(|s| s.reward).sum::<f32>() / steps.len() as f32;
+        out.push((EpisodeData { frames, actions }, mean_reward));
     }
-    Ok(())
+    Ok((out, exact))
+}
+
+/// What [`committed_episodes`] could not restore exactly, said once in the log and the state.
+const INEXACT_RESUME: &str = "this dataset predates stored final observations: the resumed \
+    replay buffer lacks each old episode's last transition, so this run will not repeat an \
+    uninterrupted one exactly (the data already committed is intact)";
+
+/// Test-only fault injection: `BEED_FAULT_ABORT_AFTER_COMMIT=<episode index>` aborts the process
+/// right after that episode is committed, before its version cut, training and checkpoint, as a
+/// `kill -9` there would.
+fn fault_after_commit(index: usize) {
+    if std::env::var("BEED_FAULT_ABORT_AFTER_COMMIT")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        == Some(index)
+    {
+        std::process::abort();
+    }
 }
 
 /// The reason, when `e` is (caused by) a robot that needs a person.
@@ -218,32 +250,75 @@ fn run_inner(
         None => 0,
     };
     // A robot never repeats an episode: one committed just before a crash, ahead of its
-    // checkpoint, is kept (and goes into the replay buffer) rather than collected again.
+    // checkpoint, is kept rather than collected again, and trained on below exactly as the
+    // uninterrupted run would have. (A sim episode is collected again: the same seeds and
+    // models give the same episode, and its commit is idempotent.)
+    let trained = start;
     let mut start = start;
     if is_robot {
-        let before = start;
         while writer.is_committed(&episode::episode_uuid(&cfg.run_id, start as u64)) {
             start += 1;
         }
-        if start > before {
+        if start > trained {
             tracing::warn!(
-                run = %cfg.run_id, from = before, to = start,
-                "episodes were committed after the last checkpoint; keeping them and going on"
+                run = %cfg.run_id, from = trained, to = start,
+                "episodes were committed after the last checkpoint; training on them and going on"
             );
         }
     }
+    // The buffer as the live run held it after training on episode `trained − 1`: its most
+    // recent `recent` episodes, complete with their final observations.
     let mut replay = Replay::new(recent, h * w * 3, spec.action_dim());
-    if start > 0 {
-        rebuild_replay(
-            &mut writer,
-            data_dir,
-            &cfg.dataset,
-            &cfg.run_id,
-            start,
-            &mut replay,
-        )?;
+    let from = trained.saturating_sub(replay.capacity());
+    let (held, exact) = committed_episodes(
+        &mut writer,
+        data_dir,
+        &cfg.dataset,
+        &cfg.run_id,
+        from..trained,
+    )?;
+    for (e, _) in held {
+        replay.push(e);
     }
-    let mut rows = metrics::load_and_truncate(&run.metrics_csv(), start)?;
+    let (ahead, exact_ahead) = committed_episodes(
+        &mut writer,
+        data_dir,
+        &cfg.dataset,
+        &cfg.run_id,
+        trained..start,
+    )?;
+    if !(exact && exact_ahead) {
+        tracing::warn!(run = %cfg.run_id, "{INEXACT_RESUME}");
+        state.warning = Some(match state.warning.take() {
+            Some(w) => format!("{w}; {INEXACT_RESUME}"),
+            None => INEXACT_RESUME.to_string(),
+        });
+    }
+    let mut rows = metrics::load_and_truncate(&run.metrics_csv(), trained)?;
+    for (j, (e, mean_reward)) in (trained..start).zip(ahead) {
+        replay.push(e);
+        let stats = explorer.train(&replay, j + 1);
+        save_checkpoint(run, &explorer, j + 1)?;
+        let row = EpisodeRow {
+            episode: j,
+            // Nothing measures interaction on a robot; the timings were lost with the crash.
+            interaction: None,
+            progress_m: 0.0,
+            mean_reward,
+            vae_loss: stats.vae_loss,
+            dynamics_loss: stats.dynamics_loss,
+            reward_loss: stats.reward_loss,
+            horizon: stats.horizon,
+            plan_s: 0.0,
+            step_s: 0.0,
+            train_s: 0.0,
+            commit_s: 0.0,
+            checkpoint_s: 0.0,
+            interaction_rate_100: 0.0,
+        };
+        rows.push(row.clone());
+        metrics::append(&run.metrics_csv(), &row)?;
+    }
     let config_json = serde_json::to_value(cfg)?;
     state.status = RunStatus::Running;
     state.episodes_done = start;
@@ -294,6 +369,7 @@ fn run_inner(
         writer
             .commit_episode(&c.episode)
             .context("committing the episode")?;
+        fault_after_commit(i);
         if (i + 1) % cfg.version_every == 0 {
             let cut = writer.cut_version(provenance(
                 &cfg.run_id,

@@ -121,6 +121,7 @@ pub fn episode(k: u64, len: usize, seed: u64) -> Episode {
             start_unix_ns: 0,
         },
         steps,
+        final_observation: None,
     }
 }
 

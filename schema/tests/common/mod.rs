@@ -1,8 +1,10 @@
 //! Shared helpers of the schema tests: a Panda-like spec with an extra feature and
-//! deterministic episodes with textured images.
+//! deterministic episodes with textured images and a final observation.
 #![allow(dead_code)]
 
-use schema::{EnvSpec, Episode, EpisodeMeta, FeatureSpec, ImageSpec, Step, WriterInfo};
+use schema::{
+    EnvSpec, Episode, EpisodeMeta, FeatureSpec, FinalObservation, ImageSpec, Step, WriterInfo,
+};
 use std::collections::BTreeMap;
 
 /// A 64×64 RGB spec with 5 state dims, 4 env state dims, 5-D action and one extra feature.
@@ -53,17 +55,24 @@ impl Rng {
     }
 }
 
-/// Episode `k` of a run: `len` steps, with noisy images and distinct values everywhere.
+/// A noisy `t`-th image of episode `k`: a smooth gradient plus some noise, compressible like a
+/// render, not trivial.
+fn image(spec: &EnvSpec, k: u64, t: usize, r: &mut Rng) -> Vec<u8> {
+    let mut image = vec![0u8; spec.image_len()];
+    for (i, px) in image.iter_mut().enumerate() {
+        *px = ((i / 3 % 64) as u64 * 3 + t as u64 * 5 + k * 11 + (r.next() % 8)) as u8;
+    }
+    image
+}
+
+/// Episode `k` of a run: `len` steps, with noisy images and distinct values everywhere, and
+/// the observation after the last action.
 pub fn episode(spec: &EnvSpec, k: u64, len: usize) -> Episode {
     let mut r = Rng(0x9e3779b97f4a7c15 ^ (k + 1).wrapping_mul(0x2545f4914f6cdd1d));
+    let v = |n: usize, r: &mut Rng| (0..n).map(|_| r.f32()).collect::<Vec<f32>>();
     let steps = (0..len)
         .map(|t| {
-            let mut image = vec![0u8; spec.image_len()];
-            for (i, px) in image.iter_mut().enumerate() {
-                // A smooth gradient plus some noise: compressible like a render, not trivial.
-                *px = ((i / 3 % 64) as u64 * 3 + t as u64 * 5 + k * 11 + (r.next() % 8)) as u8;
-            }
-            let v = |n: usize, r: &mut Rng| (0..n).map(|_| r.f32()).collect::<Vec<f32>>();
+            let image = image(spec, k, t, &mut r);
             let action = v(5, &mut r);
             let clipped = action.iter().map(|a| a.clamp(-0.5, 0.5)).collect();
             Step {
@@ -77,6 +86,12 @@ pub fn episode(spec: &EnvSpec, k: u64, len: usize) -> Episode {
             }
         })
         .collect();
+    let final_observation = Some(FinalObservation {
+        image: image(spec, k, len, &mut r),
+        state: v(spec.state_names.len(), &mut r),
+        env_state: v(spec.env_state_names.len(), &mut r),
+        timestamp: len as f32 / spec.fps as f32,
+    });
     Episode {
         meta: EpisodeMeta {
             uuid: uuid::Uuid::from_u64_pair(0xbeed, k + 1),
@@ -99,5 +114,14 @@ pub fn episode(spec: &EnvSpec, k: u64, len: usize) -> Episode {
             start_unix_ns: 1_700_000_000_000_000_000 + k * 1_000_000_000,
         },
         steps,
+        final_observation,
+    }
+}
+
+/// Episode `k` as stored before beed kept final observations (schema 1.0).
+pub fn old_episode(spec: &EnvSpec, k: u64, len: usize) -> Episode {
+    Episode {
+        final_observation: None,
+        ..episode(spec, k, len)
     }
 }

@@ -1,0 +1,261 @@
+//! A resumed run is the same run: for every method, a run stopped with Ctrl-C, one killed with
+//! `kill -9` between an episode's commit and its checkpoint, and one killed at a random moment
+//! each finish, after `--resume`, with the same losses in `metrics.csv` and the same actions,
+//! observations, rewards and final observations in the dataset as a run that went straight
+//! through. The real `beed collect` binary, `tiny` preset, real MuJoCo and libtorch.
+
+use daemon::runs::{RunDir, RunStatus};
+use schema::{DatasetReader, VersionSel};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const EPISODES: usize = 6;
+/// The metrics columns a resume must reproduce (the timings cannot be the same).
+const COLUMNS: [&str; 8] = [
+    "episode",
+    "interaction",
+    "progress_m",
+    "mean_reward",
+    "vae_loss",
+    "dynamics_loss",
+    "reward_loss",
+    "horizon",
+];
+
+fn config(dir: &Path, method: &str) -> PathBuf {
+    let path = dir.join(format!("{method}.toml"));
+    let text = format!(
+        "domain = \"drawer\"\nmethod = \"{method}\"\npreset = \"tiny\"\nepisodes = {EPISODES}\n\
+         episode_length = 12\nseed = 5\nexamples = 6\nversion_every = 2\ndataset = \"d-{method}\"\n"
+    );
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn beed(data: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_beed"));
+    c.arg("collect").arg("--data-dir").arg(data);
+    c.stdout(Stdio::null()).stderr(Stdio::piped());
+    c
+}
+
+fn start(data: &Path, cfg: &Path, fault: Option<usize>) -> Child {
+    start_with(data, cfg, fault, &[])
+}
+
+fn start_with(data: &Path, cfg: &Path, fault: Option<usize>, env: &[(&str, &str)]) -> Child {
+    let mut c = beed(data);
+    c.envs(env.iter().copied());
+    c.arg("--config").arg(cfg).args(["--run-id", "same"]);
+    if let Some(i) = fault {
+        c.env("BEED_FAULT_ABORT_AFTER_COMMIT", i.to_string());
+    }
+    c.spawn().unwrap()
+}
+
+fn finish(child: Child) {
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "beed collect failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn resume(data: &Path) {
+    finish(beed(data).args(["--resume", "same"]).spawn().unwrap());
+    let state = RunDir::new(data, "same").state().unwrap().unwrap();
+    assert_eq!(state.status, RunStatus::Finished);
+    assert_eq!(state.episodes_done, EPISODES);
+}
+
+fn episodes_done(data: &Path) -> usize {
+    RunDir::new(data, "same")
+        .state()
+        .ok()
+        .flatten()
+        .map_or(0, |s| s.episodes_done)
+}
+
+/// Waits until `n` episodes are done (the child must still be running).
+fn wait_for(data: &Path, child: &mut Child, n: usize) {
+    let t0 = Instant::now();
+    while episodes_done(data) < n {
+        assert!(child.try_wait().unwrap().is_none(), "the run ended early");
+        assert!(t0.elapsed() < Duration::from_secs(300), "no progress");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Everything a resume must reproduce: the chosen metrics columns, and every stored value of
+/// every episode, final observation included.
+fn outcome(data: &Path, method: &str) -> (Vec<String>, Vec<String>) {
+    let csv = std::fs::read_to_string(RunDir::new(data, "same").metrics_csv()).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let idx: Vec<usize> = COLUMNS
+        .iter()
+        .map(|c| header.iter().position(|h| h == c).unwrap())
+        .collect();
+    let metrics = lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            idx.iter().map(|&i| f[i]).collect::<Vec<_>>().join(",")
+        })
+        .collect();
+    let r = DatasetReader::open(data, &format!("d-{method}"), VersionSel::Current).unwrap();
+    r.verify().unwrap();
+    let mut values = Vec::new();
+    for e in r.episodes() {
+        let steps = r.episode_steps(e.episode_index).unwrap();
+        let last = r
+            .final_observation(e.episode_index)
+            .unwrap()
+            .expect("every new episode stores its final observation");
+        values.push(format!(
+            "episode {} (run index {}, {} steps): {:?} {:?}",
+            e.episode_index,
+            e.meta.run_episode_index,
+            steps.len(),
+            steps
+                .iter()
+                .map(|s| (
+                    &s.action,
+                    &s.state,
+                    &s.env_state,
+                    s.reward.to_bits(),
+                    s.timestamp.to_bits(),
+                    image_digest(&s.image)
+                ))
+                .collect::<Vec<_>>(),
+            (
+                &last.state,
+                &last.env_state,
+                last.timestamp.to_bits(),
+                image_digest(&last.image)
+            ),
+        ));
+    }
+    (metrics, values)
+}
+
+fn image_digest(b: &[u8]) -> String {
+    use sha2::Digest;
+    format!("{:x}", sha2::Sha256::digest(b))
+}
+
+fn assert_same(label: &str, want: &(Vec<String>, Vec<String>), got: &(Vec<String>, Vec<String>)) {
+    assert_eq!(want.0.len(), EPISODES, "{label}: reference metrics rows");
+    for (i, (w, g)) in want.0.iter().zip(&got.0).enumerate() {
+        assert_eq!(w, g, "{label}: metrics row {i} ({})", COLUMNS.join(","));
+    }
+    assert_eq!(want.0.len(), got.0.len(), "{label}: metrics rows");
+    assert_eq!(want.1.len(), got.1.len(), "{label}: episodes");
+    for (w, g) in want.1.iter().zip(&got.1) {
+        assert!(
+            w == g,
+            "{label}: the dataset differs:\n want {w:.300}\n  got {g:.300}"
+        );
+    }
+}
+
+#[test]
+fn every_method_resumes_bit_identically_after_ctrl_c_and_kill_9() {
+    let tmp = tempfile::tempdir().unwrap();
+    // Moments of the random kills, as fractions of the uninterrupted run's wall time: fixed, so
+    // a failure repeats, and spread over the run.
+    let moments = [0.55, 0.35, 0.75, 0.45];
+    for (m, method) in ["bee", "disagreement", "smm", "random"].iter().enumerate() {
+        let cfg = config(tmp.path(), method);
+        let root = tmp.path().join(method);
+        let reference = root.join("straight");
+        let t0 = Instant::now();
+        finish(start(&reference, &cfg, None));
+        let took = t0.elapsed();
+        let want = outcome(&reference, method);
+
+        // Ctrl-C (SIGINT) once two episodes are done: it stops after the episode in flight.
+        let data = root.join("ctrl-c");
+        let mut child = start(&data, &cfg, None);
+        wait_for(&data, &mut child, 2);
+        let pid = child.id().to_string();
+        assert!(Command::new("kill")
+            .args(["-INT", &pid])
+            .status()
+            .unwrap()
+            .success());
+        finish(child);
+        assert!(
+            episodes_done(&data) < EPISODES,
+            "{method}: stopped too late"
+        );
+        resume(&data);
+        assert_same(
+            &format!("{method} after Ctrl-C"),
+            &want,
+            &outcome(&data, method),
+        );
+
+        // kill -9 right after episode 3's commit, before its training and checkpoint.
+        let data = root.join("after-commit");
+        let out = start(&data, &cfg, Some(3)).wait_with_output().unwrap();
+        assert!(!out.status.success(), "{method}: the fault did not fire");
+        assert_eq!(
+            episodes_done(&data),
+            3,
+            "{method}: checkpointed past the fault"
+        );
+        resume(&data);
+        assert_same(
+            &format!("{method} after kill -9 at commit"),
+            &want,
+            &outcome(&data, method),
+        );
+
+        // kill -9 at a moment inside the run.
+        let data = root.join("random");
+        let mut child = start(&data, &cfg, None);
+        std::thread::sleep(took.mul_f64(moments[m]));
+        let _ = child.kill();
+        let _ = child.wait();
+        resume(&data);
+        assert_same(
+            &format!("{method} after kill -9 at {:.0}%", moments[m] * 100.0),
+            &want,
+            &outcome(&data, method),
+        );
+    }
+}
+
+/// A dataset written before final observations were stored (simulated with a test-only switch
+/// that makes the collector omit them, as an old build did) still resumes, and the run's state
+/// says the resume cannot be exact.
+#[test]
+fn a_resume_on_a_dataset_without_final_observations_works_and_says_it_is_not_exact() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = config(tmp.path(), "bee");
+    let data = tmp.path().join("old");
+    let old = [("BEED_TEST_OMIT_FINAL_OBSERVATIONS", "1")];
+    let out = start_with(&data, &cfg, Some(2), &old)
+        .wait_with_output()
+        .unwrap();
+    assert!(!out.status.success(), "the fault did not fire");
+    resume(&data);
+    let state = RunDir::new(&data, "same").state().unwrap().unwrap();
+    let warning = state.warning.unwrap_or_default();
+    assert!(
+        warning.contains("predates stored final observations") && warning.contains("not repeat"),
+        "{warning}"
+    );
+    let r = DatasetReader::open(&data, "d-bee", VersionSel::Current).unwrap();
+    r.verify().unwrap();
+    let finals: Vec<bool> = r
+        .episodes()
+        .iter()
+        .map(|e| r.final_observation(e.episode_index).unwrap().is_some())
+        .collect();
+    // Episodes 0-2 came from the "old" build; 2 was collected again after the crash, but its
+    // commit was already there (idempotent), so it stays as the old build stored it.
+    assert_eq!(finals, [false, false, false, true, true, true]);
+}
