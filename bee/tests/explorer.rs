@@ -70,6 +70,63 @@ fn every_method_plans_trains_and_checkpoints() {
     }
 }
 
+/// Training is a function of the models, their optimizer state, the replay buffer and the
+/// episode count, not of what planning drew before it: an explorer restored from a checkpoint
+/// that trains on an episode straight away (a robot's episode committed just before a crash)
+/// ends bit-identical to the live one that planned the episode first.
+#[test]
+fn training_after_a_restore_matches_training_after_planning() {
+    let _g = TORCH_RNG.lock().unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+    let mut replay = Replay::new(500, FL, 5);
+    for _ in 0..3 {
+        replay.push(episode(&mut rng, 12));
+    }
+    for method in [Method::Bee, Method::Disagreement, Method::Smm] {
+        let cfg = BeeConfig {
+            method,
+            warmup_episodes: 0,
+            ..BeeConfig::preset(Preset::Tiny)
+        };
+        let mut live = Explorer::new(cfg.clone(), (64, 64), 5, examples(), 7).unwrap();
+        live.begin_episode(2);
+        live.train(&replay, 3);
+        let dir = tempfile::tempdir().unwrap();
+        live.save(dir.path()).unwrap();
+        // The live run plans episode 3 (drawing from every generator), then trains.
+        live.begin_episode(3);
+        let _ = live.plan(&frame(20, 30), 3);
+        let _ = live.plan(&frame(24, 30), 3);
+        replay.push(episode(&mut rng, 12));
+        let a = live.train(&replay, 4);
+        // The resumed one trains on the committed episode 3 at once.
+        let mut back = Explorer::new(cfg, (64, 64), 5, examples(), 7).unwrap();
+        back.load(dir.path()).unwrap();
+        let b = back.train(&replay, 4);
+        assert_eq!(
+            (a.vae_loss, a.dynamics_loss, a.reward_loss),
+            (b.vae_loss, b.dynamics_loss, b.reward_loss),
+            "{method:?}: the losses differ"
+        );
+        let (d1, d2) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        live.save(d1.path()).unwrap();
+        back.save(d2.path()).unwrap();
+        let mut names: Vec<_> = std::fs::read_dir(d1.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        names.sort();
+        assert!(names.len() >= 4, "{names:?}");
+        for n in names {
+            assert_eq!(
+                std::fs::read(d1.path().join(&n)).unwrap(),
+                std::fs::read(d2.path().join(&n)).unwrap(),
+                "{method:?}: {n:?} differs"
+            );
+        }
+    }
+}
+
 #[test]
 fn bad_settings_are_refused_with_reasons() {
     let _g = TORCH_RNG.lock().unwrap();
