@@ -105,7 +105,9 @@ impl PandaEnv {
     /// The current observation, without commanding anything (for checks such as `beed doctor`).
     pub fn look(&mut self) -> Result<Observation, EnvError> {
         let reply = self.client.get_state(self.want_image())?;
-        self.observe(reply).map(|(obs, _)| obs)
+        // Not a step: the freeze detector counts steps, so how often a slow planner holds the
+        // arm must not change when a frozen camera pauses the run.
+        self.observe(reply, false).map(|(obs, _)| obs)
     }
 
     /// Whether the end effector is inside the configured workspace box.
@@ -191,8 +193,13 @@ impl PandaEnv {
         }
     }
 
-    /// Turns a state reply into an observation; checks for a frozen camera.
-    fn observe(&mut self, reply: StateReply) -> Result<(Observation, RawFrame), EnvError> {
+    /// Turns a state reply into an observation; for the observation of a step (`step`), checks
+    /// for a frozen camera.
+    fn observe(
+        &mut self,
+        reply: StateReply,
+        step: bool,
+    ) -> Result<(Observation, RawFrame), EnvError> {
         let st = reply
             .state
             .ok_or_else(|| EnvError::Robot("the bridge sent a reply without a state".into()))?;
@@ -216,7 +223,7 @@ impl PandaEnv {
         let moved = self.state.as_ref().and_then(|s| s.ee).map_or(0.0, |p| {
             ((p.x - ee.x).powi(2) + (p.y - ee.y).powi(2) + (p.z - ee.z).powi(2)).sqrt()
         });
-        if let Some(msg) = self.freeze.observe(&frame, moved) {
+        if let Some(msg) = step.then(|| self.freeze.observe(&frame, moved)).flatten() {
             return Err(EnvError::NeedsHuman(format!(
                 "{msg} ({})",
                 self.camera.describe()
@@ -395,7 +402,7 @@ impl Env for PandaEnv {
             recovered = true;
         };
         self.seq = self.seq.max(st.last_seq);
-        let (obs, frame) = self.observe(reply)?;
+        let (obs, frame) = self.observe(reply, true)?;
         let stamp = self.state.as_ref().map_or(0, |s| s.stamp_ns);
         self.stamps0 = Some((stamp, frame.stamp_ns));
         Ok(obs)
@@ -487,7 +494,7 @@ impl Env for PandaEnv {
             }
         }
         let state_reply = self.client.get_state(self.want_image())?;
-        let (obs, frame) = self.observe(state_reply)?;
+        let (obs, frame) = self.observe(state_reply, true)?;
         let st = self.state.as_ref().expect("observed");
         let (s0, c0) = self.stamps0.unwrap_or((st.stamp_ns, frame.stamp_ns));
         let pad = |v: &[f64], n: usize| -> Vec<f32> {
