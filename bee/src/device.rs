@@ -103,8 +103,9 @@ pub enum Precision {
     Auto,
     /// bfloat16 compute with fp32 master weights.
     Bf16,
-    /// float32 throughout: the default until a full-length run has shown that bf16 learns the
-    /// same (the fixed-batch check in `bee/tests/precision.rs` passes; see `docs/results`).
+    /// float32 throughout: the default. In the 200-episode check (three seeds each), bf16's
+    /// encoder collapsed in two runs and BEE interacted less than half as often
+    /// (`docs/results/precision.md`); the fixed-batch check in `bee/tests/precision.rs` passes.
     #[default]
     Fp32,
 }
