@@ -100,30 +100,17 @@ impl Episode {
         }
         let mut last_t = f32::NEG_INFINITY;
         for (i, s) in self.steps.iter().enumerate() {
-            if s.image.len() != spec.image_len() {
-                return Err(bad(format!(
-                    "step {i}: image has {} bytes, the spec's {}x{}x{} needs {}",
-                    s.image.len(),
-                    spec.image.height,
-                    spec.image.width,
-                    spec.image.channels,
-                    spec.image_len()
-                )));
-            }
-            let dims = [
-                ("state", &s.state, spec.state_names.len()),
-                ("env_state", &s.env_state, spec.env_state_names.len()),
-                ("action", &s.action, spec.action_dim()),
-            ];
-            for (name, v, n) in dims {
-                if v.len() != n {
-                    return Err(bad(format!(
-                        "step {i}: {name} has {} values, the spec declares {n}",
-                        v.len()
-                    )));
-                }
-                check_finite(v).map_err(|j| bad(format!("step {i}: {name}[{j}] is not finite")))?;
-            }
+            check_dims(
+                spec,
+                &format!("step {i}"),
+                &s.image,
+                &[
+                    ("state", &s.state, spec.state_names.len()),
+                    ("env_state", &s.env_state, spec.env_state_names.len()),
+                    ("action", &s.action, spec.action_dim()),
+                ],
+            )
+            .map_err(bad)?;
             if !s.reward.is_finite() {
                 return Err(bad(format!("step {i}: reward is not finite")));
             }
@@ -159,29 +146,16 @@ impl Episode {
         }
         if let Some(o) = &self.final_observation {
             let at = "final observation";
-            if o.image.len() != spec.image_len() {
-                return Err(bad(format!(
-                    "{at}: image has {} bytes, the spec's {}x{}x{} needs {}",
-                    o.image.len(),
-                    spec.image.height,
-                    spec.image.width,
-                    spec.image.channels,
-                    spec.image_len()
-                )));
-            }
-            let dims = [
-                ("state", &o.state, spec.state_names.len()),
-                ("env_state", &o.env_state, spec.env_state_names.len()),
-            ];
-            for (name, v, n) in dims {
-                if v.len() != n {
-                    return Err(bad(format!(
-                        "{at}: {name} has {} values, the spec declares {n}",
-                        v.len()
-                    )));
-                }
-                check_finite(v).map_err(|j| bad(format!("{at}: {name}[{j}] is not finite")))?;
-            }
+            check_dims(
+                spec,
+                at,
+                &o.image,
+                &[
+                    ("state", &o.state, spec.state_names.len()),
+                    ("env_state", &o.env_state, spec.env_state_names.len()),
+                ],
+            )
+            .map_err(bad)?;
             if !o.timestamp.is_finite() || o.timestamp < last_t {
                 return Err(bad(format!(
                     "{at}: timestamp {} is not finite or is before the last step's {last_t}",
@@ -191,6 +165,36 @@ impl Episode {
         }
         Ok(())
     }
+}
+
+/// Checks an observation's image size and each named vector's length and values against the
+/// spec; the message starts with `at` (which step, or the final observation).
+fn check_dims(
+    spec: &EnvSpec,
+    at: &str,
+    image: &[u8],
+    dims: &[(&str, &Vec<f32>, usize)],
+) -> std::result::Result<(), String> {
+    if image.len() != spec.image_len() {
+        return Err(format!(
+            "{at}: image has {} bytes, the spec's {}x{}x{} needs {}",
+            image.len(),
+            spec.image.height,
+            spec.image.width,
+            spec.image.channels,
+            spec.image_len()
+        ));
+    }
+    for &(name, v, n) in dims {
+        if v.len() != n {
+            return Err(format!(
+                "{at}: {name} has {} values, the spec declares {n}",
+                v.len()
+            ));
+        }
+        check_finite(v).map_err(|j| format!("{at}: {name}[{j}] is not finite"))?;
+    }
+    Ok(())
 }
 
 fn check_finite(v: &[f32]) -> std::result::Result<(), usize> {
