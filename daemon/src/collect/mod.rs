@@ -83,8 +83,11 @@ fn find_checkpoint(run: &RunDir) -> Option<(std::path::PathBuf, usize)> {
         .find_map(|d| checkpoint_meta(&d).map(|n| (d, n)))
 }
 
+/// One committed episode read back: run index, replay data, mean reward.
+type Committed = (usize, EpisodeData, f32);
+
 /// This run's committed episodes with index in `range`, as the replay buffer holds them, with
-/// each one's mean reward, read back from the dataset (cutting a version first if some are not yet published). The second
+/// each one's run index and mean reward, read back from the dataset (cutting a version first if some are not yet published). The second
 /// value is false when some episode predates stored final observations: it then gives T − 1
 /// transitions where the live buffer held T, and a resume cannot be exact.
 fn committed_episodes(
@@ -93,7 +96,7 @@ fn committed_episodes(
     dataset: &str,
     run_id: &str,
     range: std::ops::Range<usize>,
-) -> Result<(Vec<(EpisodeData, f32)>, bool)> {
+) -> Result<(Vec<Committed>, bool)> {
     if range.is_empty() {
         return Ok((Vec::new(), true));
     }
@@ -131,7 +134,8 @@ fn committed_episodes(
             .flat_map(|s| s.action.iter().copied())
             .collect();
         let mean_reward = steps.iter().map(|s| s.reward).sum::<f32>() / steps.len() as f32;
-        out.push((EpisodeData { frames, actions }, mean_reward));
+        let index = e.meta.run_episode_index as usize;
+        out.push((index, EpisodeData { frames, actions }, mean_reward));
     }
     Ok((out, exact))
 }
@@ -270,24 +274,19 @@ fn run_inner(
     // recent `recent` episodes, complete with their final observations.
     let mut replay = Replay::new(recent, h * w * 3, spec.action_dim());
     let from = trained.saturating_sub(replay.capacity());
-    let (held, exact) = committed_episodes(
+    // One read of the dataset gives both the buffer's episodes and those ahead of the checkpoint.
+    let (episodes, exact) = committed_episodes(
         &mut writer,
         data_dir,
         &cfg.dataset,
         &cfg.run_id,
-        from..trained,
+        from..start,
     )?;
-    for (e, _) in held {
+    let (held, ahead): (Vec<_>, Vec<_>) = episodes.into_iter().partition(|e| e.0 < trained);
+    for (_, e, _) in held {
         replay.push(e);
     }
-    let (ahead, exact_ahead) = committed_episodes(
-        &mut writer,
-        data_dir,
-        &cfg.dataset,
-        &cfg.run_id,
-        trained..start,
-    )?;
-    if !(exact && exact_ahead) {
+    if !exact {
         tracing::warn!(run = %cfg.run_id, "{INEXACT_RESUME}");
         state.warning = Some(match state.warning.take() {
             Some(w) => format!("{w}; {INEXACT_RESUME}"),
@@ -295,7 +294,7 @@ fn run_inner(
         });
     }
     let mut rows = metrics::load_and_truncate(&run.metrics_csv(), trained)?;
-    for (j, (e, mean_reward)) in (trained..start).zip(ahead) {
+    for (j, e, mean_reward) in ahead {
         replay.push(e);
         let stats = explorer.train(&replay, j + 1);
         save_checkpoint(run, &explorer, j + 1)?;
