@@ -68,7 +68,9 @@ fn main() {
         let _ = tch::Tensor::run_backward(&[&l.total], &vars, false, false);
     });
     time("VAE step, 32 + 32 frames", 10, || {
-        world.image.step(&agent, Some(&ex), 4, 1e-3);
+        world
+            .image
+            .step(&agent, Some(&ex), 4, 1e-3, Default::default());
     });
     let seq = noise(352 * FL);
     let enc = world.image.vae.net.snapshot();

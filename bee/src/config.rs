@@ -61,6 +61,60 @@ pub enum DiscriminatorSchedule {
     EveryUpdate,
 }
 
+/// Which SMM the `smm` method runs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SmmVariant {
+    /// The paper's: both density VAEs train, reward `w · log p*(z) − log p(z)` (β-ELBOs).
+    #[default]
+    Paper,
+    /// The released code's: the density VAEs stay at their seeded random initialisation (its
+    /// optimizers are swapped), reward `1000 · SE_goal − SE_density` (summed squared
+    /// reconstruction errors on a sampled code, i.e. the paper's sign inverted).
+    Released,
+}
+
+/// The discriminators' loss.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DiscriminatorLoss {
+    /// Mixup BCE (input and label mixed over a random pairing; `mixup_weight` can add clean BCE).
+    #[default]
+    Paper,
+    /// The released code's: clean BCE + 0.1 × output-consistency mixup (each agent latent mixed
+    /// with an example latent, the target is the mixed outputs), summed over the ensemble.
+    Released,
+}
+
+/// What the reward models (discriminators, SMM densities) are trained on and scored with.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LatentInput {
+    /// The posterior mean (the latent the dynamics and planner use).
+    #[default]
+    Mean,
+    /// A sample from the posterior (the released code).
+    Sample,
+}
+
+/// The image VAE's loss.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum VaeLossKind {
+    /// Summed squared pixel error + β · summed KL per image, reconstructing the cropped input.
+    #[default]
+    Paper,
+    /// The released code's: per-pixel mean squared error + β · per-dimension mean KL for the agent
+    /// and the example batch each (summed), reconstructing the uncropped frame from the cropped one.
+    Released,
+}
+
+/// What the released code weights log p*(z) by in SMM's reward.
+pub const RELEASED_SMM_EXAMPLE_WEIGHT: f64 = 1000.0;
+
+/// The released code's weight of its mixup term.
+pub const RELEASED_MIXUP_WEIGHT: f64 = 0.1;
+
 /// Which presets exist.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -106,16 +160,25 @@ pub struct BeeConfig {
     pub discriminator_schedule: DiscriminatorSchedule,
     /// Mixup α (λ ~ Beta(α, α)).
     pub mixup_alpha: f64,
-    /// `None`: the loss is the mixup BCE alone (paper). `Some(w)`: clean BCE + w · mixup BCE (released code: 0.1).
+    /// The discriminators' loss: the paper's mixup BCE or the released code's.
+    pub discriminator_loss: DiscriminatorLoss,
+    /// With the paper loss: `None` is the mixup BCE alone, `Some(w)` adds clean BCE, i.e. clean
+    /// BCE + w · mixup BCE (not the released recipe, whose mixup term is a different loss).
     pub mixup_weight: Option<f64>,
+    /// What the reward models are trained on and scored with (planning starts from the mean).
+    pub latent_input: LatentInput,
+    /// The image VAE's loss.
+    pub vae_loss: VaeLossKind,
     /// Dynamics models in the Disagreement ensemble.
     pub disagreement_models: usize,
     /// SMM latent-VAE code size.
     pub smm_code: i64,
     /// SMM latent-VAE β.
     pub smm_beta: f64,
-    /// Weight of log p*(z) in the SMM reward (paper 1; released code 1000).
-    pub smm_example_weight: f64,
+    /// Which SMM: the paper's or the released code's.
+    pub smm_variant: SmmVariant,
+    /// Weight of log p*(z) in the SMM reward; unset: 1 (paper variant) or 1000 (released).
+    pub smm_example_weight: Option<f64>,
     /// Episodes of uniform random actions before planning starts.
     pub warmup_episodes: usize,
     /// Model updates after each episode (U).
@@ -164,11 +227,15 @@ impl BeeConfig {
             ensemble_reward: EnsembleReward::Max,
             discriminator_schedule: DiscriminatorSchedule::PerEpisode,
             mixup_alpha: 1.0,
+            discriminator_loss: DiscriminatorLoss::Paper,
             mixup_weight: None,
+            latent_input: LatentInput::Mean,
+            vae_loss: VaeLossKind::Paper,
             disagreement_models: 5,
             smm_code: 100,
             smm_beta: 0.5,
-            smm_example_weight: 1.0,
+            smm_variant: SmmVariant::Paper,
+            smm_example_weight: None,
             warmup_episodes: 100,
             updates_per_episode: 20,
             batch_size: 32,
@@ -212,6 +279,14 @@ impl BeeConfig {
         self.final_horizon
     }
 
+    /// The weight of log p*(z) in SMM's reward: the explicit setting, else the variant's.
+    pub fn smm_weight(&self) -> f64 {
+        self.smm_example_weight.unwrap_or(match self.smm_variant {
+            SmmVariant::Paper => 1.0,
+            SmmVariant::Released => RELEASED_SMM_EXAMPLE_WEIGHT,
+        })
+    }
+
     /// Checks the settings for values that cannot work, with a message that says which.
     pub fn validate(&self) -> Result<(), String> {
         let pos = [
@@ -238,6 +313,23 @@ impl BeeConfig {
                 "random_action_prob must be in [0, 1] (got {})",
                 self.random_action_prob
             ));
+        }
+        if let (DiscriminatorLoss::Released, Some(w)) = (self.discriminator_loss, self.mixup_weight)
+        {
+            return Err(format!(
+                "mixup_weight = {w} has no meaning with discriminator_loss = \"released\" (its \
+                 mixup term is the released code's output-consistency loss, weighted \
+                 {RELEASED_MIXUP_WEIGHT}): remove mixup_weight, or use discriminator_loss = \"paper\""
+            ));
+        }
+        if let (SmmVariant::Released, Some(w)) = (self.smm_variant, self.smm_example_weight) {
+            if w != RELEASED_SMM_EXAMPLE_WEIGHT {
+                return Err(format!(
+                    "smm_example_weight = {w} conflicts with smm_variant = \"released\", which \
+                     weights its example term {RELEASED_SMM_EXAMPLE_WEIGHT}: remove \
+                     smm_example_weight, or use smm_variant = \"paper\""
+                ));
+            }
         }
         if self.replan_every > self.planner.horizon {
             return Err(format!(

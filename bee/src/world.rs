@@ -4,7 +4,7 @@
 //! second thread while the VAE takes its next step (see `explore::schedule`).
 
 use crate::augment::random_crop_bytes;
-use crate::config::BeeConfig;
+use crate::config::{BeeConfig, LatentInput, VaeLossKind};
 use crate::models::dynamics::Dynamics;
 use crate::models::images_to_tensor;
 use crate::models::vae::{Encoder, Vae};
@@ -59,11 +59,17 @@ impl FrameFormat {
 
     /// Encodes `n` u8 frames to latent means `[n, L]` (fp32) without gradients, in chunks.
     pub fn encode(&self, enc: &Encoder, bytes: &[u8], n: usize) -> Tensor {
+        self.encode_as(enc, bytes, n, LatentInput::Mean)
+    }
+
+    /// Encodes `n` u8 frames to latent means or posterior samples `[n, L]` (fp32) without
+    /// gradients, in chunks.
+    pub fn encode_as(&self, enc: &Encoder, bytes: &[u8], n: usize, input: LatentInput) -> Tensor {
         let fl = self.frame_len();
         tch::no_grad(|| {
             let parts: Vec<Tensor> = bytes[..n * fl]
                 .chunks(ENCODE_CHUNK * fl)
-                .map(|c| enc.embed(&self.frames(c, c.len() / fl)))
+                .map(|c| enc.latent(&self.frames(c, c.len() / fl), input))
                 .collect();
             match parts.len() {
                 1 => parts.into_iter().next().expect("one part"),
@@ -87,20 +93,32 @@ impl ImageModel {
         self.format.frames(bytes, n)
     }
 
-    /// Encodes u8 frames to latents without gradients.
+    /// Encodes u8 frames to latent means without gradients.
     pub fn embed(&self, bytes: &[u8], n: usize) -> Tensor {
+        self.embed_as(bytes, n, LatentInput::Mean)
+    }
+
+    /// Encodes u8 frames to latent means or posterior samples without gradients.
+    pub fn embed_as(&self, bytes: &[u8], n: usize, input: LatentInput) -> Tensor {
         let enc = tch::no_grad(|| self.vae.net.encoder());
-        self.format.encode(&enc, bytes, n)
+        self.format.encode_as(&enc, bytes, n, input)
     }
 
     /// Crops `n` u8 frames (the augmentation, pad `pad`), then encodes them without gradients.
-    pub fn embed_cropped(&self, bytes: &[u8], n: usize, pad: i64) -> Tensor {
+    pub fn embed_cropped(&self, bytes: &[u8], n: usize, pad: i64, input: LatentInput) -> Tensor {
         let (h, w) = self.format.image;
-        self.embed(&random_crop_bytes(bytes, n, h, w, pad), n)
+        self.embed_as(&random_crop_bytes(bytes, n, h, w, pad), n, input)
     }
 
     /// One VAE step on a batch of agent frames, plus example frames when given (cropped).
-    pub fn step(&mut self, agent: &[u8], examples: Option<&[u8]>, pad: i64, beta: f64) -> f64 {
+    pub fn step(
+        &mut self,
+        agent: &[u8],
+        examples: Option<&[u8]>,
+        pad: i64,
+        beta: f64,
+        kind: VaeLossKind,
+    ) -> f64 {
         let fl = self.format.frame_len();
         let (h, w) = self.format.image;
         let mut bytes = agent.to_vec();
@@ -109,7 +127,15 @@ impl ImageModel {
         }
         let n = bytes.len() / fl;
         let x = self.frames(&random_crop_bytes(&bytes, n, h, w, pad), n);
-        let loss = self.vae.net.loss(&x, beta);
+        let loss = match kind {
+            VaeLossKind::Paper => self.vae.net.loss(&x, beta),
+            VaeLossKind::Released => {
+                let mut parts = vec![(agent.len() / fl) as i64];
+                parts.extend(examples.map(|e| (e.len() / fl) as i64));
+                let target = self.frames(&bytes, n);
+                self.vae.net.released_loss(&x, &target, &parts, beta)
+            }
+        };
         self.vae.opt.backward_step(&loss.total);
         f64::try_from(&loss.total).unwrap_or(f64::NAN)
     }

@@ -29,6 +29,7 @@ enum Command {
     /// every `version_every` episodes and at the end); models, metrics.csv and interaction.png go
     /// to DATA_DIR/runs/<run-id>/. Ctrl-C stops after the episode in flight; `--resume <run-id>`
     /// continues a stopped or interrupted run.
+    #[command(after_help = COLLECT_AFTER_HELP)]
     Collect(Box<CollectArgs>),
     /// Check the installation: libtorch (and CUDA), headless MuJoCo rendering, versions, paths.
     ///
@@ -90,6 +91,25 @@ struct FakeBridgeArgs {
     examples_out: PathBuf,
 }
 
+/// `beed collect --help`'s closing text: the released code's variants, set in run.toml.
+const COLLECT_AFTER_HELP: &str = r#"The authors' released code differs from the paper's text in places; each difference is an option
+(defaults: the paper's). Set them in the run.toml given with --config (README, "run.toml"):
+  [bee] smm_variant = "released"         SMM as released: density VAEs never train (swapped
+                                         optimizers), reward 1000·SE_goal − SE_density
+  [bee] discriminator_loss = "released"  clean BCE + 0.1 × output-consistency mixup, summed
+                                         over the ensemble (refused together with mixup_weight)
+  [bee] latent_input = "sample"          reward models train on and score posterior samples
+                                         (planning still starts from the posterior mean)
+  [bee] vae_loss = "released"            per-pixel mean error + β·per-dimension mean KL,
+                                         reconstructing the uncropped frame
+  [bee] smm_example_weight = W           weight of log p* (paper 1; released variant 1000)
+  example_style = "released"             or --example-style released: the sim's examples as the
+                                         released generator makes them (blocks moved in ±0.2 m,
+                                         drawer open 5–14 cm); no effect with --examples-dir
+  [bee] discriminator_schedule = "every_update"
+                                         discriminators step in each of the U updates
+  [bee] dynamics = "mlp"                 the released BEE's MLP dynamics"#;
+
 #[derive(Args)]
 struct CollectArgs {
     /// Data folder (datasets/ and runs/ live under it).
@@ -128,6 +148,10 @@ struct CollectArgs {
     /// Use the PNG files in this folder as examples instead of generating them.
     #[arg(long)]
     examples_dir: Option<PathBuf>,
+    /// Generator of the sim's examples: paper (default, the appendix) or released (the authors'
+    /// code: the target block moved anywhere in ±0.2 m, the drawer open 5–14 cm).
+    #[arg(long)]
+    example_style: Option<sim::examples::ExampleStyle>,
     /// Model updates after each episode (paper: 20).
     #[arg(long)]
     updates: Option<usize>,
@@ -237,6 +261,9 @@ fn build_config(a: &CollectArgs) -> Result<RunConfig> {
     }
     if let Some(v) = &a.examples_dir {
         cfg.examples_dir = Some(v.clone());
+    }
+    if let Some(v) = a.example_style {
+        cfg.example_style = v;
     }
     if let Some(v) = a.updates {
         cfg.bee

@@ -3,7 +3,7 @@
 //!
 //! `cargo run --release -p sim --example contact_sheet -- --domain door --out /tmp/door.png`
 //! Options: `--scale N` (default 4), `--seed S`, `--size PX` (image size, default 64),
-//! `--config FILE.toml`.
+//! `--config FILE.toml`, `--example-style paper|released`.
 
 use sim::{DownstreamTask, Env, Frame, SimConfig, TabletopEnv};
 use std::path::PathBuf;
@@ -15,6 +15,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut out = PathBuf::from("contact_sheet.png");
     let (mut scale, mut seed, mut size) = (4usize, 0u64, 64u32);
     let mut cfg = SimConfig::default();
+    let mut style = sim::examples::ExampleStyle::Paper;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         let mut val = || args.next().ok_or(format!("{a} needs a value"));
@@ -24,6 +25,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--scale" => scale = val()?.parse()?,
             "--seed" => seed = val()?.parse()?,
             "--size" => size = val()?.parse()?,
+            "--example-style" => style = val()?.parse()?,
             "--config" => cfg = SimConfig::from_toml_str(&std::fs::read_to_string(val()?)?)?,
             _ => return Err(format!("unknown argument {a}; see the file's doc comment").into()),
         }
@@ -58,7 +60,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     while tiles.len() < COLS {
         tiles.push(frame(vec![0; s * s * 3]));
     }
-    for ex in env.example_states(2 * COLS, seed)? {
+    for ex in env.example_states_in(2 * COLS, seed, style)? {
         tiles.push(ex.frame(s, s));
     }
     let mut goals = Vec::new();

@@ -8,6 +8,32 @@ use crate::render::Frame;
 use crate::rng::SplitMix64;
 use crate::tabletop::TabletopEnv;
 
+/// Which example generator: the paper's text or the authors' released code, where they differ.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ExampleStyle {
+    /// The appendix's examples (block at its start position, drawer open 0–14 cm, …).
+    #[default]
+    Paper,
+    /// The released code's (`envs/manip_env/utils.py`, `tabletop.py` `get_goal`): the target block
+    /// moved anywhere in a ±0.2 m square with the gripper above it, the drawer open 5–14 cm. The
+    /// door's generator draws the same angles as the paper's, so the door is unchanged.
+    Released,
+}
+
+impl std::str::FromStr for ExampleStyle {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "paper" => Ok(Self::Paper),
+            "released" => Ok(Self::Released),
+            o => Err(format!(
+                "unknown example style '{o}': use paper or released"
+            )),
+        }
+    }
+}
+
 /// One generated example: the rendered observation and the state that produced it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ExampleState {
@@ -31,16 +57,26 @@ impl ExampleState {
 }
 
 impl TabletopEnv {
-    /// Renders `k` example states drawn from `seed` (same seed, same examples). Poses start from
-    /// the fixed initial state; afterwards the env sits at the last example, so call
-    /// [`Env::reset`] before collecting an episode.
+    /// Renders `k` example states drawn from `seed` (same seed, same examples) by the paper's
+    /// generator. Poses start from the fixed initial state; afterwards the env sits at the last
+    /// example, so call [`Env::reset`] before collecting an episode.
     pub fn example_states(&mut self, k: usize, seed: u64) -> Result<Vec<ExampleState>, EnvError> {
+        self.example_states_in(k, seed, ExampleStyle::Paper)
+    }
+
+    /// [`Self::example_states`] with the generator of `style`.
+    pub fn example_states_in(
+        &mut self,
+        k: usize,
+        seed: u64,
+        style: ExampleStyle,
+    ) -> Result<Vec<ExampleState>, EnvError> {
         self.reset(0)?;
         let start = self.task_state();
         let mut rng = SplitMix64::new(seed);
         (0..k)
             .map(|_| {
-                let pose = self.example_pose(&start, &mut rng);
+                let pose = self.example_pose(&start, &mut rng, style);
                 let obs = self.pose(&pose)?;
                 Ok(ExampleState {
                     obs,

@@ -11,6 +11,7 @@ use crate::env::{
     clip_action, Env, EnvError, Observation, StepResult, TaskState, ACTION_DIM, ACTION_NAMES,
     CLIPPED_ACTION_KEY, STATE_NAMES,
 };
+use crate::examples::ExampleStyle;
 use crate::gripper::GripperControl;
 use crate::metrics::{InteractionRule, InteractionTracker};
 use crate::render::Renderer;
@@ -184,8 +185,13 @@ impl TabletopEnv {
     }
 
     /// One example pose of this domain (the appendix's human example), drawn from `rng`.
-    pub(crate) fn example_pose(&self, start: &TaskState, rng: &mut SplitMix64) -> ScenePose {
-        self.domain.example_pose(start, rng)
+    pub(crate) fn example_pose(
+        &self,
+        start: &TaskState,
+        rng: &mut SplitMix64,
+        style: ExampleStyle,
+    ) -> ScenePose {
+        self.domain.example_pose(start, rng, style)
     }
 
     /// The initial state for `seed`, without rendering.

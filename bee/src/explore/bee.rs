@@ -3,8 +3,8 @@
 
 use super::{load_trained, save_trained, RewardModel, UpdateCtx};
 use crate::augment::mixup_lambda;
-use crate::config::BeeConfig;
-use crate::models::discriminator::{bce, mixup_bce, Discriminator, EnsembleReward};
+use crate::config::{BeeConfig, DiscriminatorLoss, RELEASED_MIXUP_WEIGHT};
+use crate::models::discriminator::{bce, mixup_bce, released_loss, Discriminator, EnsembleReward};
 use crate::models::stack::DiscriminatorStack;
 use crate::world::Trained;
 use std::path::Path;
@@ -31,33 +31,49 @@ impl BeeReward {
         }
     }
 
-    /// One step of every member, each on its own balanced batch of cropped frames.
+    /// One step of every member, each on its own balanced batch of cropped frames; returns the
+    /// mean loss over the members. The released code sums the members' losses under one
+    /// optimizer for the ensemble: the same update as one Adam per member, since Adam's state
+    /// is per parameter and the members share none.
     fn step(&mut self, ctx: &mut UpdateCtx) -> Option<f64> {
         if ctx.examples.is_empty() || ctx.replay.is_empty() {
             return None;
         }
         self.stack = None;
         let n = ctx.cfg.batch_size;
+        let cfg = ctx.cfg;
         let mut total = 0.0;
         for m in &mut self.members {
             let pos = ctx.sample_examples(n);
             let neg = ctx.replay.sample_frames(n, ctx.rng);
-            let z = ctx
-                .image
-                .embed_cropped(&[pos, neg].concat(), 2 * n, ctx.cfg.crop_pad);
-            let dev = z.device();
-            let y = Tensor::cat(
-                &[
-                    Tensor::ones([n as i64], (Kind::Float, dev)),
-                    Tensor::zeros([n as i64], (Kind::Float, dev)),
-                ],
-                0,
+            let z = ctx.image.embed_cropped(
+                &[pos, neg].concat(),
+                2 * n,
+                cfg.crop_pad,
+                cfg.latent_input,
             );
-            let lam = mixup_lambda(2 * n as i64, ctx.cfg.mixup_alpha, dev);
-            let mixed = mixup_bce(&m.net, &z, &y, &lam);
-            let loss = match ctx.cfg.mixup_weight {
-                None => mixed,
-                Some(w) => bce(&m.net, &z, &y) + mixed * w,
+            let dev = z.device();
+            let loss = match cfg.discriminator_loss {
+                DiscriminatorLoss::Paper => {
+                    let y = Tensor::cat(
+                        &[
+                            Tensor::ones([n as i64], (Kind::Float, dev)),
+                            Tensor::zeros([n as i64], (Kind::Float, dev)),
+                        ],
+                        0,
+                    );
+                    let lam = mixup_lambda(2 * n as i64, cfg.mixup_alpha, dev);
+                    let mixed = mixup_bce(&m.net, &z, &y, &lam);
+                    match cfg.mixup_weight {
+                        None => mixed,
+                        Some(w) => bce(&m.net, &z, &y) + mixed * w,
+                    }
+                }
+                DiscriminatorLoss::Released => {
+                    let lam = mixup_lambda(n as i64, cfg.mixup_alpha, dev);
+                    let (ex, ag) = (z.narrow(0, 0, n as i64), z.narrow(0, n as i64, n as i64));
+                    released_loss(&m.net, &ag, &ex, &lam, RELEASED_MIXUP_WEIGHT, true)
+                }
             };
             m.opt.backward_step(&loss);
             total += f64::try_from(&loss).unwrap_or(f64::NAN);

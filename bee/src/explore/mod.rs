@@ -8,7 +8,7 @@ pub mod random;
 mod schedule;
 pub mod smm;
 
-use crate::config::{BeeConfig, Method};
+use crate::config::{BeeConfig, LatentInput, Method};
 use crate::device::{cpu_has_bf16, resolve_precision, select_device, DeviceError, Precision};
 use crate::models::dynamics::Dynamics;
 use crate::models::stack::DynamicsStack;
@@ -292,9 +292,17 @@ impl Explorer {
                     .collect::<Vec<_>>(),
                 0,
             );
-            let r = self
-                .reward
-                .transition_rewards(&z.narrow(0, 1, t as i64), &one_step);
+            // The reward models score what they are trained on: posterior samples, if so set.
+            let next_z = match self.cfg.latent_input {
+                LatentInput::Sample if self.cfg.method != Method::Disagreement => {
+                    let fl = self.frame_len;
+                    self.world
+                        .image
+                        .embed_as(&frames[fl..(t + 1) * fl], t, LatentInput::Sample)
+                }
+                _ => z.narrow(0, 1, t as i64),
+            };
+            let r = self.reward.transition_rewards(&next_z, &one_step);
             Vec::<f32>::try_from(r.to_kind(Kind::Float).to_device(Device::Cpu))
                 .expect("f32 rewards")
         })

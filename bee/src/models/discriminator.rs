@@ -87,3 +87,37 @@ pub fn bce(member: &Discriminator, z: &Tensor, y: &Tensor) -> Tensor {
         .logits(z, true)
         .binary_cross_entropy_with_logits::<Tensor>(y, None, None, tch::Reduction::Mean)
 }
+
+/// The released code's loss of one member (`models/train.py`, `train_classifiers`) on `n` agent
+/// latents `neg` and `n` example latents `pos`: BCE on all 2n (agent 0, example 1), plus
+/// `mixup_weight` × BCE between the logit of each mixed input `λᵢ·negᵢ + (1−λᵢ)·posᵢ` and the
+/// mixed *outputs* `λᵢ·σ(D(negᵢ)) + (1−λᵢ)·σ(D(posᵢ))` (not detached, as there). `train` runs
+/// the spectral-norm power iteration on the first forward pass only.
+pub fn released_loss(
+    member: &Discriminator,
+    neg: &Tensor,
+    pos: &Tensor,
+    lam: &Tensor,
+    mixup_weight: f64,
+    train: bool,
+) -> Tensor {
+    let n = neg.size()[0];
+    let dev = neg.device();
+    let logits = member.logits(&Tensor::cat(&[neg, pos], 0), train);
+    let y = Tensor::cat(
+        &[
+            Tensor::zeros([n], (Kind::Float, dev)),
+            Tensor::ones([n], (Kind::Float, dev)),
+        ],
+        0,
+    );
+    let clean =
+        logits.binary_cross_entropy_with_logits::<Tensor>(&y, None, None, tch::Reduction::Mean);
+    let p = logits.sigmoid();
+    let target = lam * p.narrow(0, 0, n) + (1.0 - lam) * p.narrow(0, n, n);
+    let lz = lam.unsqueeze(1);
+    let mixed = member.logits(&(neg * &lz + pos * (1.0 - &lz)), false);
+    let mix =
+        mixed.binary_cross_entropy_with_logits::<Tensor>(&target, None, None, tch::Reduction::Mean);
+    clean + mix * mixup_weight
+}

@@ -33,25 +33,37 @@ impl LatentVae {
 
     /// Per-sample negative β-ELBO `[N]` (squared error + β·KL), with a reparameterised sample.
     pub fn neg_elbo(&self, z: &Tensor) -> Tensor {
-        let out = self.enc.forward(z);
-        let parts = out.chunk(2, 1);
-        let (mu, logvar) = (&parts[0], &parts[1]);
-        let sample = mu + (logvar * 0.5).exp() * mu.randn_like();
-        let recon = (self.dec.forward(&sample) - z).square().sum_dim_intlist(
-            [1i64].as_slice(),
-            false,
-            Kind::Float,
-        );
+        let (se, mu, logvar) = self.reconstruct(z);
         let kl = (mu.square() + logvar.exp() - logvar - 1.0).sum_dim_intlist(
             [1i64].as_slice(),
             false,
             Kind::Float,
         ) * 0.5;
-        recon + kl * self.beta
+        se + kl * self.beta
     }
 
     /// An estimate of log p(z) `[N]`: the β-ELBO.
     pub fn log_density(&self, z: &Tensor) -> Tensor {
         -self.neg_elbo(z)
+    }
+
+    /// Summed squared reconstruction error `[N]` through a sampled code: what the released
+    /// code's `get_output_for` returns (about −log p(z), up to constants, without the KL).
+    pub fn squared_error(&self, z: &Tensor) -> Tensor {
+        self.reconstruct(z).0
+    }
+
+    /// Squared error of the decoding of a reparameterised code sample, with the code's posterior.
+    fn reconstruct(&self, z: &Tensor) -> (Tensor, Tensor, Tensor) {
+        let out = self.enc.forward(z);
+        let parts = out.chunk(2, 1);
+        let (mu, logvar) = (parts[0].shallow_clone(), parts[1].shallow_clone());
+        let sample = &mu + (&logvar * 0.5).exp() * mu.randn_like();
+        let se = (self.dec.forward(&sample) - z).square().sum_dim_intlist(
+            [1i64].as_slice(),
+            false,
+            Kind::Float,
+        );
+        (se, mu, logvar)
     }
 }

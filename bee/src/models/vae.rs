@@ -10,6 +10,7 @@
 //! the fp32 master weights (the cast's backward hands fp32 gradients to them); the latent head
 //! (`enc_fc2`), the final sigmoid and the loss stay fp32.
 
+use crate::config::LatentInput;
 use crate::models::cast;
 use tch::nn;
 use tch::{Kind, Tensor};
@@ -75,6 +76,19 @@ impl Encoder {
     pub fn embed(&self, x: &Tensor) -> Tensor {
         self.forward(x).0
     }
+
+    /// The posterior mean, or a reparameterised sample `μ + σ·ε` of the posterior (libtorch's
+    /// generator draws ε), `[N, L]` fp32.
+    pub fn latent(&self, x: &Tensor, input: LatentInput) -> Tensor {
+        match input {
+            LatentInput::Mean => self.embed(x),
+            LatentInput::Sample => {
+                let (mu, logvar) = self.forward(x);
+                let std = (logvar * 0.5).exp();
+                &mu + &std * std.randn_like()
+            }
+        }
+    }
 }
 
 /// What one VAE loss evaluation produced.
@@ -85,6 +99,21 @@ pub struct VaeLoss {
     pub recon: f64,
     /// KL to the unit Gaussian per image, batch mean.
     pub kl: f64,
+}
+
+impl VaeLoss {
+    fn new(total: Tensor, recon: Tensor, kl: Tensor) -> Self {
+        Self {
+            recon: f64::try_from(&recon).unwrap_or(f64::NAN),
+            kl: f64::try_from(&kl).unwrap_or(f64::NAN),
+            total,
+        }
+    }
+}
+
+/// KL of each posterior dimension to the unit Gaussian, `[N, L]`.
+fn kl_terms(mu: &Tensor, logvar: &Tensor) -> Tensor {
+    (mu.square() + logvar.exp() - logvar - 1.0) * 0.5
 }
 
 impl Vae {
@@ -225,25 +254,40 @@ impl Vae {
 
     /// Reconstruction (sum of squared errors per image) + β·KL, with a reparameterised sample.
     pub fn loss(&self, x: &Tensor, beta: f64) -> VaeLoss {
-        let (mu, logvar) = self.encode(x);
-        let std = (&logvar * 0.5).exp();
-        let z = &mu + &std * std.randn_like();
-        let recon_x = self.decode(&z);
+        let (recon_x, mu, logvar) = self.reconstruct(x);
         let recon = (recon_x - x.to_kind(Kind::Float))
             .square()
             .sum_dim_intlist([1i64, 2, 3].as_slice(), false, Kind::Float)
             .mean(Kind::Float);
-        let kl = ((mu.square() + logvar.exp() - &logvar - 1.0).sum_dim_intlist(
-            [1i64].as_slice(),
-            false,
-            Kind::Float,
-        ) * 0.5)
+        let kl = (kl_terms(&mu, &logvar).sum_dim_intlist([1i64].as_slice(), false, Kind::Float))
             .mean(Kind::Float);
-        let total = &recon + &kl * beta;
-        VaeLoss {
-            recon: f64::try_from(&recon).unwrap_or(f64::NAN),
-            kl: f64::try_from(&kl).unwrap_or(f64::NAN),
-            total,
+        VaeLoss::new(&recon + &kl * beta, recon, kl)
+    }
+
+    /// The released code's loss: for each part of the batch (`parts` sizes, e.g. the agent
+    /// frames then the example frames), the per-pixel mean squared error between the decoding
+    /// of `x` and `target` plus β · the per-dimension mean KL; summed over the parts. `x` is the
+    /// cropped input and `target` the uncropped frame.
+    pub fn released_loss(&self, x: &Tensor, target: &Tensor, parts: &[i64], beta: f64) -> VaeLoss {
+        let (recon_x, mu, logvar) = self.reconstruct(x);
+        let se = (recon_x - target.to_kind(Kind::Float)).square();
+        let kl = kl_terms(&mu, &logvar);
+        let (mut start, mut rec_sum, mut kl_sum) = (0, Vec::new(), Vec::new());
+        for &n in parts {
+            rec_sum.push(se.narrow(0, start, n).mean(Kind::Float));
+            kl_sum.push(kl.narrow(0, start, n).mean(Kind::Float));
+            start += n;
         }
+        let recon = Tensor::stack(&rec_sum, 0).sum(Kind::Float);
+        let kl = Tensor::stack(&kl_sum, 0).sum(Kind::Float);
+        VaeLoss::new(&recon + &kl * beta, recon, kl)
+    }
+
+    /// Decoding of a reparameterised posterior sample of `x`, with the posterior's parameters.
+    fn reconstruct(&self, x: &Tensor) -> (Tensor, Tensor, Tensor) {
+        let (mu, logvar) = self.encode(x);
+        let std = (&logvar * 0.5).exp();
+        let z = &mu + &std * std.randn_like();
+        (self.decode(&z), mu, logvar)
     }
 }

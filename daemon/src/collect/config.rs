@@ -5,6 +5,7 @@ use anyhow::{bail, Context, Result};
 use bee::{BeeConfig, Method, Preset};
 use robot::RobotConfig;
 use serde::{Deserialize, Serialize};
+use sim::examples::ExampleStyle;
 use sim::SimConfig;
 use std::path::PathBuf;
 
@@ -41,6 +42,10 @@ pub struct RunConfig {
     pub examples: usize,
     /// A folder of PNG example images to use instead of generated ones.
     pub examples_dir: Option<PathBuf>,
+    /// Which generator makes the sim's examples: `paper` (the appendix) or `released` (the
+    /// authors' code: blocks moved anywhere in ±0.2 m, drawer open 5–14 cm). No effect with
+    /// `examples_dir` or `example_set`.
+    pub example_style: ExampleStyle,
     /// An example set stored by `beed serve` (`POST /v1/example-sets`), by id; it stands for
     /// `examples_dir = <data dir>/example-sets/<id>` (see [`RunConfig::resolve_example_set`]).
     pub example_set: Option<String>,
@@ -69,6 +74,7 @@ impl Default for RunConfig {
             task: String::new(),
             examples: 100,
             examples_dir: None,
+            example_style: ExampleStyle::Paper,
             example_set: None,
             version_every: 100,
             sim: SimConfig::default(),
@@ -90,13 +96,14 @@ impl RunConfig {
     pub fn bee_config(&self) -> Result<BeeConfig> {
         let mut base = toml::Table::try_from(BeeConfig::preset(self.preset))
             .context("serialising the preset")?;
+        // Unset optional settings are absent from `base`; an unknown key is refused by
+        // `BeeConfig`'s deny_unknown_fields, with the list of known ones.
         for (k, v) in &self.bee {
-            if !base.contains_key(k) {
-                bail!("unknown setting bee.{k}: see `bee::BeeConfig` in the README for the list");
-            }
             base.insert(k.clone(), v.clone());
         }
-        let mut cfg: BeeConfig = base.try_into().context("invalid [bee] settings")?;
+        let mut cfg: BeeConfig = base
+            .try_into()
+            .map_err(|e| anyhow::anyhow!("invalid [bee] settings: {e}"))?;
         cfg.method = self.method;
         cfg.validate()
             .map_err(|e| anyhow::anyhow!("invalid [bee] settings: {e}"))?;
@@ -139,6 +146,14 @@ impl RunConfig {
         }
         if self.episodes == 0 || self.episode_length == 0 {
             bail!("episodes and episode_length must be > 0");
+        }
+        if self.example_style != ExampleStyle::Paper
+            && (self.examples_dir.is_some() || self.example_set.is_some())
+        {
+            tracing::warn!(
+                "example_style = \"released\" has no effect: this run's examples are images \
+                 from examples_dir or example_set, not generated"
+            );
         }
         if self.version_every == 0 {
             bail!("version_every must be > 0");
@@ -190,5 +205,46 @@ impl RunConfig {
         self.sim.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
         self.bee_config()?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bee(table: &str) -> Result<BeeConfig> {
+        RunConfig::from_toml(&format!("[bee]\n{table}"))?.bee_config()
+    }
+
+    #[test]
+    fn released_variants_and_optional_settings_parse_and_conflicts_are_refused() {
+        let c = bee(
+            "smm_variant = \"released\"\ndiscriminator_loss = \"released\"\n\
+             latent_input = \"sample\"\nvae_loss = \"released\"",
+        )
+        .unwrap();
+        assert_eq!(c.smm_variant, bee::config::SmmVariant::Released);
+        assert_eq!(c.smm_weight(), 1000.0);
+        // Settings whose default is "unset" are known keys too.
+        assert_eq!(bee("mixup_weight = 0.1").unwrap().mixup_weight, Some(0.1));
+        assert_eq!(bee("smm_example_weight = 5.0").unwrap().smm_weight(), 5.0);
+        let e = bee("mixup_weight = 0.1\ndiscriminator_loss = \"released\"").unwrap_err();
+        assert!(format!("{e:#}").contains("mixup_weight"), "{e:#}");
+        let e = bee("smm_variant = \"released\"\nsmm_example_weight = 1.0").unwrap_err();
+        assert!(format!("{e:#}").contains("smm_example_weight"), "{e:#}");
+        let e = bee("mixup_wieght = 0.1").unwrap_err();
+        assert!(
+            format!("{e:#}").contains("unknown field `mixup_wieght`"),
+            "{e:#}"
+        );
+        let e = bee("vae_loss = \"summed\"").unwrap_err();
+        assert!(format!("{e:#}").contains("vae_loss") || format!("{e:#}").contains("summed"));
+    }
+
+    #[test]
+    fn example_style_is_a_top_level_setting() {
+        let c = RunConfig::from_toml("example_style = \"released\"").unwrap();
+        assert_eq!(c.example_style, ExampleStyle::Released);
+        assert!(RunConfig::from_toml("example_style = \"hard\"").is_err());
     }
 }

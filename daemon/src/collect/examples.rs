@@ -5,6 +5,7 @@
 
 use super::backend::Backend;
 use anyhow::{bail, Context, Result};
+use sim::examples::ExampleStyle;
 use sim::TabletopEnv;
 use std::path::Path;
 
@@ -16,10 +17,15 @@ pub struct ExampleSet {
     pub count: usize,
 }
 
-/// Renders `k` example states of the env's domain.
-pub fn generate(env: &mut TabletopEnv, k: usize, seed: u64) -> Result<ExampleSet> {
+/// Renders `k` example states of the env's domain with the generator of `style`.
+pub fn generate(
+    env: &mut TabletopEnv,
+    k: usize,
+    seed: u64,
+    style: ExampleStyle,
+) -> Result<ExampleSet> {
     let states = env
-        .example_states(k, seed)
+        .example_states_in(k, seed, style)
         .map_err(|e| anyhow::anyhow!("generating examples: {e}"))?;
     let frames = states
         .iter()
@@ -84,6 +90,7 @@ pub fn for_run(
     from_dir: Option<&Path>,
     k: usize,
     seed: u64,
+    style: ExampleStyle,
 ) -> Result<ExampleSet> {
     let spec = backend.env().spec();
     let (w, h) = (spec.image.width, spec.image.height);
@@ -93,7 +100,7 @@ pub fn for_run(
     let set = match from_dir {
         Some(d) => load_dir(d, w, h)?,
         None => match backend.sim() {
-            Some(env) => generate(env, k, seed)?,
+            Some(env) => generate(env, k, seed, style)?,
             None => bail!(super::config::ROBOT_NEEDS_PHOTOS),
         },
     };

@@ -231,6 +231,7 @@ fn run_inner(
         cfg.examples_dir.as_deref(),
         cfg.examples,
         cfg.seed,
+        cfg.example_style,
     )?;
     let recent = bee_cfg.recent_episodes;
     let mut explorer = Explorer::new(bee_cfg, (h, w), spec.action_dim(), ex.frames, cfg.seed)?;

@@ -3,6 +3,7 @@
 use super::{add_boxes, signed_range, Domain, GripperAt, LooseBox, ScenePose};
 use crate::config::DoorConfig;
 use crate::env::TaskState;
+use crate::examples::ExampleStyle;
 use crate::metrics::InteractionRule;
 use crate::rng::SplitMix64;
 use crate::scene::{num, SceneBuilder};
@@ -104,8 +105,14 @@ impl Domain for Door {
         }
     }
 
-    /// Gripper next to the handle, door at a random angle in ±[5°, 45°].
-    fn example_pose(&self, _start: &TaskState, rng: &mut SplitMix64) -> ScenePose {
+    /// Gripper next to the handle, door at a random angle in ±[5°, 45°]. The released code draws
+    /// the same angles (uniform in ±45°, rejecting |angle| < 5°), so both styles are this one.
+    fn example_pose(
+        &self,
+        _start: &TaskState,
+        rng: &mut SplitMix64,
+        _style: ExampleStyle,
+    ) -> ScenePose {
         let angle = signed_range(rng, 5f64.to_radians(), 45f64.to_radians());
         ScenePose {
             joints: vec![("door_hinge".into(), angle)],

@@ -4,6 +4,7 @@ use super::{add_boxes, Domain, GripperAt, LooseBox, ScenePose};
 use crate::config::DrawerConfig;
 use crate::domains::blocks::BLOCK_HALF;
 use crate::env::TaskState;
+use crate::examples::ExampleStyle;
 use crate::metrics::InteractionRule;
 use crate::rng::SplitMix64;
 use crate::scene::{num, SceneBuilder};
@@ -92,9 +93,19 @@ impl Domain for Drawer {
     }
 
     /// Gripper near the handle, drawer open a random 0–14 cm.
-    fn example_pose(&self, _start: &TaskState, rng: &mut SplitMix64) -> ScenePose {
+    fn example_pose(
+        &self,
+        _start: &TaskState,
+        rng: &mut SplitMix64,
+        style: ExampleStyle,
+    ) -> ScenePose {
+        // The released code "slightly increased the goal range" to 5–14 cm (`get_goal`).
+        let low = match style {
+            ExampleStyle::Paper => 0.0,
+            ExampleStyle::Released => 0.05,
+        };
         ScenePose {
-            joints: vec![("drawer_slide".into(), rng.range(0.0, 0.14))],
+            joints: vec![("drawer_slide".into(), rng.range(low, 0.14))],
             objects: Vec::new(),
             gripper: GripperAt::Object {
                 name: "drawer_handle".into(),

@@ -8,6 +8,7 @@ mod drawer;
 
 use crate::config::SimConfig;
 use crate::env::{EnvError, TaskState};
+use crate::examples::ExampleStyle;
 use crate::metrics::InteractionRule;
 use crate::rng::SplitMix64;
 use crate::scene::SceneBuilder;
@@ -74,8 +75,14 @@ pub(crate) trait Domain {
     }
     /// The interaction metric.
     fn interaction(&self) -> InteractionRule;
-    /// One example state (the appendix's "human" example), from the episode's initial state.
-    fn example_pose(&self, start: &TaskState, rng: &mut SplitMix64) -> ScenePose;
+    /// One example state (the appendix's "human" example, or the released code's), from the
+    /// episode's initial state.
+    fn example_pose(
+        &self,
+        start: &TaskState,
+        rng: &mut SplitMix64,
+        style: ExampleStyle,
+    ) -> ScenePose;
 }
 
 /// Builds the domain description for `name`.

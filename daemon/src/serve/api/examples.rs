@@ -144,8 +144,13 @@ pub async fn create(
         blocking(move || {
             let mut env = sim::make_env(&g.domain, &g.sim)
                 .map_err(|e| ApiError::internal(format!("making the env: {e}")))?;
-            let set = crate::collect::examples::generate(&mut env, g.count, g.seed)
-                .map_err(|e| ApiError::internal(format!("{e:#}")))?;
+            let set = crate::collect::examples::generate(
+                &mut env,
+                g.count,
+                g.seed,
+                sim::examples::ExampleStyle::Paper,
+            )
+            .map_err(|e| ApiError::internal(format!("{e:#}")))?;
             let info = SetInfo {
                 id: sets::new_id(),
                 count: set.count,

@@ -1,0 +1,43 @@
+#!/bin/bash
+# Issue 14's interaction runs, one after another: scripts/interaction/run.sh DATA_DIR RUN...
+# where each RUN is DOMAIN/NAME-sSEED (e.g. blocks/bee-s0, door/smm-released-s1). NAME is one of
+# bee, smm, smm-released, disagreement, random, bee-released-examples, bee-released-disc,
+# bee-every-update. The binary is $BEED (default: target/release/beed); a run that already has a
+# folder is resumed with the binary that started it (recorded in DATA_DIR/bin-of/<run-id>), so an
+# interrupted queue is restarted with the same command. When a run finishes, its metrics.csv and
+# config.toml are copied to docs/results/interaction/DOMAIN/NAME-sSEED/ (commit them).
+set -eu
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd); repo=$(cd "$here/../.." && pwd)
+D=${1:?usage: scripts/interaction/run.sh DATA_DIR DOMAIN/NAME-sSEED...}; shift
+BEED=${BEED:-$repo/target/release/beed}
+mkdir -p "$D/configs" "$D/bin-of" "$D/bin" "$D/logs"
+for item in "$@"; do
+  domain=${item%%/*}; rest=${item#*/}; name=${rest%-s*}; seed=${rest##*-s}
+  id="$domain-$name-s$seed"; out="$repo/docs/results/interaction/$domain/$name-s$seed"
+  if [ -f "$out/metrics.csv" ]; then echo "$id: already in $out"; continue; fi
+  method=$name; extra=(); bee=""
+  case $name in
+    bee|smm|disagreement|random) ;;
+    smm-released) method=smm; bee='smm_variant = "released"' ;;
+    bee-released-examples) method=bee; extra=(--example-style released) ;;
+    bee-released-disc) method=bee; bee='discriminator_loss = "released"' ;;
+    bee-every-update) method=bee; bee='discriminator_schedule = "every_update"' ;;
+    *) echo "unknown run name '$name' in '$item'" >&2; exit 2 ;;
+  esac
+  if [ -d "$D/runs/$id" ]; then
+    bin=$(cat "$D/bin-of/$id")
+    echo "$(date -u +%FT%TZ) $id: resuming with $bin"
+    "$bin" collect --data-dir "$D" --resume "$id" >>"$D/logs/$id.log" 2>&1
+  else
+    rev=$("$BEED" doctor 2>/dev/null | sed -n 's/.*(git \([0-9a-f]*\)).*/\1/p' | head -1)
+    bin="$D/bin/beed-$rev"; [ -x "$bin" ] || cp "$BEED" "$bin"; echo "$bin" > "$D/bin-of/$id"
+    cp "$here/$domain.toml" "$D/configs/$id.toml"; if [ -n "$bee" ]; then echo "$bee" >> "$D/configs/$id.toml"; fi
+    echo "$(date -u +%FT%TZ) $id: starting with $bin"
+    "$bin" collect --data-dir "$D" --config "$D/configs/$id.toml" --method "$method" --seed "$seed" \
+      --dataset "$id" --run-id "$id" "${extra[@]}" >>"$D/logs/$id.log" 2>&1
+  fi
+  status=$(python3 -c "import json,sys;print(json.load(open(sys.argv[1]))['status'])" "$D/runs/$id/state.json")
+  if [ "$status" != finished ]; then echo "$id: ended '$status' (see $D/logs/$id.log)" >&2; exit 1; fi
+  mkdir -p "$out"; cp "$D/runs/$id/metrics.csv" "$D/runs/$id/config.toml" "$out/"
+  echo "$(date -u +%FT%TZ) $id: finished, copied to $out"
+done
