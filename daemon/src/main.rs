@@ -42,17 +42,26 @@ enum Command {
         #[arg(long, value_name = "PANDA_TOML")]
         robot: Option<PathBuf>,
     },
-    /// Compare runs: one PNG with each run's interaction rate over its last 100 episodes (the
-    /// paper's figure), one with their VAE and dynamics losses (`<out>-losses.png`), and a
-    /// Markdown table of the final rates.
+    /// Compare runs: per domain, the paper's interaction figure and the loss curves, plus a table
+    /// of final rates.
+    ///
+    /// RUN is a run id in --data-dir or a run folder by path (any folder with metrics.csv and
+    /// config.toml, e.g. docs/results/interaction/blocks/bee-s0). Writes OUT/<domain>.png (each
+    /// group's interaction rate over the last 100 episodes; the mean over seeds with a
+    /// standard-error band) and OUT/<domain>-losses.png, and prints each run's final rate with
+    /// its 95% Wilson interval and each group's mean ± standard error over seeds.
     Compare {
-        /// Data folder holding the runs.
+        /// Data folder holding the runs named by id.
         #[arg(long, default_value = "data")]
         data_dir: PathBuf,
-        /// Output PNG.
-        #[arg(long, default_value = "interaction-comparison.png")]
+        /// Folder for the PNGs.
+        #[arg(long, default_value = "comparison")]
         out: PathBuf,
-        /// Run ids to compare.
+        /// `name`: runs whose names differ only by a -s<seed> suffix form one group (mean over
+        /// seeds); `run` (default): every run alone.
+        #[arg(long, default_value = "run")]
+        group_by: daemon::tools::compare::GroupBy,
+        /// Runs to compare (ids or folders).
         #[arg(required = true)]
         runs: Vec<String>,
     },
@@ -445,14 +454,13 @@ fn main() -> ExitCode {
         Command::Compare {
             data_dir,
             out,
+            group_by,
             runs,
-        } => daemon::tools::compare::compare(&data_dir, &runs, &out).map(|s| {
-            print!("{}", daemon::tools::compare::markdown(&s));
-            println!("plot: {}", out.display());
-            println!(
-                "losses: {}",
-                daemon::tools::compare::losses_path(&out).display()
-            );
+        } => daemon::tools::compare::compare(&data_dir, &runs, &out, group_by).map(|r| {
+            print!("{}", daemon::tools::compare::markdown(&r));
+            for f in &r.figures {
+                println!("plot: {}", f.display());
+            }
         }),
         Command::Bench {
             what:

@@ -230,18 +230,8 @@ pub fn run_trial(
     })
 }
 
-/// Wilson score interval for `k` successes in `n` trials at 95% (z = 1.96).
-pub fn wilson(k: usize, n: usize) -> (f64, f64) {
-    if n == 0 {
-        return (0.0, 1.0);
-    }
-    let z = 1.959_963_984_540_054_f64;
-    let (n, p) = (n as f64, k as f64 / n as f64);
-    let d = 1.0 + z * z / n;
-    let centre = (p + z * z / (2.0 * n)) / d;
-    let half = z / d * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt();
-    ((centre - half).max(0.0), (centre + half).min(1.0))
-}
+/// Wilson score interval at 95% (shared with `beed compare`'s tables).
+pub use plot::stats::wilson;
 
 /// One row of the results table.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

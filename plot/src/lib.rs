@@ -3,6 +3,8 @@
 //! `ab_glyph` renderer from a system TrueType font (Debian's `fonts-dejavu-core`, installed by
 //! `scripts/setup.sh`), so there is no fontconfig/freetype dependency.
 
+pub mod stats;
+
 use plotters::prelude::*;
 use std::path::Path;
 use std::sync::OnceLock;
@@ -76,6 +78,17 @@ pub struct Chart<'a> {
 
 /// Draws `series` as a 900×540 PNG at `path`.
 pub fn line_chart(path: &Path, chart: &Chart, series: &[Series]) -> Result<(), PlotError> {
+    line_chart_with_bands(path, chart, series, &[])
+}
+
+/// [`line_chart`] with a shaded band `(x, low, high)` behind each series: `bands[i]` goes with
+/// `series[i]` (empty or missing: no band), in the series' colour.
+pub fn line_chart_with_bands(
+    path: &Path,
+    chart: &Chart,
+    series: &[Series],
+    bands: &[Vec<(f64, f64, f64)>],
+) -> Result<(), PlotError> {
     ensure_font()?;
     let err = |e: String| PlotError::Draw {
         path: path.display().to_string(),
@@ -89,6 +102,11 @@ pub fn line_chart(path: &Path, chart: &Chart, series: &[Series]) -> Result<(), P
         x1 = x1.max(x);
         y0 = y0.min(y);
         y1 = y1.max(y);
+    }
+    for &(x, lo, hi) in bands.iter().flatten() {
+        if x.is_finite() && lo.is_finite() && hi.is_finite() && (!chart.log_y || lo > 0.0) {
+            (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(lo), y1.max(hi));
+        }
     }
     if x0 > x1 {
         (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
@@ -110,6 +128,10 @@ pub fn line_chart(path: &Path, chart: &Chart, series: &[Series]) -> Result<(), P
         RGBColor(255, 127, 14),
         RGBColor(148, 103, 189),
         RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(127, 127, 127),
+        RGBColor(188, 189, 34),
+        RGBColor(23, 190, 207),
     ];
     macro_rules! draw {
         ($ctx:expr) => {{
@@ -128,6 +150,15 @@ pub fn line_chart(path: &Path, chart: &Chart, series: &[Series]) -> Result<(), P
                 .y_label_formatter(&y_fmt)
                 .draw()
                 .map_err(|e| err(e.to_string()))?;
+            for (i, band) in bands.iter().enumerate().filter(|(_, b)| b.len() >= 2) {
+                let c = colors[i % colors.len()];
+                let ok = |v: f64| v.is_finite() && (!chart.log_y || v > 0.0);
+                let b: Vec<_> = band.iter().filter(|p| ok(p.1) && ok(p.2)).collect();
+                let mut outline: Vec<(f64, f64)> = b.iter().map(|p| (p.0, p.2)).collect();
+                outline.extend(b.iter().rev().map(|p| (p.0, p.1)));
+                ctx.draw_series(std::iter::once(Polygon::new(outline, c.mix(0.2).filled())))
+                    .map_err(|e| err(e.to_string()))?;
+            }
             for (i, s) in series.iter().enumerate() {
                 let c = colors[i % colors.len()];
                 let pts: Vec<(f64, f64)> = s
@@ -230,5 +261,37 @@ mod tests {
         // Not a blank canvas: the line colour appears.
         let blue = buf.chunks(3).filter(|p| p[0] < 60 && p[2] > 150).count();
         assert!(blue > 100, "line pixels: {blue}");
+    }
+
+    #[test]
+    fn bands_are_shaded_behind_their_series() {
+        let dir = tempfile::tempdir().unwrap();
+        let (plain, banded) = (dir.path().join("a.png"), dir.path().join("b.png"));
+        let s = || Series {
+            label: "bee".into(),
+            points: vec![(0.0, 0.5), (10.0, 0.5)],
+        };
+        let chart = Chart {
+            title: "t",
+            x_label: "x",
+            y_label: "y",
+            y_range: Some((0.0, 1.0)),
+            log_y: false,
+        };
+        line_chart(&plain, &chart, &[s()]).unwrap();
+        let band = vec![(0.0, 0.2, 0.8), (10.0, 0.2, 0.8)];
+        line_chart_with_bands(&banded, &chart, &[s()], &[band]).unwrap();
+        // The band is the series' blue mixed into white: light blue pixels.
+        let light_blue = |p: &Path| {
+            let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(p).unwrap()));
+            let mut r = dec.read_info().unwrap();
+            let mut buf = vec![0; r.output_buffer_size()];
+            r.next_frame(&mut buf).unwrap();
+            buf.chunks(3)
+                .filter(|p| p[2] > 230 && p[0] > 190 && p[0] < 225 && p[1] > 215 && p[1] < 240)
+                .count()
+        };
+        let (a, b) = (light_blue(&plain), light_blue(&banded));
+        assert!(b > a + 50_000, "band pixels: {a} without, {b} with");
     }
 }

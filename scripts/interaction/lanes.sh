@@ -1,0 +1,52 @@
+#!/bin/bash
+# Issue 14's whole interaction queue, in the issue's priority order, on N parallel lanes (default
+# 2: one torch thread per run on a 2-core machine): scripts/interaction/lanes.sh DATA_DIR [N].
+# Each lane takes the first run that is neither committed (docs/results/interaction/...), nor
+# claimed by a live lane, nor failed, and runs it with run.sh (which resumes a run that already
+# has a folder). After an interruption, run the same command again. Logs: DATA_DIR/logs/.
+set -eu
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd); repo=$(cd "$here/../.." && pwd)
+D=${1:?usage: scripts/interaction/lanes.sh DATA_DIR [LANES]}; N=${2:-2}
+M="bee smm smm-released disagreement random"
+QUEUE=()
+add() { local d=$1 s=$2; shift 2; for m in "$@"; do QUEUE+=("$d/$m-s$s"); done; }
+add blocks 0 $M                                                # 1
+add door 0 $M; add drawer 0 $M                                 # 2
+add blocks 1 $M                                                # 3
+add blocks 0 bee-released-examples bee-released-disc bee-every-update   # 4
+add door 1 $M; add drawer 1 $M                                 # 5
+mkdir -p "$D/claims" "$D/failed"
+
+claim() {  # claim ID: atomically, or take over a claim whose lane died
+  local c="$D/claims/$1"
+  if mkdir "$c" 2>/dev/null; then echo "$BASHPID" > "$c/pid"; return 0; fi
+  local pid; pid=$(cat "$c/pid" 2>/dev/null || true)
+  if [ -n "$pid" ] && ! kill -0 "$pid" 2>/dev/null; then
+    rm -rf "$c"; mkdir "$c" 2>/dev/null && { echo "$BASHPID" > "$c/pid"; return 0; }
+  fi
+  return 1
+}
+
+lane() {
+  while true; do
+    local picked=""
+    for item in "${QUEUE[@]}"; do
+      local domain=${item%%/*} rest=${item#*/}; local id="$domain-$rest"
+      [ -f "$repo/docs/results/interaction/$item/metrics.csv" ] && continue
+      [ -e "$D/failed/$id" ] && continue
+      if claim "$id"; then picked=$item; break; fi
+    done
+    [ -z "$picked" ] && { echo "lane $1: nothing left"; return 0; }
+    local id="${picked%%/*}-${picked#*/}"
+    if ! "$here/run.sh" "$D" "$picked"; then
+      st=$(python3 -c "import json,sys;print(json.load(open(sys.argv[1]))['status'])" "$D/runs/$id/state.json" 2>/dev/null || echo none)
+      # A run stopped by a signal is resumed next time; one that failed waits for a person.
+      if [ "$st" = failed ] || [ "$st" = none ]; then touch "$D/failed/$id"; echo "lane $1: $id failed (see $D/logs/$id.log)"; fi
+      [ "$st" = stopped ] && { rm -rf "$D/claims/$id"; return 1; }
+    fi
+    rm -rf "$D/claims/$id"
+  done
+}
+
+for i in $(seq 1 "$N"); do lane "$i" & sleep 2; done
+wait
