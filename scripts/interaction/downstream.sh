@@ -1,0 +1,31 @@
+#!/bin/bash
+# Issue 14 part 3, the downstream table at CPU scale: for door and drawer, train SV2P (`cpu` preset,
+# 1500 iterations) on the seed-0 dataset of bee, smm, disagreement and random (all 400 episodes,
+# warm-up included, the CURRENT version), then run visual foresight on door-5 / open-drawer with the
+# paper's planner and TRIALS trials per model (default 50), plus a random-actions row.
+#   scripts/interaction/downstream.sh DATA_DIR [TRIALS]
+# Checkpoints go to DATA_DIR/downstream/; the tables (foresight.md, foresight.csv, trials.csv,
+# and each model's model.json, validation.json and loss.png) to docs/results/downstream/<task>/.
+# Finished steps are skipped, so after an interruption run the same command again.
+set -eu
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd); repo=$(cd "$here/../.." && pwd)
+D=${1:?usage: scripts/interaction/downstream.sh DATA_DIR [TRIALS]}; TRIALS=${2:-50}
+OFF=${BEE_OFFLINE:-$repo/target/release/bee-offline}
+for pair in drawer:open-drawer door:door-5; do
+  domain=${pair%%:*}; task=${pair#*:}; res="$repo/docs/results/downstream/$task"; mkdir -p "$res"
+  for m in bee smm disagreement random; do
+    ds="$domain-$m-s0"; ck="$D/downstream/sv2p-$ds"
+    if [ ! -f "$ck/model.safetensors" ]; then
+      echo "$(date -u +%FT%TZ) training SV2P on $ds"
+      "$OFF" train sv2p --data-dir "$D" --dataset "$ds" --preset cpu --out "$ck" --force --quiet --seed 0
+    fi
+    mkdir -p "$res/$m"; cp "$ck"/model.json "$ck"/validation.json "$ck"/loss.png "$res/$m/" 2>/dev/null || true
+    if [ ! -f "$res/$m/foresight.csv" ]; then
+      echo "$(date -u +%FT%TZ) foresight $task with $ds ($TRIALS trials)"
+      # The random-actions row rides with the Random dataset's model (same trials, same seeds).
+      extra=(); [ "$m" = random ] && extra=(--random-baseline)
+      "$OFF" eval foresight --model "$ck" --task "$task" --trials "$TRIALS" --out "$res/$m" "${extra[@]}"
+    fi
+  done
+done
+echo "$(date -u +%FT%TZ) downstream done: docs/results/downstream/"
