@@ -5,6 +5,7 @@
 //! the environments in `sim`, the Panda backend in `robot`, the files in `schema`.
 
 pub mod collect;
+pub mod location;
 pub mod runs;
 pub mod serve;
 pub mod tools;

@@ -52,7 +52,7 @@ enum Command {
     /// its 95% Wilson interval and each group's mean ± standard error over seeds.
     Compare {
         /// Data folder holding the runs named by id.
-        #[arg(long, default_value = "data")]
+        #[arg(long, default_value = "data", value_parser = daemon::location::parse_data_dir)]
         data_dir: PathBuf,
         /// Folder for the PNGs.
         #[arg(long, default_value = "comparison")]
@@ -64,6 +64,37 @@ enum Command {
         /// Runs to compare (ids or folders).
         #[arg(required = true)]
         runs: Vec<String>,
+    },
+    /// Download one dataset version into DIR, checked file by file against its manifest.
+    ///
+    /// SOURCE is a daemon's base URL (http://HOST:PORT, as `beed serve` prints it) or a local
+    /// data folder. DIR becomes a LeRobot root with the version's manifest.json (give it to
+    /// `LeRobotDataset(root=DIR)` or `bee-offline train --version-dir DIR`). An interrupted pull
+    /// resumes; files with wrong bytes are fetched again; files the manifest does not list are
+    /// left alone and reported.
+    Pull {
+        /// http://HOST:PORT of a `beed serve`, or a data folder.
+        source: String,
+        /// NAME (its CURRENT version) or NAME@vN.
+        dataset: String,
+        /// Destination folder.
+        dir: PathBuf,
+        /// File holding the daemon's bearer token (needed with token_protects_reads).
+        #[arg(long)]
+        token_file: Option<PathBuf>,
+        /// Hide the progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Check a dataset's versions against their manifests: every file's size and sha256.
+    ///
+    /// Names every bad file; the exit code is non-zero if any version fails.
+    Verify {
+        /// Data folder (datasets/ lives under it).
+        #[arg(value_parser = daemon::location::parse_data_dir)]
+        data_dir: PathBuf,
+        /// NAME (every version) or NAME@vN (that one).
+        dataset: String,
     },
     /// Benchmarks that print their figures (never run in CI).
     Bench {
@@ -122,7 +153,7 @@ const COLLECT_AFTER_HELP: &str = r#"The authors' released code differs from the 
 #[derive(Args)]
 struct CollectArgs {
     /// Data folder (datasets/ and runs/ live under it).
-    #[arg(long, default_value = "data")]
+    #[arg(long, default_value = "data", value_parser = daemon::location::parse_data_dir)]
     data_dir: PathBuf,
     /// A run.toml with any of the fields below (flags given here override it).
     #[arg(long)]
@@ -179,7 +210,7 @@ struct CollectArgs {
 #[derive(Args)]
 struct ServeArgs {
     /// Data folder (datasets/, runs/ and example-sets/ live under it).
-    #[arg(long, default_value = "data")]
+    #[arg(long, default_value = "data", value_parser = daemon::location::parse_data_dir)]
     data_dir: PathBuf,
     /// Address to listen on (loopback by default; port 0 picks a free port).
     #[arg(long, default_value = "127.0.0.1:7878")]
@@ -290,6 +321,74 @@ fn build_config(a: &CollectArgs) -> Result<RunConfig> {
     cfg.resolve_example_set(&a.data_dir)?;
     cfg.resolve(runs::now_unix())?;
     Ok(cfg)
+}
+
+fn pull_cmd(
+    source: &str,
+    dataset: &str,
+    dir: &std::path::Path,
+    token_file: Option<&std::path::Path>,
+    quiet: bool,
+) -> Result<()> {
+    use daemon::tools::pull;
+    let token = match token_file {
+        Some(p) => Some(
+            std::fs::read_to_string(p)
+                .with_context(|| format!("reading {}", p.display()))?
+                .trim()
+                .to_string(),
+        ),
+        None => None,
+    };
+    let src = pull::Source::parse(source, token)?;
+    let (name, v) = pull::parse_dataset(dataset)?;
+    let r = pull::pull(&src, &name, v, dir, !quiet)?;
+    println!(
+        "pulled {name}@{}: {} files fetched ({} bytes), {} already in place; {}",
+        r.version,
+        r.fetched.len(),
+        r.bytes,
+        r.kept,
+        dir.display()
+    );
+    if !r.unlisted.is_empty() {
+        println!(
+            "left alone, not in the manifest ({}): {}",
+            r.unlisted.len(),
+            r.unlisted.join(", ")
+        );
+    }
+    Ok(())
+}
+
+fn verify_cmd(data_dir: &std::path::Path, dataset: &str) -> Result<()> {
+    let (name, v) = daemon::tools::pull::parse_dataset(dataset)?;
+    let checks = daemon::tools::verify::verify(data_dir, &name, v)?;
+    let mut bad = 0;
+    for c in &checks {
+        if c.problems.is_empty() {
+            println!(
+                "{name}@{}: ok ({} files, {} bytes)",
+                c.version, c.files, c.bytes
+            );
+        } else {
+            bad += 1;
+            println!("{name}@{}: {} bad file(s)", c.version, c.problems.len());
+            for p in &c.problems {
+                println!("  {p}");
+            }
+        }
+    }
+    if checks.is_empty() {
+        println!("{name}: no published version");
+    }
+    if bad > 0 {
+        anyhow::bail!(
+            "{bad} of {} version(s) of '{name}' failed verification",
+            checks.len()
+        );
+    }
+    Ok(())
 }
 
 fn read_robot(p: &std::path::Path) -> Result<robot::RobotConfig> {
@@ -434,6 +533,14 @@ fn main() -> ExitCode {
         .init();
     let cli = Cli::parse();
     let res = match cli.command {
+        Command::Pull {
+            source,
+            dataset,
+            dir,
+            token_file,
+            quiet,
+        } => pull_cmd(&source, &dataset, &dir, token_file.as_deref(), quiet),
+        Command::Verify { data_dir, dataset } => verify_cmd(&data_dir, &dataset),
         Command::Doctor { out, robot } => {
             let robot = match robot.map(|p| read_robot(&p)).transpose() {
                 Ok(r) => r,

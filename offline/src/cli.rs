@@ -142,7 +142,8 @@ struct DataArgs {
     #[arg(long, default_value = "data")]
     data_dir: PathBuf,
     /// Dataset and version: NAME (the CURRENT version) or NAME@vN, e.g. drawer-bee@v3
-    /// (v3 and v000003 are the same version).
+    /// (v3 and v000003 are the same version); or the path of a version folder made by
+    /// `beed pull` (then --data-dir is not used).
     #[arg(long)]
     dataset: String,
 }

@@ -15,12 +15,27 @@ pub struct DatasetArg {
     pub name: String,
     /// `None` = `CURRENT`.
     pub version: Option<String>,
+    /// A bare version folder (e.g. made by `beed pull`) instead of a dataset in a data root.
+    pub path: Option<std::path::PathBuf>,
 }
 
 impl std::str::FromStr for DatasetArg {
     type Err = OfflineError;
     fn from_str(s: &str) -> Result<Self> {
         let bad = || OfflineError::DatasetArg(s.to_string());
+        let as_path = Path::new(s);
+        if as_path.join(schema::manifest::MANIFEST).is_file() {
+            let name = as_path
+                .canonicalize()
+                .ok()
+                .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+                .unwrap_or_else(|| s.to_string());
+            return Ok(DatasetArg {
+                name,
+                version: None,
+                path: Some(as_path.to_path_buf()),
+            });
+        }
         let (name, version) = match s.split_once('@') {
             Some((n, v)) => (n, Some(v)),
             None => (s, None),
@@ -38,6 +53,7 @@ impl std::str::FromStr for DatasetArg {
         Ok(DatasetArg {
             name: name.to_string(),
             version: version.map(str::to_string),
+            path: None,
         })
     }
 }
@@ -45,6 +61,14 @@ impl std::str::FromStr for DatasetArg {
 impl DatasetArg {
     /// Opens the dataset version under data root `root`.
     pub fn open(&self, root: &Path) -> Result<DatasetReader> {
+        if let Some(p) = &self.path {
+            return DatasetReader::open_version_dir(p).map_err(|err| OfflineError::Dataset {
+                root: p.clone(),
+                name: self.name.clone(),
+                version: "the folder's".into(),
+                err: Box::new(err),
+            });
+        }
         let sel = match &self.version {
             Some(v) => VersionSel::Pinned(v.clone()),
             None => VersionSel::Current,

@@ -90,6 +90,7 @@ fn sv2p_predicts_action_driven_motion_far_better_than_copying_the_last_frame() {
     let held = DatasetArg {
         name: "heldout".into(),
         version: None,
+        path: None,
     }
     .open(dir.path())
     .unwrap();

@@ -125,6 +125,23 @@ impl DatasetReader {
                 dir.display()
             )));
         }
+        Self::open_at(dir, &vdir)
+    }
+
+    /// Opens a bare version folder (a LeRobot root with its `manifest.json`, such as one made
+    /// by `beed pull`), with the same checks as [`Self::open_dir`].
+    pub fn open_version_dir(vdir: &Path) -> Result<Self> {
+        if !vdir.join(crate::manifest::MANIFEST).is_file() {
+            return Err(Error::NotFound(format!(
+                "{}: no manifest.json (not a dataset version folder)",
+                vdir.display()
+            )));
+        }
+        Self::open_at(vdir, vdir)
+    }
+
+    fn open_at(dir: &Path, vdir: &Path) -> Result<Self> {
+        let vdir = vdir.to_path_buf();
         let manifest = Manifest::load(&vdir)?;
         manifest.check_sizes(&vdir)?;
         // The small metadata files are hashed at every open; the final observation files hold

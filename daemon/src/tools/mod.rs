@@ -1,7 +1,10 @@
 //! The command-line tools beside collection and serving: `beed doctor` (installation check),
-//! `beed bench` (benchmarks that print their figures) and `beed compare` (several runs'
-//! interaction curves in one figure).
+//! `beed bench` (benchmarks that print their figures), `beed compare` (several runs'
+//! interaction curves), `beed pull` (a version into a local folder, checked) and `beed verify`
+//! (every file of a version against its manifest).
 
 pub mod bench;
 pub mod compare;
 pub mod doctor;
+pub mod pull;
+pub mod verify;

@@ -241,8 +241,11 @@ pub async fn version(
 pub async fn file(
     State(st): State<AppState>,
     Path((name, v, rel)): Path<(String, String, String)>,
+    headers: axum::http::HeaderMap,
 ) -> Result<Response, ApiError> {
     check_rel_path(&rel)?;
+    let from = range_start(&headers)?;
+    let shown = rel.clone();
     let downloads = st.downloads.clone();
     let (file, sha, len, guard) = blocking(move || {
         let (vdir, id) = version_dir(&st, &name, &v)?;
@@ -259,6 +262,22 @@ pub async fn file(
         Ok((f, m.file(&rel).map(|e| e.sha256.clone()), len, guard))
     })
     .await?;
+    let mut file = file;
+    let from = match from {
+        Some(n) if n >= len && len > 0 => {
+            return Err(ApiError::new(
+                StatusCode::RANGE_NOT_SATISFIABLE,
+                format!("'{shown}' has {len} bytes; the range starts at {n}"),
+            ))
+        }
+        Some(n) if n > 0 => {
+            use std::io::Seek;
+            file.seek(std::io::SeekFrom::Start(n))
+                .map_err(ApiError::internal)?;
+            Some(n)
+        }
+        _ => None,
+    };
     let stream =
         tokio_util::io::ReaderStream::with_capacity(tokio::fs::File::from_std(file), 64 << 10).map(
             move |chunk| {
@@ -272,7 +291,23 @@ pub async fn file(
         header::CONTENT_TYPE,
         header::HeaderValue::from_static("application/octet-stream"),
     );
-    h.insert(header::CONTENT_LENGTH, len.into());
+    h.insert(
+        header::ACCEPT_RANGES,
+        header::HeaderValue::from_static("bytes"),
+    );
+    match from {
+        Some(n) => {
+            h.insert(header::CONTENT_LENGTH, (len - n).into());
+            if let Ok(v) = header::HeaderValue::from_str(&format!("bytes {n}-{}/{len}", len - 1)) {
+                h.insert(header::CONTENT_RANGE, v);
+            }
+            *resp.status_mut() = StatusCode::PARTIAL_CONTENT;
+        }
+        None => {
+            h.insert(header::CONTENT_LENGTH, len.into());
+        }
+    }
+    let h = resp.headers_mut();
     if let Some(sha) = sha {
         if let Ok(v) = header::HeaderValue::from_str(&sha) {
             h.insert("x-sha256", v.clone());
@@ -282,6 +317,27 @@ pub async fn file(
         }
     }
     Ok(resp)
+}
+
+/// The start of a `Range: bytes=N-` request (the one form `beed pull` sends); `None` without a
+/// range header. Other forms are refused with 416 rather than answered wrongly.
+fn range_start(headers: &axum::http::HeaderMap) -> Result<Option<u64>, ApiError> {
+    let Some(v) = headers.get(header::RANGE) else {
+        return Ok(None);
+    };
+    let bad = || {
+        ApiError::new(
+            StatusCode::RANGE_NOT_SATISFIABLE,
+            format!("unsupported Range {v:?}: only 'bytes=N-' is served"),
+        )
+    };
+    let s = v.to_str().map_err(|_| bad())?;
+    let n = s
+        .strip_prefix("bytes=")
+        .and_then(|r| r.strip_suffix('-'))
+        .and_then(|n| n.parse::<u64>().ok())
+        .ok_or_else(bad)?;
+    Ok(Some(n))
 }
 
 /// Sends what `tar::Builder` writes to the response body in 64 KiB chunks.
