@@ -28,4 +28,22 @@ for pair in drawer:open-drawer door:door-5; do
     fi
   done
 done
+# One table (docs/results/downstream/table.md) from every foresight.csv: the data's method per row.
+python3 - "$repo/docs/results/downstream" <<'PY'
+import csv, glob, os, sys
+root = sys.argv[1]
+rows = []
+for f in sorted(glob.glob(f"{root}/*/*/foresight.csv")):
+    task, method = f.split(os.sep)[-3], f.split(os.sep)[-2]
+    for r in csv.DictReader(open(f)):
+        data = "random actions (no model)" if r["policy"] == "random actions" else method
+        rows.append((task, data, r))
+out = ["| task | data (400 episodes, seed 0) | dataset@version | trials | successes | success rate | 95% Wilson | s/trial |",
+       "|---|---|---|---:|---:|---:|---|---:|"]
+for task, data, r in rows:
+    out.append(f"| {task} | {data} | {r['dataset']} | {r['trials']} | {r['successes']} | {float(r['rate']):.3f} | "
+               f"[{float(r['ci_low']):.3f}, {float(r['ci_high']):.3f}] | {float(r['seconds_per_trial']):.1f} |")
+open(f"{root}/table.md", "w").write("\n".join(out) + "\n")
+print("\n".join(out))
+PY
 echo "$(date -u +%FT%TZ) downstream done: docs/results/downstream/"
