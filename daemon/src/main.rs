@@ -150,7 +150,7 @@ const COLLECT_AFTER_HELP: &str = r#"The authors' released code differs from the 
                                          discriminators step in each of the U updates
   [bee] dynamics = "mlp"                 the released BEE's MLP dynamics"#;
 
-#[derive(Args)]
+#[derive(Args, Clone)]
 struct CollectArgs {
     /// Data folder (datasets/ and runs/ live under it).
     #[arg(long, default_value = "data", value_parser = daemon::location::parse_data_dir)]
@@ -205,6 +205,12 @@ struct CollectArgs {
     /// Run id (default: <unix time>-<domain>-<method>-s<seed>).
     #[arg(long)]
     run_id: Option<String>,
+    /// Worker N of a job (a Ray task, a Kubernetes Indexed Job, a Slurm array): the run id is
+    /// <run-id>-w<N>, the seed is --seed + N, --episodes is per worker, and started again with
+    /// the same arguments it resumes that run instead of refusing it. `auto` reads
+    /// JOB_COMPLETION_INDEX or SLURM_ARRAY_TASK_ID. Needs --run-id (the job's name).
+    #[arg(long, value_name = "N|auto")]
+    worker: Option<String>,
 }
 
 #[derive(Args)]
@@ -408,15 +414,78 @@ impl ParseColor for String {
     }
 }
 
+/// The worker index of `--worker N|auto`.
+fn worker_index(w: &str) -> Result<u64> {
+    if w != "auto" {
+        return w
+            .parse()
+            .map_err(|_| anyhow::anyhow!("--worker '{w}' is not a number or 'auto'"));
+    }
+    for var in ["JOB_COMPLETION_INDEX", "SLURM_ARRAY_TASK_ID"] {
+        if let Ok(v) = std::env::var(var) {
+            return v
+                .trim()
+                .parse()
+                .map_err(|_| anyhow::anyhow!("{var}={v:?} is not a worker index"));
+        }
+    }
+    anyhow::bail!("--worker auto: neither JOB_COMPLETION_INDEX nor SLURM_ARRAY_TASK_ID is set")
+}
+
+/// The run of `--worker`: an existing one to resume (after checking it is the same job's), or
+/// a new one.
+fn worker_run(a: &CollectArgs, w: &str) -> Result<RunDir> {
+    let n = worker_index(w)?;
+    let Some(job) = &a.run_id else {
+        anyhow::bail!("--worker needs --run-id: the job's name, shared by its workers");
+    };
+    let mut a2 = a.clone();
+    a2.run_id = Some(format!("{job}-w{n}"));
+    a2.seed = Some(a.seed.unwrap_or(0) + n);
+    let cfg = build_config(&a2)?;
+    let run = RunDir::new(&a.data_dir, &cfg.run_id);
+    if !run.path.join("config.toml").exists() {
+        return RunDir::create(&a.data_dir, &cfg);
+    }
+    let old = run.config()?;
+    for (what, was, now) in [
+        ("domain", &old.domain, &cfg.domain),
+        (
+            "method",
+            &old.method.as_str().to_string(),
+            &cfg.method.as_str().to_string(),
+        ),
+        ("dataset", &old.dataset, &cfg.dataset),
+        ("seed", &old.seed.to_string(), &cfg.seed.to_string()),
+        (
+            "episodes",
+            &old.episodes.to_string(),
+            &cfg.episodes.to_string(),
+        ),
+    ] {
+        if was != now {
+            anyhow::bail!(
+                "run {} exists with {what} = {was}, and this worker asks for {now}: a job name \
+                 is reused with other settings; give the job another --run-id",
+                cfg.run_id
+            );
+        }
+    }
+    tracing::info!(run = %cfg.run_id, "worker {n}: resuming its existing run");
+    Ok(run)
+}
+
 fn collect_cmd(a: CollectArgs) -> Result<()> {
-    let run = match &a.resume {
-        Some(id) => {
+    let run = match (&a.resume, &a.worker) {
+        (Some(_), Some(_)) => anyhow::bail!("give --resume or --worker, not both"),
+        (Some(id), None) => {
             let run = RunDir::new(&a.data_dir, id);
             run.config()
                 .with_context(|| format!("no run '{id}' in {}", a.data_dir.display()))?;
             run
         }
-        None => RunDir::create(&a.data_dir, &build_config(&a)?)?,
+        (None, Some(w)) => worker_run(&a, w)?,
+        (None, None) => RunDir::create(&a.data_dir, &build_config(&a)?)?,
     };
     let cfg = run.config()?;
     let control = std::sync::Arc::new(RunControl::default());
