@@ -5,6 +5,9 @@ use std::path::PathBuf;
 /// Everything that can go wrong while writing or reading a dataset.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
+    /// A data location or object store failed; the message names the location and the key.
+    #[error("{0}")]
+    Store(String),
     /// An operating-system I/O error on a named file or directory.
     #[error("{}: {op}: {source}", path.display())]
     Io {

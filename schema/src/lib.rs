@@ -21,6 +21,7 @@ pub mod reader;
 mod recover;
 pub mod spec;
 pub mod stats;
+pub mod store;
 mod tables;
 mod version;
 pub mod writer;
