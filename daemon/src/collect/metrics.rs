@@ -97,6 +97,29 @@ pub fn rate_100(rows: &[EpisodeRow]) -> f64 {
     }
 }
 
+/// What a run's state and log say when [`discriminators_at_chance`] holds.
+pub const DISCRIMINATORS_AT_CHANCE: &str = "BEE's discriminators have been at chance for the last \
+     25 episodes (loss within 0.01 of ln 2, exploration reward within 0.08 of 0.5): the reward \
+     carries no signal, so planning explores about as Random does. The encoder may be fine; see \
+     docs/results/README.md (\"BEE's discriminators end at chance\") for the diagnosis and the \
+     variants that test it";
+
+/// Whether a BEE run's discriminators have stopped telling examples from agent data: after
+/// 100 episodes, the last 25 all have a reward-model loss within 0.01 of ln 2 and a mean
+/// exploration reward (a probability) within 0.08 of 0.5. Untrained discriminators look like
+/// this too, hence the 100 episodes.
+pub fn discriminators_at_chance(rows: &[EpisodeRow]) -> bool {
+    const WINDOW: usize = 25;
+    if rows.len() < 100 {
+        return false;
+    }
+    rows[rows.len() - WINDOW..].iter().all(|r| {
+        r.reward_loss
+            .is_some_and(|l| (l - std::f64::consts::LN_2).abs() < 0.01)
+            && (r.mean_reward as f64 - 0.5).abs() < 0.08
+    })
+}
+
 /// The rolling interaction rate of a run over its last 100 episodes, as a plot series.
 pub fn rate_series(label: &str, rows: &[EpisodeRow]) -> plot::Series {
     let v: Vec<f64> = rows
@@ -124,4 +147,41 @@ pub fn plot_series(path: &Path, series: &[plot::Series]) -> Result<()> {
         log_y: false,
     };
     plot::line_chart(path, &chart, series).map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn committed(name: &str) -> Vec<EpisodeRow> {
+        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../docs/results/interaction/blocks")
+            .join(name)
+            .join("metrics.csv");
+        csv::Reader::from_path(&p)
+            .unwrap()
+            .deserialize()
+            .collect::<Result<_, _>>()
+            .unwrap()
+    }
+
+    /// On the committed blocks/bee-s0 run, whose discriminators end at chance, the check first
+    /// holds after episode 200; it never holds on the first 100 episodes, nor on SMM's run.
+    #[test]
+    fn the_at_chance_check_finds_the_bee_s0_discriminators_and_nothing_else() {
+        let bee = committed("bee-s0");
+        let first = (1..=bee.len()).find(|&n| discriminators_at_chance(&bee[..n]));
+        let first = first.expect("the check never held on bee-s0");
+        assert!(
+            (200..300).contains(&first),
+            "first held after {first} episodes"
+        );
+        assert!(discriminators_at_chance(&bee));
+        let smm = committed("smm-s0");
+        assert!((1..=smm.len()).all(|n| !discriminators_at_chance(&smm[..n])));
+        // Episodes that learn (a loss away from ln 2) break the window.
+        let mut learning = bee.clone();
+        learning.last_mut().unwrap().reward_loss = Some(0.45);
+        assert!(!discriminators_at_chance(&learning));
+    }
 }

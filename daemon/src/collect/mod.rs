@@ -424,6 +424,19 @@ fn run_inner(
         row.interaction_rate_100 = metrics::rate_100(&rows);
         *rows.last_mut().expect("just pushed") = row.clone();
         metrics::append(&run.metrics_csv(), &row)?;
+        if cfg.method == bee::Method::Bee
+            && metrics::discriminators_at_chance(&rows)
+            && !state
+                .warning
+                .as_deref()
+                .is_some_and(|w| w.contains(metrics::DISCRIMINATORS_AT_CHANCE))
+        {
+            tracing::warn!(run = %cfg.run_id, episode = i, "{}", metrics::DISCRIMINATORS_AT_CHANCE);
+            state.warning = Some(match state.warning.take() {
+                Some(w) => format!("{w}; {}", metrics::DISCRIMINATORS_AT_CHANCE),
+                None => metrics::DISCRIMINATORS_AT_CHANCE.to_string(),
+            });
+        }
         if (i + 1) % 10 == 0 && !is_robot {
             metrics::plot(
                 &run.plot(),
