@@ -337,15 +337,11 @@ fn pull_cmd(
     quiet: bool,
 ) -> Result<()> {
     use daemon::tools::pull;
-    let token = match token_file {
-        Some(p) => Some(
-            std::fs::read_to_string(p)
-                .with_context(|| format!("reading {}", p.display()))?
-                .trim()
-                .to_string(),
-        ),
-        None => None,
-    };
+    // The daemon's own token file format, read as `beed serve` reads it.
+    let token = token_file
+        .map(daemon::serve::server::read_token)
+        .transpose()?
+        .map(|t| t.to_string());
     let src = pull::Source::parse(source, token)?;
     let (name, v) = pull::parse_dataset(dataset)?;
     let r = pull::pull(&src, &name, v, dir, !quiet)?;

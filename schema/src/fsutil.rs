@@ -7,7 +7,7 @@ use std::io::{Read, Write};
 use std::path::Path;
 
 /// fsyncs a directory so that renames and creations inside it survive a crash.
-pub(crate) fn fsync_dir(dir: &Path) -> Result<()> {
+pub fn fsync_dir(dir: &Path) -> Result<()> {
     File::open(dir)
         .at(dir, "opening directory")?
         .sync_all()
@@ -15,7 +15,7 @@ pub(crate) fn fsync_dir(dir: &Path) -> Result<()> {
 }
 
 /// Writes `bytes` to `path` durably (create, write, fsync; no rename).
-pub(crate) fn write_synced(path: &Path, bytes: &[u8]) -> Result<()> {
+pub fn write_synced(path: &Path, bytes: &[u8]) -> Result<()> {
     let mut f = File::create(path).at(path, "creating")?;
     f.write_all(bytes).at(path, "writing")?;
     f.sync_all().at(path, "fsync")
@@ -30,12 +30,12 @@ pub(crate) fn replace_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
 }
 
 /// Lower-case hex sha256 of a byte slice.
-pub(crate) fn sha256_hex(bytes: &[u8]) -> String {
+pub fn sha256_hex(bytes: &[u8]) -> String {
     hex(&Sha256::digest(bytes))
 }
 
 /// Lower-case hex sha256 and size of a file, streamed.
-pub(crate) fn sha256_file(path: &Path) -> Result<(String, u64)> {
+pub fn sha256_file(path: &Path) -> Result<(String, u64)> {
     let mut f = File::open(path).at(path, "opening")?;
     let mut h = Sha256::new();
     let mut buf = vec![0u8; 1 << 20];

@@ -11,7 +11,7 @@
 pub mod episode;
 pub mod error;
 mod final_obs;
-mod fsutil;
+pub mod fsutil;
 pub mod image;
 pub mod lerobot;
 pub mod lock;

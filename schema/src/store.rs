@@ -14,9 +14,9 @@
 //! Keys are `/`-separated paths relative to the location's root.
 
 use crate::error::{Error, Result};
+use crate::fsutil;
 use futures_util::TryStreamExt;
 use object_store::{ObjectStore, ObjectStoreExt};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -159,19 +159,13 @@ impl LocalStore {
         let dir = dest.parent().expect("keys have a parent");
         std::fs::create_dir_all(dir).map_err(|e| self.io(key, "creating the folder of", e))?;
         let tmp = dir.join(format!("{TMP_PREFIX}{}", uuid::Uuid::new_v4()));
-        let mut f = std::fs::File::create(&tmp).map_err(|e| self.io(key, "writing", e))?;
-        f.write_all(bytes)
-            .and_then(|_| f.sync_all())
-            .map_err(|e| self.io(key, "writing", e))?;
+        fsutil::write_synced(&tmp, bytes)?;
         Ok(tmp)
     }
 
-    fn sync_dir(&self, dest: &Path) {
-        if let Some(d) = dest.parent() {
-            if let Ok(f) = std::fs::File::open(d) {
-                let _ = f.sync_all();
-            }
-        }
+    /// fsyncs the folder of `dest`, so that a rename or link into it survives a crash.
+    fn sync_dir(&self, dest: &Path) -> Result<()> {
+        fsutil::fsync_dir(dest.parent().expect("keys have a parent"))
     }
 
     /// The tag of the file at `p`: inode, size and modification time (a replace makes a new
@@ -236,7 +230,7 @@ impl Store for LocalStore {
         let dest = self.path(key)?;
         let tmp = self.write_tmp(key, &dest, bytes)?;
         std::fs::rename(&tmp, &dest).map_err(|e| self.io(key, "renaming into", e))?;
-        self.sync_dir(&dest);
+        self.sync_dir(&dest)?;
         Ok(self.head(key)?.map(|m| m.etag).unwrap_or_default())
     }
 
@@ -248,7 +242,7 @@ impl Store for LocalStore {
         let _ = std::fs::remove_file(&tmp);
         match r {
             Ok(()) => {
-                self.sync_dir(&dest);
+                self.sync_dir(&dest)?;
                 Ok(self.head(key)?.map(|m| m.etag))
             }
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(None),
@@ -319,7 +313,7 @@ impl Store for LocalStore {
             let bytes = std::fs::read(&src).map_err(|e| self.io(from, "reading", e))?;
             self.put(to, &bytes)?;
         }
-        self.sync_dir(&dest);
+        self.sync_dir(&dest)?;
         Ok(())
     }
 }

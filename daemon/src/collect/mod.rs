@@ -289,10 +289,7 @@ fn run_inner(
     }
     if !exact {
         tracing::warn!(run = %cfg.run_id, "{INEXACT_RESUME}");
-        state.warning = Some(match state.warning.take() {
-            Some(w) => format!("{w}; {INEXACT_RESUME}"),
-            None => INEXACT_RESUME.to_string(),
-        });
+        state.add_warning(INEXACT_RESUME);
     }
     let mut rows = metrics::load_and_truncate(&run.metrics_csv(), trained)?;
     for (j, e, mean_reward) in ahead {
@@ -432,10 +429,7 @@ fn run_inner(
                 .is_some_and(|w| w.contains(metrics::DISCRIMINATORS_AT_CHANCE))
         {
             tracing::warn!(run = %cfg.run_id, episode = i, "{}", metrics::DISCRIMINATORS_AT_CHANCE);
-            state.warning = Some(match state.warning.take() {
-                Some(w) => format!("{w}; {}", metrics::DISCRIMINATORS_AT_CHANCE),
-                None => metrics::DISCRIMINATORS_AT_CHANCE.to_string(),
-            });
+            state.add_warning(metrics::DISCRIMINATORS_AT_CHANCE);
         }
         if (i + 1) % 10 == 0 && !is_robot {
             metrics::plot(

@@ -53,6 +53,16 @@ pub struct RunState {
 }
 
 impl RunState {
+    /// Adds `msg` to the warning, after any warning already there (once: a message already in
+    /// it is not repeated).
+    pub fn add_warning(&mut self, msg: &str) {
+        self.warning = Some(match self.warning.take() {
+            Some(w) if w.contains(msg) => w,
+            Some(w) => format!("{w}; {msg}"),
+            None => msg.to_string(),
+        });
+    }
+
     /// The state of a run that has not started yet.
     pub fn pending(cfg: &RunConfig) -> Self {
         Self {

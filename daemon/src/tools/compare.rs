@@ -8,7 +8,7 @@
 //! standard error over seeds.
 
 use crate::collect::config::RunConfig;
-use crate::collect::metrics::EpisodeRow;
+use crate::collect::metrics::{self, EpisodeRow};
 use crate::runs::RunDir;
 use anyhow::{bail, Context, Result};
 use plot::stats::{mean_se, wilson};
@@ -214,15 +214,6 @@ pub fn mean_curve(curves: &[Curve]) -> (Curve, Band) {
     (line, band)
 }
 
-/// The rolling rate over the last 100 episodes of one run, as `(episode, rate)`.
-fn rate_curve(rows: &[EpisodeRow]) -> Vec<(f64, f64)> {
-    let v: Vec<f64> = rows
-        .iter()
-        .map(|r| r.interaction.unwrap_or(0) as f64)
-        .collect();
-    plot::rolling_mean(&v, 100)
-}
-
 /// One loss of one run, as `(episode, mean over the last 10 episodes that have it)`.
 fn loss_curve(rows: &[EpisodeRow], pick: fn(&EpisodeRow) -> Option<f64>) -> Vec<(f64, f64)> {
     let (x, v): (Vec<f64>, Vec<f64>) = rows
@@ -306,7 +297,10 @@ pub fn compare(data_dir: &Path, args: &[String], out_dir: &Path, by: GroupBy) ->
                 1 => name.clone(),
                 n => format!("{name} ({n} seeds)"),
             };
-            let curves: Vec<_> = members.iter().map(|&i| rate_curve(&runs[i].rows)).collect();
+            let curves: Vec<_> = members
+                .iter()
+                .map(|&i| metrics::rate_series("", &runs[i].rows).points)
+                .collect();
             let (line, band) = mean_curve(&curves);
             series.push(plot::Series {
                 label,

@@ -9,8 +9,9 @@
 //! file. Files the manifest does not list are left alone and reported.
 
 use anyhow::{bail, Context, Result};
+use schema::fsutil;
 use schema::manifest::{Manifest, VersionId, MANIFEST, MANIFEST_SHA};
-use sha2::{Digest, Sha256};
+use schema::store::{LocalStore, Store};
 use std::io::{Read, Seek, Write};
 use std::path::{Path, PathBuf};
 
@@ -227,23 +228,13 @@ pub struct PullReport {
     pub unlisted: Vec<String>,
 }
 
-fn sha256_of(p: &Path) -> Result<String> {
-    let mut f = std::fs::File::open(p).with_context(|| format!("opening {}", p.display()))?;
-    let mut h = Sha256::new();
-    std::io::copy(&mut f, &mut h)?;
-    Ok(format!("{:x}", h.finalize()))
-}
-
+/// Moves `from` to `to` (creating its folder) and fsyncs the folder.
 fn sync_rename(from: &Path, to: &Path) -> Result<()> {
-    if let Some(d) = to.parent() {
-        std::fs::create_dir_all(d)?;
-    }
+    let d = to.parent().expect("inside the destination");
+    std::fs::create_dir_all(d)?;
     std::fs::rename(from, to)
         .with_context(|| format!("moving {} to {}", from.display(), to.display()))?;
-    if let Some(d) = to.parent() {
-        std::fs::File::open(d)?.sync_all()?;
-    }
-    Ok(())
+    Ok(fsutil::fsync_dir(d)?)
 }
 
 /// Pulls `name` at `version` (default: its CURRENT) from `source` into `dir`.
@@ -259,7 +250,7 @@ pub fn pull(
         None => source.current(name)?,
     };
     let (mbytes, msha) = source.manifest(name, v)?;
-    let actual = format!("{:x}", Sha256::digest(&mbytes));
+    let actual = fsutil::sha256_hex(&mbytes);
     if actual != msha {
         bail!("the source's manifest.json of {name}@{v} does not match its manifest.sha256 ({actual} vs {msha}): the source is corrupt; run `beed verify` there");
     }
@@ -279,9 +270,8 @@ pub fn pull(
     let mut todo = Vec::new();
     let mut kept = 0;
     for f in &m.files {
-        let p = dir.join(&f.path);
-        let good =
-            std::fs::metadata(&p).is_ok_and(|md| md.len() == f.bytes) && sha256_of(&p)? == f.sha256;
+        let good = std::fs::metadata(dir.join(&f.path)).is_ok_and(|md| md.len() == f.bytes)
+            && f.verify(dir).is_ok();
         if good {
             kept += 1;
         } else {
@@ -303,7 +293,7 @@ pub fn pull(
     } else {
         indicatif::ProgressBar::hidden()
     };
-    let mut fetched = Vec::new();
+    let (mut fetched, mut bytes) = (Vec::new(), 0);
     for f in todo {
         let part = parts.join(format!("{}.part", f.path));
         std::fs::create_dir_all(part.parent().expect("a parent"))?;
@@ -325,14 +315,14 @@ pub fn pull(
         source.fetch(name, v, &f.path, offset, &mut out, &bar)?;
         out.sync_all()?;
         drop(out);
-        let mut sha = sha256_of(&part)?;
+        let mut sha = fsutil::sha256_file(&part)?.0;
         if sha != f.sha256 && offset > 0 {
             // The resumed part may have been a stale prefix: once more from the start.
             bar.dec(f.bytes.min(bar.position()));
             let mut out = std::fs::File::create(&part)?;
             source.fetch(name, v, &f.path, 0, &mut out, &bar)?;
             out.sync_all()?;
-            sha = sha256_of(&part)?;
+            sha = fsutil::sha256_file(&part)?.0;
         }
         if sha != f.sha256 {
             std::fs::remove_file(&part).ok();
@@ -344,60 +334,37 @@ pub fn pull(
         }
         sync_rename(&part, &dir.join(&f.path))?;
         fetched.push(f.path.clone());
+        bytes += f.bytes;
     }
     bar.finish_and_clear();
     // The manifest last: its presence says the folder is complete.
-    let tmp = parts.join(MANIFEST_SHA);
     std::fs::create_dir_all(&parts)?;
-    std::fs::write(&tmp, format!("{msha}\n"))?;
-    std::fs::File::open(&tmp)?.sync_all()?;
-    sync_rename(&tmp, &dir.join(MANIFEST_SHA))?;
-    let tmp = parts.join(MANIFEST);
-    std::fs::write(&tmp, &mbytes)?;
-    std::fs::File::open(&tmp)?.sync_all()?;
-    sync_rename(&tmp, &dir.join(MANIFEST))?;
+    for (file, content) in [
+        (MANIFEST_SHA, format!("{msha}\n").into_bytes()),
+        (MANIFEST, mbytes),
+    ] {
+        let tmp = parts.join(file);
+        fsutil::write_synced(&tmp, &content)?;
+        sync_rename(&tmp, &dir.join(file))?;
+    }
     std::fs::remove_dir_all(&parts).ok();
     let mut listed: std::collections::HashSet<&str> =
         m.files.iter().map(|f| f.path.as_str()).collect();
     listed.extend([MANIFEST, MANIFEST_SHA]);
-    let mut unlisted = Vec::new();
-    walk(dir, dir, &mut |rel| {
-        if !listed.contains(rel) {
-            unlisted.push(rel.to_string());
-        }
-    })?;
-    unlisted.sort();
+    // The same walk as a local store's listing: every regular file, as a `/`-separated key.
+    let unlisted: Vec<String> = LocalStore::new(dir)
+        .list("")?
+        .into_iter()
+        .map(|o| o.key)
+        .filter(|k| !listed.contains(k.as_str()))
+        .collect();
     Ok(PullReport {
         version: v,
-        bytes: fetched
-            .iter()
-            .filter_map(|p| m.file(p))
-            .map(|f| f.bytes)
-            .sum(),
+        bytes,
         fetched,
         kept,
         unlisted,
     })
-}
-
-/// Calls `f` with the `/`-separated relative path of every regular file under `dir`.
-fn walk(root: &Path, dir: &Path, f: &mut dyn FnMut(&str)) -> Result<()> {
-    for e in std::fs::read_dir(dir).with_context(|| format!("listing {}", dir.display()))? {
-        let e = e?;
-        let p = e.path();
-        let t = e.file_type()?;
-        if t.is_dir() {
-            walk(root, &p, f)?;
-        } else if t.is_file() {
-            let rel = p.strip_prefix(root).expect("under root");
-            let rel: Vec<String> = rel
-                .components()
-                .map(|c| c.as_os_str().to_string_lossy().into_owned())
-                .collect();
-            f(&rel.join("/"));
-        }
-    }
-    Ok(())
 }
 
 #[cfg(test)]

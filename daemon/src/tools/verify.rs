@@ -34,8 +34,8 @@ pub fn check_version(vdir: &Path, version: VersionId) -> VersionCheck {
             return c;
         }
     };
+    c.files = m.files.len();
     for f in &m.files {
-        c.files += 1;
         let p = vdir.join(&f.path);
         match std::fs::metadata(&p) {
             Err(_) => c.problems.push(format!("{}: missing", f.path)),
