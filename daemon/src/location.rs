@@ -22,6 +22,12 @@ pub fn local_path(s: &str) -> Result<PathBuf> {
     Ok(PathBuf::from(s))
 }
 
+/// A `clap` value parser for a data location that may be a bucket: a folder or
+/// `s3://bucket/prefix` (other schemes are refused).
+pub fn parse_location(s: &str) -> Result<schema::store::Location, String> {
+    s.parse().map_err(|e: schema::Error| e.to_string())
+}
+
 /// A `clap` value parser for `--data-dir`.
 pub fn parse_data_dir(s: &str) -> Result<PathBuf, String> {
     local_path(s).map_err(|e| e.to_string())

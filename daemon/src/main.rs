@@ -67,13 +67,14 @@ enum Command {
     },
     /// Download one dataset version into DIR, checked file by file against its manifest.
     ///
-    /// SOURCE is a daemon's base URL (http://HOST:PORT, as `beed serve` prints it) or a local
-    /// data folder. DIR becomes a LeRobot root with the version's manifest.json (give it to
+    /// SOURCE is a daemon's base URL (http://HOST:PORT, as `beed serve` prints it), a local
+    /// data folder, or s3://bucket/prefix (endpoint and credentials from AWS_ENDPOINT_URL,
+    /// AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY, AWS_REGION, AWS_ALLOW_HTTP). DIR becomes a LeRobot root with the version's manifest.json (give it to
     /// `LeRobotDataset(root=DIR)` or `bee-offline train --version-dir DIR`). An interrupted pull
     /// resumes; files with wrong bytes are fetched again; files the manifest does not list are
     /// left alone and reported.
     Pull {
-        /// http://HOST:PORT of a `beed serve`, or a data folder.
+        /// http://HOST:PORT of a `beed serve`, a data folder, or s3://bucket/prefix.
         source: String,
         /// NAME (its CURRENT version) or NAME@vN.
         dataset: String,
@@ -90,9 +91,9 @@ enum Command {
     ///
     /// Names every bad file; the exit code is non-zero if any version fails.
     Verify {
-        /// Data folder (datasets/ lives under it).
-        #[arg(value_parser = daemon::location::parse_data_dir)]
-        data_dir: PathBuf,
+        /// Data location (datasets/ lives under it): a folder or s3://bucket/prefix.
+        #[arg(value_parser = daemon::location::parse_location)]
+        data_dir: schema::store::Location,
         /// NAME (every version) or NAME@vN (that one).
         dataset: String,
     },
@@ -363,7 +364,7 @@ fn pull_cmd(
     Ok(())
 }
 
-fn verify_cmd(data_dir: &std::path::Path, dataset: &str) -> Result<()> {
+fn verify_cmd(data_dir: &schema::store::Location, dataset: &str) -> Result<()> {
     let (name, v) = daemon::tools::pull::parse_dataset(dataset)?;
     let checks = daemon::tools::verify::verify(data_dir, &name, v)?;
     let mut bad = 0;

@@ -19,14 +19,6 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
-    /// Another writer holds the dataset's lock file.
-    #[error("{}: the dataset is locked by another writer ({holder}); only one writer may own a dataset at a time", path.display())]
-    Locked {
-        /// The lock file.
-        path: PathBuf,
-        /// What the lock file says about its holder.
-        holder: String,
-    },
     /// An append whose env spec differs from the dataset's.
     #[error("{}: the run's env spec does not match the dataset's: {}", path.display(), differences.join("; "))]
     SpecMismatch {

@@ -21,14 +21,6 @@ pub fn write_synced(path: &Path, bytes: &[u8]) -> Result<()> {
     f.sync_all().at(path, "fsync")
 }
 
-/// Replaces `path` atomically: writes `<path>.tmp`, fsyncs, renames, fsyncs the directory.
-pub(crate) fn replace_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension("tmp");
-    write_synced(&tmp, bytes)?;
-    fs::rename(&tmp, path).at(path, "renaming into place")?;
-    fsync_dir(path.parent().unwrap_or(Path::new(".")))
-}
-
 /// Lower-case hex sha256 of a byte slice.
 pub fn sha256_hex(bytes: &[u8]) -> String {
     hex(&Sha256::digest(bytes))

@@ -2,48 +2,58 @@
 //! dataset layout (raw MCAP per episode, immutable LeRobot v3.0 Parquet versions with manifests),
 //! and the reader that training pipelines use.
 //!
-//! Writing: [`Dataset::create_or_open`] takes the dataset's lock, checks the env spec and
-//! recovers from a crash, returning a [`Writer`]; [`Writer::commit_episode`] stores one episode
-//! durably in `raw/<uuid>.mcap`; [`Writer::cut_version`] publishes everything committed as a
-//! new immutable LeRobot v3.0 version. Reading: [`DatasetReader::open`] at `CURRENT` or a pinned
-//! version. The layout and every column are described in `schema/DATASET.md`.
+//! Storage: a dataset lives in a [`store::Store`], a local folder or an S3-compatible bucket,
+//! with the same layout in both. Writing: [`Dataset::open_in`] (or [`Dataset::create_or_open`]
+//! for a local folder) checks the env spec and recovers from a crash, returning a [`Writer`];
+//! any number of writers may write one dataset at once. [`Writer::commit_episode`] stores one
+//! episode exactly once in `raw/<uuid>.mcap`; [`Writer::cut_version`] publishes everything
+//! committed as a new immutable LeRobot v3.0 version through a claim with a lease (see
+//! `cut`). Reading: [`DatasetReader::open`] at `CURRENT` or a pinned version. The layout, the
+//! commit protocol and every column are described in `schema/DATASET.md`.
 
+mod claim;
+mod cut;
 pub mod episode;
 pub mod error;
 mod final_obs;
 pub mod fsutil;
 pub mod image;
 pub mod lerobot;
-pub mod lock;
 pub mod manifest;
 pub mod mcap;
+mod published;
+pub mod pull;
 pub mod reader;
 mod recover;
 pub mod spec;
 pub mod stats;
 pub mod store;
 mod tables;
+pub mod verify;
 mod version;
 pub mod writer;
 
+pub use claim::DEFAULT_LEASE;
 pub use episode::{Episode, EpisodeMeta, FinalObservation, Step};
 pub use error::{Error, Result};
 pub use lerobot::EpisodeInfo;
 pub use manifest::{FileEntry, Manifest, Provenance, VersionId};
-pub use mcap::{McapImage, RawEpisode};
+pub use mcap::{CommitStamp, McapImage, RawEpisode};
 pub use reader::{DatasetReader, VersionSel, Window};
+pub use recover::ABANDONED_AFTER;
 pub use spec::{EnvSpec, FeatureSpec, ImageSpec};
 pub use writer::{CommitInfo, CutInfo, Dataset, Writer, WriterInfo};
 
 /// Semver of the on-disk format this build writes; it reads any version with the same major.
 /// 1.1 added the final observation of each episode (MCAP `/final/*`, `meta/final_observations/`).
-pub const SCHEMA_VERSION: &str = "1.1.0";
+/// 1.2 assigns `episode_index` at the cut: raw MCAP files carry a commit stamp instead.
+pub const SCHEMA_VERSION: &str = "1.2.0";
 
 /// Major version of [`SCHEMA_VERSION`].
 pub const SCHEMA_MAJOR: u64 = 1;
 
 /// Minor version of [`SCHEMA_VERSION`].
-pub const SCHEMA_MINOR: u64 = 1;
+pub const SCHEMA_MINOR: u64 = 2;
 
 /// True when `found` (a semver already checked by [`check_schema_version`]) has this build's
 /// major and a higher minor: written by a newer build that only added optional data.
@@ -80,7 +90,8 @@ mod tests {
         assert_eq!(SCHEMA_VERSION, format!("{SCHEMA_MAJOR}.{SCHEMA_MINOR}.0"));
         assert!(!is_newer_minor(SCHEMA_VERSION));
         assert!(!is_newer_minor("1.0.0"));
-        assert!(is_newer_minor("1.2.0"));
+        assert!(!is_newer_minor("1.1.0"));
+        assert!(is_newer_minor("1.3.0"));
         assert!(!is_newer_minor("2.5.0"));
     }
 }

@@ -121,15 +121,11 @@ pub const MANIFEST: &str = "manifest.json";
 pub const MANIFEST_SHA: &str = "manifest.sha256";
 
 impl Manifest {
-    /// Writes `manifest.json` and `manifest.sha256` into `dir`, fsynced.
-    pub(crate) fn write(&self, dir: &Path) -> Result<()> {
-        let bytes =
-            serde_json::to_vec_pretty(self).map_err(|e| Error::corrupt(dir.join(MANIFEST), e))?;
-        fsutil::write_synced(&dir.join(MANIFEST), &bytes)?;
-        fsutil::write_synced(
-            &dir.join(MANIFEST_SHA),
-            format!("{}\n", fsutil::sha256_hex(&bytes)).as_bytes(),
-        )
+    /// The bytes of `manifest.json` and of `manifest.sha256`.
+    pub(crate) fn encode(&self) -> (Vec<u8>, Vec<u8>) {
+        let bytes = serde_json::to_vec_pretty(self).expect("a manifest serializes");
+        let sha = format!("{}\n", fsutil::sha256_hex(&bytes)).into_bytes();
+        (bytes, sha)
     }
 
     /// Loads and checks the manifest of the version in `dir`: its checksum, its format and its
@@ -137,11 +133,16 @@ impl Manifest {
     pub fn load(dir: &Path) -> Result<Self> {
         let path = dir.join(MANIFEST);
         let bytes = fsutil::read(&path)?;
-        let sha_path = dir.join(MANIFEST_SHA);
-        let expected = String::from_utf8_lossy(&fsutil::read(&sha_path)?)
-            .trim()
-            .to_string();
-        let actual = fsutil::sha256_hex(&bytes);
+        let sha = fsutil::read(&dir.join(MANIFEST_SHA))?;
+        Self::parse(&path, &bytes, &sha)
+    }
+
+    /// Checks and parses a manifest from the bytes of `manifest.json` (named `path` in
+    /// errors) and of `manifest.sha256`.
+    pub fn parse(path: &Path, bytes: &[u8], sha: &[u8]) -> Result<Self> {
+        let path = path.to_path_buf();
+        let expected = String::from_utf8_lossy(sha).trim().to_string();
+        let actual = fsutil::sha256_hex(bytes);
         if expected != actual {
             return Err(Error::ChecksumMismatch {
                 path,
@@ -149,7 +150,7 @@ impl Manifest {
                 actual,
             });
         }
-        let m: Manifest = serde_json::from_slice(&bytes).map_err(|e| Error::corrupt(&path, e))?;
+        let m: Manifest = serde_json::from_slice(bytes).map_err(|e| Error::corrupt(&path, e))?;
         crate::check_schema_version(&path, &m.schema_version)?;
         Ok(m)
     }

@@ -7,23 +7,21 @@
 //! (same image schema) and one `beed.FinalObservation` on `/final/observation`, sequence =
 //! length (dedicated topics, so the step channels keep exactly one message per step and files
 //! without them read as before). A `beed.episode` metadata record holds the episode metadata
-//! and the indexes assigned at commit, a `beed.dataset` record the env spec and versions. zstd
+//! and its commit stamp (writer, counter, time: the order of a cut), a `beed.dataset` record the env spec and versions. zstd
 //! chunks.
 
 use crate::episode::{Episode, EpisodeMeta, Step};
-use crate::error::{Error, IoContext, Result};
-use crate::fsutil;
+use crate::error::{Error, Result};
 use crate::spec::EnvSpec;
 use foxglove::messages::{CompressedImage, RawImage, Timestamp};
 use prost::Message as _;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::fs::{self, File};
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 mod read;
-pub use read::read_episode;
+pub use read::{read_episode, read_episode_bytes};
 
 /// Generated from `proto/beed_step.proto`.
 pub(crate) mod pb {
@@ -45,13 +43,16 @@ pub enum McapImage {
     Png,
 }
 
-/// Dataset positions assigned to an episode when it was committed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Assigned {
-    /// `episode_index` in the dataset.
-    pub episode_index: u64,
-    /// Global `index` of its first frame.
-    pub from_index: u64,
+/// When and by whom an episode was committed: it orders the episodes that one version cut
+/// publishes (`episode_index` and frame `index` are assigned at the cut, not at commit).
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub struct CommitStamp {
+    /// Commit time, ms since the Unix epoch (0 in files of schema 1.0 and 1.1).
+    pub unix_ms: u64,
+    /// The committing writer's id (empty in files of schema 1.0 and 1.1).
+    pub writer: String,
+    /// The writer's commit counter (the episode index recorded at commit, in older files).
+    pub seq: u64,
 }
 
 /// An episode read back from its MCAP file.
@@ -59,8 +60,8 @@ pub struct Assigned {
 pub struct RawEpisode {
     /// The episode, bit-exact as committed.
     pub episode: Episode,
-    /// Indexes assigned at commit.
-    pub assigned: Assigned,
+    /// Its commit stamp.
+    pub stamp: CommitStamp,
     /// The env spec of the dataset it was committed to.
     pub spec: EnvSpec,
     /// The schema version it was written with.
@@ -78,21 +79,25 @@ const DATASET_MD: &str = "beed.dataset";
 
 /// Path of the raw file of `uuid` inside a dataset's `raw/` folder.
 pub(crate) fn raw_path(raw_dir: &Path, uuid: &uuid::Uuid) -> PathBuf {
-    raw_dir.join(format!("{uuid}.mcap"))
+    raw_dir.join(raw_name(uuid))
 }
 
-/// Writes `ep` to `final_path` durably: `.partial` name, fsync, rename, fsync of the directory.
-/// Returns the file size.
-pub(crate) fn write_episode(
-    final_path: &Path,
+/// File name of the raw file of `uuid`.
+pub(crate) fn raw_name(uuid: &uuid::Uuid) -> String {
+    format!("{uuid}.mcap")
+}
+
+/// Encodes `ep` as an MCAP file in memory (`label` names it in errors).
+pub(crate) fn encode_episode(
+    label: &Path,
     ep: &Episode,
     spec: &EnvSpec,
-    assigned: Assigned,
+    stamp: &CommitStamp,
     images: McapImage,
     writer: &str,
-) -> Result<u64> {
-    let partial = final_path.with_extension("mcap.partial");
-    let f = File::create(&partial).at(&partial, "creating")?;
+) -> Result<Vec<u8>> {
+    let partial = label.to_path_buf();
+    let f = std::io::Cursor::new(Vec::with_capacity(ep.len() * (spec.image_len() + 256)));
     let mcap_err =
         |e: ::mcap::McapError| Error::io(&partial, "writing MCAP", std::io::Error::other(e));
     let opts = ::mcap::WriteOptions::new()
@@ -193,7 +198,7 @@ pub(crate) fn write_episode(
     }
     w.write_metadata(&::mcap::records::Metadata {
         name: EPISODE_MD.into(),
-        metadata: meta_to_map(&ep.meta, ep.len(), assigned),
+        metadata: meta_to_map(&ep.meta, ep.len(), stamp),
     })
     .map_err(mcap_err)?;
     let spec_json = serde_json::to_string(spec).map_err(|e| Error::InvalidSpec(e.to_string()))?;
@@ -211,12 +216,7 @@ pub(crate) fn write_episode(
     let f = bw
         .into_inner()
         .map_err(|e| Error::io(&partial, "flushing", e.into_error()))?;
-    f.sync_all().at(&partial, "fsync")?;
-    let bytes = f.metadata().at(&partial, "stat")?.len();
-    drop(f);
-    fs::rename(&partial, final_path).at(final_path, "renaming into place")?;
-    fsync_parent(final_path)?;
-    Ok(bytes)
+    Ok(f.into_inner())
 }
 
 /// Encodes `rgb` as the configured foxglove image message (log time `t`) into `buf`.
@@ -257,10 +257,6 @@ fn encode_image(
     .map_err(std::io::Error::other)
 }
 
-fn fsync_parent(p: &Path) -> Result<()> {
-    fsutil::fsync_dir(p.parent().unwrap_or(Path::new(".")))
-}
-
 fn step_to_pb(i: u32, s: &Step) -> pb::Step {
     pb::Step {
         frame_index: i,
@@ -280,7 +276,7 @@ fn step_to_pb(i: u32, s: &Step) -> pb::Step {
     }
 }
 
-fn meta_to_map(m: &EpisodeMeta, len: usize, a: Assigned) -> BTreeMap<String, String> {
+fn meta_to_map(m: &EpisodeMeta, len: usize, c: &CommitStamp) -> BTreeMap<String, String> {
     let mut md = BTreeMap::new();
     let mut put = |k: &str, v: String| {
         md.insert(k.to_string(), v);
@@ -299,7 +295,8 @@ fn meta_to_map(m: &EpisodeMeta, len: usize, a: Assigned) -> BTreeMap<String, Str
     );
     put("truncation", m.truncation.clone().unwrap_or_default());
     put("start_unix_ns", m.start_unix_ns.to_string());
-    put("episode_index", a.episode_index.to_string());
-    put("dataset_from_index", a.from_index.to_string());
+    put("commit_unix_ms", c.unix_ms.to_string());
+    put("commit_writer", c.writer.clone());
+    put("commit_seq", c.seq.to_string());
     md
 }

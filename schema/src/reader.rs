@@ -100,6 +100,36 @@ impl DatasetReader {
         Self::open_dir(&crate::Dataset::dir(root, name), sel)
     }
 
+    /// Opens dataset `name` at a data location: a local folder is read in place; a version in
+    /// an object store is first pulled (checked against its manifest, resumed if interrupted)
+    /// into `<cache>/<bucket>/<prefix>/<name>/<version>`, then read from there.
+    pub fn open_location(
+        loc: &crate::store::Location,
+        name: &str,
+        sel: VersionSel,
+        cache: &Path,
+    ) -> Result<Self> {
+        use crate::store::Location;
+        match loc {
+            Location::Local(root) => Self::open(root, name, sel),
+            Location::S3 { bucket, prefix } => {
+                crate::Dataset::check_name(name)?;
+                let store = loc.open()?;
+                let v = match sel {
+                    VersionSel::Current => crate::pull::Source::current(store.as_ref(), name)?,
+                    VersionSel::Pinned(s) => s.parse()?,
+                };
+                let dir = cache
+                    .join(bucket)
+                    .join(prefix)
+                    .join(name)
+                    .join(v.to_string());
+                crate::pull::pull(store.as_ref(), name, Some(v), &dir, &mut ())?;
+                Self::open_version_dir(&dir)
+            }
+        }
+    }
+
     /// The published versions of the dataset in folder `dir`, oldest first.
     pub fn versions(dir: &Path) -> Result<Vec<VersionId>> {
         recover::list_versions(dir)
@@ -159,7 +189,9 @@ impl DatasetReader {
             .map_err(|e| Error::corrupt(&beed_path, e))?;
         let spec: EnvSpec = serde_json::from_value(beed["env_spec"].clone())
             .map_err(|e| Error::corrupt(&beed_path, e))?;
-        let p = recover::load_published(&vdir, manifest)?;
+        let fetch = |rel: &str| fsutil::read(&vdir.join(rel));
+        let label = |rel: &str| vdir.join(rel);
+        let p = crate::published::load(&fetch, &label, manifest)?;
         Ok(DatasetReader {
             dir: dir.to_path_buf(),
             vdir,

@@ -2,7 +2,7 @@
 //! with typed errors.
 
 use crate::episode::EpisodeMeta;
-use crate::error::{Error, IoContext, Result};
+use crate::error::{Error, Result};
 use crate::lerobot::{write_parquet, EpisodeInfo};
 use crate::stats::FeatureStats;
 use arrow_array::builder::{ListBuilder, StringBuilder};
@@ -16,11 +16,10 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
 
-/// Reads every batch of a Parquet file.
-pub(crate) fn read_batches(path: &Path) -> Result<Vec<RecordBatch>> {
-    let f = std::fs::File::open(path).at(path, "opening")?;
+/// Reads every batch of a Parquet file held in memory (`path` names it in errors).
+pub(crate) fn read_batches(path: &Path, data: bytes::Bytes) -> Result<Vec<RecordBatch>> {
     let bad = |e: &dyn std::fmt::Display| Error::corrupt(path, format!("Parquet: {e}"));
-    let r = ParquetRecordBatchReaderBuilder::try_new(f)
+    let r = ParquetRecordBatchReaderBuilder::try_new(data)
         .map_err(|e| bad(&e))?
         .with_batch_size(1 << 16)
         .build()
@@ -68,9 +67,13 @@ impl<'a> Cols<'a> {
 }
 
 /// Reads the episodes table, checking that `episode_index` and the frame ranges are contiguous.
-pub(crate) fn read_episodes(path: &Path, tasks: &[String]) -> Result<Vec<EpisodeInfo>> {
+pub(crate) fn read_episodes(
+    path: &Path,
+    data: bytes::Bytes,
+    tasks: &[String],
+) -> Result<Vec<EpisodeInfo>> {
     let mut out = Vec::new();
-    for batch in read_batches(path)? {
+    for batch in read_batches(path, data)? {
         let c = Cols {
             path,
             batch: &batch,
@@ -163,9 +166,9 @@ pub(crate) fn read_episodes(path: &Path, tasks: &[String]) -> Result<Vec<Episode
 }
 
 /// Reads `meta/tasks.parquet`: the task texts in `task_index` order.
-pub(crate) fn read_tasks(path: &Path) -> Result<Vec<String>> {
+pub(crate) fn read_tasks(path: &Path, data: bytes::Bytes) -> Result<Vec<String>> {
     let mut out = Vec::new();
-    for batch in read_batches(path)? {
+    for batch in read_batches(path, data)? {
         let c = Cols {
             path,
             batch: &batch,

@@ -1,10 +1,12 @@
-//! Cutting a version: a complete LeRobot v3.0 directory built in a temporary folder, old data
-//! files hard-linked, new ones written, everything fsynced, then renamed into place and named
-//! by `CURRENT`.
+//! Building a version under its claim: the pending episodes read from `raw/` and ordered by
+//! commit stamp, their `episode_index` and frame `index` assigned, the new files built in a
+//! private staging folder and stored, the parent's unchanged data files copied inside the
+//! store (a hard link locally, a server-side copy on S3), and the manifest stored last.
 
+use crate::claim::Claim;
 use crate::error::{Error, IoContext, Result};
 use crate::lerobot::{self, EpisodeInfo};
-use crate::manifest::{FileEntry, Manifest, Provenance, VersionId};
+use crate::manifest::{FileEntry, Manifest, Provenance, VersionId, MANIFEST, MANIFEST_SHA};
 use crate::mcap;
 use crate::writer::{Published, Writer};
 use crate::{final_obs, fsutil, tables};
@@ -15,15 +17,31 @@ use std::path::Path;
 /// File name of beed's own metadata inside a version (`meta/beed.json`).
 pub(crate) const BEED_META: &str = "meta/beed.json";
 
-/// Builds and publishes the next version of `w` from its pending episodes.
-pub(crate) fn cut(w: &Writer, provenance: Provenance) -> Result<Published> {
-    let versions = w.dir.join("versions");
-    let parent = w.published.as_ref();
-    let id = VersionId(parent.map(|p| p.id.0).unwrap_or(0) + 1);
-    let tmp = versions.join(format!(".tmp-{id}"));
-    if tmp.exists() {
-        fs::remove_dir_all(&tmp).at(&tmp, "removing stale temporary version")?;
+/// Removes the staging folder when the build ends, however it ends.
+struct Staging(std::path::PathBuf);
+
+impl Drop for Staging {
+    fn drop(&mut self) {
+        let _ = fs::remove_dir_all(&self.0);
     }
+}
+
+/// Builds version `id` of `w` (the claim on it held) from its published version and the
+/// committed episodes `pending`, and stores it; `CURRENT` is left to the caller.
+pub(crate) fn build(
+    w: &Writer,
+    claim: &mut Claim,
+    id: VersionId,
+    pending: Vec<uuid::Uuid>,
+    provenance: Provenance,
+) -> Result<Published> {
+    let parent = w.published.as_ref();
+    let staging = Staging(
+        w.store
+            .staging_root()
+            .join(format!(".tmp-{}", uuid::Uuid::new_v4().simple())),
+    );
+    let tmp = staging.0.clone();
     let mkdir = |rel: &str| {
         let d = tmp.join(rel);
         fs::create_dir_all(&d).at(&d, "creating directory")
@@ -37,23 +55,17 @@ pub(crate) fn cut(w: &Writer, provenance: Provenance) -> Result<Published> {
     let mut data_files = 0u64;
     let mut final_files = 0u64;
     let mut chunk_dirs = BTreeSet::new();
+    // Data and final observation files never change: the new version copies the parent's
+    // inside the store.
+    let mut copies: Vec<String> = Vec::new();
     if let Some(p) = parent {
-        let pdir = versions.join(p.id.to_string());
-        // Data and final observation files never change: the new version links the parent's.
         for f in p
             .manifest
             .files
             .iter()
             .filter(|f| f.path.starts_with("data/") || final_obs::is_final_file(&f.path))
         {
-            let dst = tmp.join(&f.path);
-            if let Some(d) = dst.parent() {
-                if chunk_dirs.insert(d.to_path_buf()) {
-                    fs::create_dir_all(d).at(d, "creating directory")?;
-                }
-            }
-            let src = pdir.join(&f.path);
-            fs::hard_link(&src, &dst).at(&src, "hard-linking into the new version")?;
+            copies.push(f.path.clone());
             files.push(f.clone());
             if final_obs::is_final_file(&f.path) {
                 final_files += 1;
@@ -69,7 +81,6 @@ pub(crate) fn cut(w: &Writer, provenance: Provenance) -> Result<Published> {
     let mut batches = Vec::new();
     let mut batch_bytes = 0usize;
     let mut first_ep = rows.len() as u64;
-    let raw = w.dir.join("raw");
     let flush = |batches: &mut Vec<arrow_array::RecordBatch>,
                  n: u64,
                  eps: [u64; 2],
@@ -114,15 +125,28 @@ pub(crate) fn cut(w: &Writer, provenance: Provenance) -> Result<Published> {
         finals.clear();
         Ok(())
     };
-    for (uuid, _assigned, _len) in &w.pending {
-        let path = mcap::raw_path(&raw, uuid);
-        let r = mcap::read_episode(&path)?;
+    // The pending episodes in commit order (per writer, its commit order; across writers,
+    // by commit time).
+    let mut eps = Vec::with_capacity(pending.len());
+    for uuid in &pending {
+        claim.keep()?;
+        let key = w.key(&format!("raw/{}", mcap::raw_name(uuid)));
+        let path = w.store.display_path(&key);
+        let (bytes, _) = w
+            .store
+            .get(&key)?
+            .ok_or_else(|| Error::Missing { path: path.clone() })?;
+        let r = mcap::read_episode_bytes(&path, &bytes)?;
         if r.episode.meta.uuid != *uuid {
             return Err(Error::corrupt(
                 &path,
                 format!("holds episode {}, not {uuid}", r.episode.meta.uuid),
             ));
         }
+        eps.push(r);
+    }
+    eps.sort_by(|a, b| (&a.stamp, a.episode.meta.uuid).cmp(&(&b.stamp, b.episode.meta.uuid)));
+    for r in eps {
         let task_index = match tasks.iter().position(|t| *t == r.episode.meta.task) {
             Some(i) => i,
             None => {
@@ -186,7 +210,6 @@ pub(crate) fn cut(w: &Writer, provenance: Provenance) -> Result<Published> {
     }
     if !finals.is_empty() {
         flush_finals(&mut finals, final_files, &mut files, &mut chunk_dirs)?;
-        final_files += 1;
     }
 
     // Metadata files.
@@ -231,28 +254,25 @@ pub(crate) fn cut(w: &Writer, provenance: Provenance) -> Result<Published> {
         provenance,
         files,
     };
-    manifest.write(&tmp)?;
 
-    // Make every directory entry durable, then publish with one rename.
-    for d in &chunk_dirs {
-        fsutil::fsync_dir(d)?;
+    // Store everything under the claim: the parent's files, the new ones, the manifest last.
+    let vkey = |rel: &str| w.key(&format!("versions/{id}/{rel}"));
+    if let Some(p) = parent {
+        for rel in &copies {
+            claim.keep()?;
+            w.store
+                .copy(&w.key(&format!("versions/{}/{rel}", p.id)), &vkey(rel))?;
+        }
     }
-    if final_files > 0 {
-        fsutil::fsync_dir(&tmp.join(final_obs::DIR))?;
+    for f in manifest.files.iter().filter(|f| !copies.contains(&f.path)) {
+        claim.keep()?;
+        w.store.put_file(&vkey(&f.path), &tmp.join(&f.path))?;
     }
-    for rel in [
-        "meta/episodes/chunk-000",
-        "meta/episodes",
-        "meta",
-        "data",
-        "",
-    ] {
-        fsutil::fsync_dir(&tmp.join(rel))?;
-    }
-    let dst = versions.join(id.to_string());
-    fs::rename(&tmp, &dst).at(&dst, "publishing the version")?;
-    fsutil::fsync_dir(&versions)?;
-    write_current(&w.dir, id)?;
+    let (json, sha) = manifest.encode();
+    claim.keep()?;
+    w.store.put(&vkey(MANIFEST), &json)?;
+    w.store.put(&vkey(MANIFEST_SHA), &sha)?;
+    drop(staging);
     Ok(Published {
         id,
         manifest,
@@ -280,9 +300,4 @@ fn entry(
         rows,
         episodes,
     })
-}
-
-/// Points `CURRENT` at `id` atomically.
-pub(crate) fn write_current(dir: &Path, id: VersionId) -> Result<()> {
-    fsutil::replace_atomically(&dir.join("CURRENT"), format!("{id}\n").as_bytes())
 }

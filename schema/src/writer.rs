@@ -1,16 +1,19 @@
-//! The dataset writer: owns a dataset through its lock, commits episodes to `raw/`, cuts
-//! versions.
+//! A dataset writer: commits episodes to `raw/` exactly once (put-if-absent under the
+//! episode's uuid) and cuts versions through the claim protocol of [`crate::cut`]. Any number
+//! of writers, in any processes and on any machines, may write one dataset at once.
 
 use crate::episode::{validate_spec, Episode};
-use crate::error::{Error, IoContext, Result};
-use crate::lock::DatasetLock;
+use crate::error::{Error, Result};
+use crate::lerobot::EpisodeInfo;
 use crate::manifest::{Manifest, Provenance, VersionId};
-use crate::mcap::{self, Assigned, McapImage};
+use crate::mcap::{self, CommitStamp, McapImage};
 use crate::spec::EnvSpec;
-use crate::{fsutil, lerobot::EpisodeInfo};
+use crate::store::{LocalStore, Store};
 use serde::{Deserialize, Serialize};
-use std::collections::HashMap;
+use std::collections::HashSet;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
 use uuid::Uuid;
 
 /// Who writes a dataset, and how.
@@ -53,13 +56,7 @@ pub(crate) struct DatasetFile {
 pub struct CommitInfo {
     /// The episode's uuid.
     pub uuid: Uuid,
-    /// Its `episode_index` in the dataset.
-    pub episode_index: u64,
-    /// Global index of its first frame.
-    pub from_index: u64,
-    /// Global index one past its last frame.
-    pub to_index: u64,
-    /// Its raw MCAP file.
+    /// Its raw MCAP file (a path, or an `s3://` name).
     pub path: PathBuf,
     /// True when this uuid had already been committed (nothing was written).
     pub duplicate: bool,
@@ -70,13 +67,13 @@ pub struct CommitInfo {
 pub struct CutInfo {
     /// The newest version after the cut.
     pub version: VersionId,
-    /// Episodes added by this cut (0: nothing was pending, no version was made).
+    /// Episodes added by the version this cut made (0: no version was made).
     pub new_episodes: u64,
-    /// Whether a new version was created.
+    /// Whether this writer created a new version.
     pub created: bool,
 }
 
-/// The newest published version, as the writer knows it.
+/// A published version, as a writer knows it.
 #[derive(Clone, Debug)]
 pub(crate) struct Published {
     pub id: VersionId,
@@ -85,7 +82,7 @@ pub(crate) struct Published {
     pub tasks: Vec<String>,
 }
 
-/// Entry point to a dataset on disk.
+/// Entry point to a dataset.
 pub struct Dataset;
 
 impl Dataset {
@@ -94,49 +91,116 @@ impl Dataset {
         root.join("datasets").join(name)
     }
 
-    /// Opens dataset `name` under `root` for writing, creating it if needed: takes the lock,
-    /// checks that `spec` matches the dataset's, removes `.partial` files, verifies the newest
-    /// version and publishes any committed but unpublished episodes as a new version.
+    /// The key prefix of dataset `name` in a store: `datasets/<name>`.
+    pub fn prefix(name: &str) -> String {
+        format!("datasets/{name}")
+    }
+
+    /// Fails unless `name` can name a dataset.
+    pub fn check_name(name: &str) -> Result<()> {
+        if name.is_empty()
+            || name.contains(['/', '\\'])
+            || name.starts_with('.')
+            || name.chars().any(char::is_control)
+        {
+            return Err(Error::NotFound(format!(
+                "{name:?} is not a valid dataset name"
+            )));
+        }
+        Ok(())
+    }
+
+    /// Opens dataset `name` in the local data folder `root` for writing; see
+    /// [`Dataset::open_in`].
     pub fn create_or_open(
         root: &Path,
         name: &str,
         spec: &EnvSpec,
         info: WriterInfo,
     ) -> Result<Writer> {
-        if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
-            return Err(Error::NotFound(format!(
-                "{name:?} is not a valid dataset name"
-            )));
-        }
-        Writer::open(&Self::dir(root, name), spec, info)
+        Self::open_in(Arc::new(LocalStore::new(root)), name, spec, info)
+    }
+
+    /// Opens dataset `name` in `store` for writing, creating it if needed: checks that `spec`
+    /// and the schema major version match the dataset's, removes provably abandoned
+    /// leftovers, and publishes any committed but unpublished episodes as a new version.
+    pub fn open_in(
+        store: Arc<dyn Store>,
+        name: &str,
+        spec: &EnvSpec,
+        info: WriterInfo,
+    ) -> Result<Writer> {
+        Self::check_name(name)?;
+        Writer::open_prefix(
+            store,
+            Self::prefix(name),
+            spec,
+            info,
+            crate::claim::DEFAULT_LEASE,
+        )
     }
 }
 
-/// The one writer of a dataset (holds its lock until dropped).
+/// One writer of a dataset (others may write it at the same time).
 pub struct Writer {
-    pub(crate) dir: PathBuf,
+    pub(crate) store: Arc<dyn Store>,
+    pub(crate) prefix: String,
     pub(crate) spec: EnvSpec,
     pub(crate) info: WriterInfo,
-    _lock: DatasetLock,
-    pub(crate) committed: HashMap<Uuid, CommitInfo>,
+    /// This writer's id: in its commit stamps and its claims.
+    pub(crate) id: String,
+    seq: u64,
+    last_ms: u64,
+    pub(crate) lease: Duration,
     pub(crate) published: Option<Published>,
-    /// Committed, not yet in a version, in commit order.
-    pub(crate) pending: Vec<(Uuid, Assigned, u64)>,
-    pub(crate) next_episode: u64,
-    pub(crate) next_index: u64,
+    /// The uuids of `published`.
+    pub(crate) in_published: HashSet<Uuid>,
 }
 
 impl Writer {
-    /// Opens (creating if needed) the dataset in folder `dir`; see [`Dataset::create_or_open`].
+    /// Opens (creating if needed) the dataset in the local folder `dir`; see
+    /// [`Dataset::open_in`].
     pub fn open(dir: &Path, spec: &EnvSpec, info: WriterInfo) -> Result<Self> {
+        let parent = dir.parent().unwrap_or(Path::new("."));
+        let name = dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .ok_or_else(|| Error::NotFound(format!("{}: not a dataset folder", dir.display())))?;
+        Dataset::check_name(&name)?;
+        Self::open_prefix(
+            Arc::new(LocalStore::new(parent)),
+            name,
+            spec,
+            info,
+            crate::claim::DEFAULT_LEASE,
+        )
+    }
+
+    /// Opens the dataset under key `prefix` of `store`, with claims on versions leased for
+    /// `lease`.
+    pub fn open_prefix(
+        store: Arc<dyn Store>,
+        prefix: String,
+        spec: &EnvSpec,
+        info: WriterInfo,
+        lease: Duration,
+    ) -> Result<Self> {
         validate_spec(spec)?;
-        for d in [dir.to_path_buf(), dir.join("raw"), dir.join("versions")] {
-            std::fs::create_dir_all(&d).at(&d, "creating directory")?;
-        }
-        let lock = DatasetLock::acquire(dir, &info.label())?;
-        let ds_path = dir.join("dataset.json");
-        let ds_spec = match std::fs::read(&ds_path) {
-            Ok(bytes) => {
+        let ds_key = format!("{prefix}/dataset.json");
+        let ds_path = store.display_path(&ds_key);
+        let mine = DatasetFile {
+            schema_version: crate::SCHEMA_VERSION.into(),
+            created_by: info.label(),
+            spec: spec.clone(),
+        };
+        let bytes = serde_json::to_vec_pretty(&mine).map_err(|e| Error::corrupt(&ds_path, e))?;
+        // Racing creators agree through put-if-absent: the loser checks the winner's spec.
+        let ds_spec = match store.put_if_absent(&ds_key, &bytes)? {
+            Some(_) => mine.spec,
+            None => {
+                let (bytes, _) = store.get(&ds_key)?.ok_or_else(|| Error::Missing {
+                    path: ds_path.clone(),
+                })?;
                 let ds: DatasetFile =
                     serde_json::from_slice(&bytes).map_err(|e| Error::corrupt(&ds_path, e))?;
                 crate::check_schema_version(&ds_path, &ds.schema_version)?;
@@ -149,44 +213,37 @@ impl Writer {
                 }
                 ds.spec
             }
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                let ds = DatasetFile {
-                    schema_version: crate::SCHEMA_VERSION.into(),
-                    created_by: info.label(),
-                    spec: spec.clone(),
-                };
-                let bytes =
-                    serde_json::to_vec_pretty(&ds).map_err(|e| Error::corrupt(&ds_path, e))?;
-                fsutil::replace_atomically(&ds_path, &bytes)?;
-                fsutil::fsync_dir(dir.parent().unwrap_or(Path::new(".")))?;
-                ds.spec
-            }
-            Err(e) => return Err(Error::io(&ds_path, "reading", e)),
         };
         let mut w = Writer {
-            dir: dir.to_path_buf(),
+            store,
+            prefix,
             spec: ds_spec,
             info,
-            _lock: lock,
-            committed: HashMap::new(),
+            id: Uuid::new_v4().simple().to_string(),
+            seq: 0,
+            last_ms: 0,
+            lease,
             published: None,
-            pending: Vec::new(),
-            next_episode: 0,
-            next_index: 0,
+            in_published: HashSet::new(),
         };
         crate::recover::recover(&mut w)?;
-        if !w.pending.is_empty() {
-            w.cut_version(Provenance {
-                reason: "recovery".into(),
-                ..Default::default()
-            })?;
-        }
         Ok(w)
     }
 
-    /// The dataset folder.
-    pub fn dir(&self) -> &Path {
-        &self.dir
+    /// Sets the lease of this writer's claims (tests use short ones).
+    pub fn with_lease(mut self, lease: Duration) -> Self {
+        self.lease = lease;
+        self
+    }
+
+    /// The dataset's location, for messages (a folder, or an `s3://` name).
+    pub fn dir(&self) -> PathBuf {
+        self.store.display_path(&self.prefix)
+    }
+
+    /// The store the dataset lives in.
+    pub fn store(&self) -> &Arc<dyn Store> {
+        &self.store
     }
 
     /// The dataset's env spec.
@@ -194,100 +251,124 @@ impl Writer {
         &self.spec
     }
 
-    /// The newest published version, if any.
+    /// The newest version this writer has seen published, if any.
     pub fn current_version(&self) -> Option<VersionId> {
         self.published.as_ref().map(|p| p.id)
     }
 
-    /// Episodes committed (published or not).
-    pub fn episode_count(&self) -> u64 {
-        self.next_episode
+    /// Key of `rel` inside the dataset.
+    pub(crate) fn key(&self, rel: &str) -> String {
+        format!("{}/{rel}", self.prefix)
     }
 
-    /// Whether an episode with this uuid is committed (published or pending).
-    pub fn is_committed(&self, uuid: &uuid::Uuid) -> bool {
-        self.committed.contains_key(uuid)
+    /// The uuids of every committed episode (published or not), from `raw/`.
+    pub(crate) fn raw_uuids(&self) -> Result<Vec<Uuid>> {
+        Ok(self
+            .store
+            .list(&self.key("raw/"))?
+            .iter()
+            .filter_map(|m| {
+                m.key
+                    .rsplit('/')
+                    .next()
+                    .and_then(|n| n.strip_suffix(".mcap"))
+                    .and_then(|n| n.parse::<Uuid>().ok())
+            })
+            .collect())
     }
 
-    /// Episodes committed but not yet in a version.
-    pub fn pending_count(&self) -> usize {
-        self.pending.len()
+    /// Committed episodes (by any writer) that the newest version this writer has seen does
+    /// not hold.
+    pub(crate) fn pending_uuids(&self) -> Result<Vec<Uuid>> {
+        Ok(self
+            .raw_uuids()?
+            .into_iter()
+            .filter(|u| !self.in_published.contains(u))
+            .collect())
     }
 
-    /// Stores `ep` durably as `raw/<uuid>.mcap` and assigns its `episode_index` and frame
-    /// indexes. Committing a uuid that is already stored writes nothing and returns the
-    /// original assignment with `duplicate: true`.
-    pub fn commit_episode(&mut self, ep: &Episode) -> Result<CommitInfo> {
-        if let Some(c) = self.committed.get(&ep.meta.uuid) {
-            if c.to_index - c.from_index != ep.len() as u64 {
-                return Err(Error::InvalidEpisode {
-                    uuid: ep.meta.uuid.to_string(),
-                    problem: format!(
-                        "this uuid is already committed with {} steps; this one has {}",
-                        c.to_index - c.from_index,
-                        ep.len()
-                    ),
-                });
-            }
-            return Ok(CommitInfo {
-                duplicate: true,
-                ..c.clone()
-            });
+    /// Episodes committed (by any writer), published or not.
+    pub fn episode_count(&self) -> Result<u64> {
+        Ok(self.raw_uuids()?.len() as u64)
+    }
+
+    /// Whether an episode with this uuid is committed (by any writer).
+    pub fn is_committed(&self, uuid: &Uuid) -> Result<bool> {
+        Ok(self.in_published.contains(uuid)
+            || self
+                .store
+                .head(&self.key(&format!("raw/{}", mcap::raw_name(uuid))))?
+                .is_some())
+    }
+
+    /// Committed episodes (by any writer) not yet in the newest version this writer has seen.
+    pub fn pending_count(&self) -> Result<usize> {
+        Ok(self.pending_uuids()?.len())
+    }
+
+    fn next_stamp(&mut self) -> CommitStamp {
+        // Monotone per writer even if the clock steps back.
+        self.last_ms = crate::claim::now_ms().max(self.last_ms);
+        self.seq += 1;
+        CommitStamp {
+            unix_ms: self.last_ms,
+            writer: self.id.clone(),
+            seq: self.seq,
         }
+    }
+
+    /// Stores `ep` durably as `raw/<uuid>.mcap`, once: put-if-absent, so of any number of
+    /// writers committing one uuid exactly one stores it. Committing a uuid that is already
+    /// stored, with the same length, writes nothing and returns `duplicate: true`. Its
+    /// `episode_index` and frame indexes are assigned when a version is cut.
+    pub fn commit_episode(&mut self, ep: &Episode) -> Result<CommitInfo> {
         ep.validate(&self.spec)?;
-        let assigned = Assigned {
-            episode_index: self.next_episode,
-            from_index: self.next_index,
-        };
-        let path = mcap::raw_path(&self.dir.join("raw"), &ep.meta.uuid);
-        mcap::write_episode(
+        let key = self.key(&format!("raw/{}", mcap::raw_name(&ep.meta.uuid)));
+        let path = self.store.display_path(&key);
+        let stamp = self.next_stamp();
+        let bytes = mcap::encode_episode(
             &path,
             ep,
             &self.spec,
-            assigned,
+            &stamp,
             self.info.images,
             &self.info.label(),
         )?;
-        let info = CommitInfo {
+        if self.store.put_if_absent(&key, &bytes)?.is_some() {
+            return Ok(CommitInfo {
+                uuid: ep.meta.uuid,
+                path,
+                duplicate: false,
+            });
+        }
+        let (old, _) = self
+            .store
+            .get(&key)?
+            .ok_or_else(|| Error::Missing { path: path.clone() })?;
+        let old = mcap::read_episode_bytes(&path, &old)?;
+        if old.episode.meta.uuid != ep.meta.uuid || old.episode.len() != ep.len() {
+            return Err(Error::InvalidEpisode {
+                uuid: ep.meta.uuid.to_string(),
+                problem: format!(
+                    "this uuid is already committed with {} steps; this one has {}",
+                    old.episode.len(),
+                    ep.len()
+                ),
+            });
+        }
+        Ok(CommitInfo {
             uuid: ep.meta.uuid,
-            episode_index: assigned.episode_index,
-            from_index: assigned.from_index,
-            to_index: assigned.from_index + ep.len() as u64,
             path,
-            duplicate: false,
-        };
-        self.next_episode += 1;
-        self.next_index = info.to_index;
-        self.pending.push((ep.meta.uuid, assigned, ep.len() as u64));
-        self.committed.insert(ep.meta.uuid, info.clone());
-        Ok(info)
+            duplicate: true,
+        })
     }
 
-    /// Publishes every pending episode as a new immutable version and points `CURRENT` at it.
-    /// With nothing pending it returns the current version (`created: false`); on a dataset
-    /// with no episodes at all it fails with [`Error::Empty`].
+    /// Publishes every committed episode that no version holds yet (this writer's and any
+    /// other's) as a new immutable version, and moves `CURRENT` to it. With nothing pending it
+    /// returns the current version (`created: false`); on a dataset with no episodes at all it
+    /// fails with [`Error::Empty`]. If another writer is cutting, this waits for it (at most
+    /// the lease, if that writer died) and then publishes what it left.
     pub fn cut_version(&mut self, provenance: Provenance) -> Result<CutInfo> {
-        if self.pending.is_empty() {
-            return match &self.published {
-                Some(p) => Ok(CutInfo {
-                    version: p.id,
-                    new_episodes: 0,
-                    created: false,
-                }),
-                None => Err(Error::Empty {
-                    path: self.dir.clone(),
-                }),
-            };
-        }
-        let n = self.pending.len() as u64;
-        let published = crate::version::cut(self, provenance)?;
-        let id = published.id;
-        self.published = Some(published);
-        self.pending.clear();
-        Ok(CutInfo {
-            version: id,
-            new_episodes: n,
-            created: true,
-        })
+        crate::cut::cut(self, provenance)
     }
 }

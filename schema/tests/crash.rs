@@ -24,8 +24,8 @@ fn crash_child() {
     let s = spec();
     let mut w = Dataset::create_or_open(root.as_ref(), "d", &s, writer()).unwrap();
     let mut out = std::io::stdout().lock();
-    writeln!(out, "CRASH-OPENED {}", w.episode_count()).unwrap();
-    let mut k = w.episode_count();
+    let mut k = w.episode_count().unwrap();
+    writeln!(out, "CRASH-OPENED {k}").unwrap();
     loop {
         let c = w.commit_episode(&episode(&s, k, 10)).unwrap();
         writeln!(out, "CRASH-COMMITTED {}", c.uuid).unwrap();
@@ -116,8 +116,8 @@ fn sigkill_at_random_moments_loses_nothing_acknowledged() {
     // Reopen: recovery publishes everything committed.
     let s = spec();
     let w = Dataset::create_or_open(root.path(), "d", &s, writer()).unwrap();
-    assert_eq!(w.pending_count(), 0);
-    let n = w.episode_count();
+    assert_eq!(w.pending_count().unwrap(), 0);
+    let n = w.episode_count().unwrap();
     drop(w);
     let r = DatasetReader::open(root.path(), "d", VersionSel::Current).unwrap();
     r.verify().unwrap();
@@ -144,9 +144,15 @@ fn sigkill_at_random_moments_loses_nothing_acknowledged() {
     for k in [0, n / 2, n - 1] {
         assert_eq!(r.episode_steps(k).unwrap(), episode(&s, k, 10).steps);
     }
-    // No leftovers.
+    // No leftovers but the temporary files of puts killed midway (at most one per kill; they
+    // are removed once older than `ABANDONED_AFTER`, since a live writer may own a fresh one).
     let raw = std::fs::read_dir(Dataset::dir(root.path(), "d").join("raw")).unwrap();
-    assert!(raw
+    let other: Vec<String> = raw
         .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
-        .all(|n| n.ends_with(".mcap")));
+        .filter(|n| !n.ends_with(".mcap"))
+        .collect();
+    assert!(
+        other.len() <= KILLS && other.iter().all(|n| n.starts_with(".tmp-")),
+        "{other:?}"
+    );
 }

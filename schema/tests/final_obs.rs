@@ -139,7 +139,7 @@ fn recovery_publishes_the_final_observations_from_the_mcap() {
         // Dropped without a cut: as if the process died here.
     }
     let w = Dataset::create_or_open(root.path(), "d", &s, writer()).unwrap();
-    assert_eq!(w.pending_count(), 0);
+    assert_eq!(w.pending_count().unwrap(), 0);
     drop(w);
     let r = DatasetReader::open(root.path(), "d", VersionSel::Current).unwrap();
     assert_eq!(r.manifest().provenance.reason, "recovery");
@@ -346,7 +346,7 @@ fn invalid_final_observations_are_refused_with_the_reason() {
             "{err}"
         );
     }
-    assert_eq!(w.episode_count(), 0, "nothing was committed");
+    assert_eq!(w.episode_count().unwrap(), 0, "nothing was committed");
 }
 
 #[test]

@@ -108,7 +108,8 @@ for e in exp["episodes"]:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         md = {m.name: m.metadata for m in reader.iter_metadata()}
         check(md["beed.episode"]["uuid"] == e["uuid"] and md["beed.episode"]["task"] == e["task"], "MCAP metadata")
-        check(md["beed.episode"]["episode_index"] == str(k), "MCAP episode_index")
+        # Indexes are assigned at the cut (schema 1.2): the raw file carries its commit stamp.
+        check(int(md["beed.episode"]["commit_seq"]) == k + 1 and md["beed.episode"]["commit_writer"], "MCAP commit stamp")
         steps, images, final_images, final_obs = [], [], [], []
         for schema_, channel, message, decoded in reader.iter_decoded_messages():
             if channel.topic == "/final/camera":

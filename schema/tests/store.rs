@@ -24,9 +24,8 @@ fn round_trip_two_versions_bit_exact() {
         .map(|k| episode(&spec, k, 20 + k as usize))
         .collect();
     let mut w = Dataset::create_or_open(root.path(), "d", &spec, writer()).unwrap();
-    for (k, e) in eps[..7].iter().enumerate() {
+    for e in &eps[..7] {
         let c = w.commit_episode(e).unwrap();
-        assert_eq!(c.episode_index, k as u64);
         assert!(!c.duplicate);
     }
     let v1 = w.cut_version(prov("test")).unwrap();
@@ -40,7 +39,6 @@ fn round_trip_two_versions_bit_exact() {
     // A retry of an already committed episode stores nothing new.
     let again = w.commit_episode(&eps[3]).unwrap();
     assert!(again.duplicate);
-    assert_eq!(again.episode_index, 3);
     let v2 = w.cut_version(prov("test")).unwrap();
     assert_eq!(v2.new_episodes, 5);
     // Nothing pending: no new version.
@@ -66,7 +64,7 @@ fn round_trip_two_versions_bit_exact() {
         let raw = r.read_raw_episode(&e.meta.uuid).unwrap();
         assert_eq!(raw.episode, *e);
         assert!(raw.episode.final_observation.is_some());
-        assert_eq!(raw.assigned.episode_index, k as u64);
+        assert_eq!(raw.stamp.seq, k as u64 + 1, "one writer's commit counter");
         assert_eq!(r.final_observation(k as u64).unwrap(), e.final_observation);
     }
     assert!(r.has_final_observations());
@@ -120,15 +118,18 @@ fn round_trip_two_versions_bit_exact() {
 }
 
 #[test]
-fn one_writer_at_a_time_and_specs_must_match() {
+fn writers_share_a_dataset_and_specs_must_match() {
     let root = tempfile::tempdir().unwrap();
     let s = spec();
-    let w = Dataset::create_or_open(root.path(), "d", &s, writer()).unwrap();
-    match Dataset::create_or_open(root.path(), "d", &s, writer()) {
-        Err(Error::Locked { holder, .. }) => assert!(holder.contains("schema-tests"), "{holder}"),
-        other => panic!("expected Locked, got {:?}", other.err()),
-    }
-    drop(w);
+    let mut a = Dataset::create_or_open(root.path(), "d", &s, writer()).unwrap();
+    let mut b = Dataset::create_or_open(root.path(), "d", &s, writer()).unwrap();
+    a.commit_episode(&episode(&s, 0, 5)).unwrap();
+    b.commit_episode(&episode(&s, 1, 6)).unwrap();
+    // Either writer's cut publishes both writers' committed episodes.
+    let cut = b.cut_version(prov("both")).unwrap();
+    assert_eq!((cut.new_episodes, cut.created), (2, true));
+    assert!(!a.cut_version(prov("again")).unwrap().created);
+    drop((a, b));
     let mut other = s.clone();
     other.fps = 20;
     other.action_names.pop();
@@ -163,19 +164,39 @@ fn recovery_publishes_committed_episodes_and_removes_partials() {
         // Dropped without cutting: as if the process died here.
     }
     let dir = Dataset::dir(root.path(), "d");
+    // Leftovers of interrupted writes: abandoned ones (older than the stated limit) go, a
+    // fresh one may belong to a live writer and stays.
+    let old = std::time::SystemTime::now() - schema::ABANDONED_AFTER * 2;
+    let age = |p: &std::path::Path| {
+        std::fs::File::open(p).unwrap().set_modified(old).unwrap();
+    };
     std::fs::write(dir.join("raw/0000-dead.mcap.partial"), b"half an episode").unwrap();
+    age(&dir.join("raw/0000-dead.mcap.partial"));
+    std::fs::write(dir.join("raw/.tmp-dead"), b"half a put").unwrap();
+    age(&dir.join("raw/.tmp-dead"));
+    std::fs::write(dir.join("raw/.tmp-live"), b"a put in progress").unwrap();
     std::fs::create_dir_all(dir.join("versions/.tmp-v000009/data")).unwrap();
+    age(&dir.join("versions/.tmp-v000009"));
     let mut w = Dataset::create_or_open(root.path(), "d", &s, writer()).unwrap();
     assert_eq!(w.current_version().unwrap().to_string(), "v000002");
-    assert_eq!(w.pending_count(), 0);
+    assert_eq!(w.pending_count().unwrap(), 0);
     assert!(!dir.join("raw/0000-dead.mcap.partial").exists());
+    assert!(!dir.join("raw/.tmp-dead").exists());
+    assert!(dir.join("raw/.tmp-live").exists());
     assert!(!dir.join("versions/.tmp-v000009").exists());
     assert!(w.commit_episode(&eps[2]).unwrap().duplicate);
-    assert_eq!(w.commit_episode(&eps[3]).unwrap().episode_index, 3);
+    w.commit_episode(&eps[3]).unwrap();
     drop(w);
     let r = DatasetReader::open(root.path(), "d", VersionSel::Current).unwrap();
     assert_eq!(r.episodes().len(), 3);
     assert_eq!(r.manifest().provenance.reason, "recovery");
+    // The episode committed after the recovery gets the next index at the next cut.
+    let w = Dataset::create_or_open(root.path(), "d", &s, writer()).unwrap();
+    assert_eq!(w.current_version().unwrap().to_string(), "v000003");
+    drop(w);
+    let r = DatasetReader::open(root.path(), "d", VersionSel::Current).unwrap();
+    assert_eq!(r.episodes()[3].meta.uuid, eps[3].meta.uuid);
+    assert_eq!(r.episodes()[3].episode_index, 3);
 }
 
 #[test]
@@ -207,5 +228,5 @@ fn invalid_episodes_are_refused_with_the_reason() {
         .to_string()
         .contains("no steps"));
     assert!(matches!(w.cut_version(prov("x")), Err(Error::Empty { .. })));
-    assert_eq!(w.episode_count(), 0, "nothing was committed");
+    assert_eq!(w.episode_count().unwrap(), 0, "nothing was committed");
 }

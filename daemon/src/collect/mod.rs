@@ -100,7 +100,7 @@ fn committed_episodes(
     if range.is_empty() {
         return Ok((Vec::new(), true));
     }
-    if writer.pending_count() > 0 {
+    if writer.pending_count()? > 0 {
         writer.cut_version(provenance(run_id, "resume", serde_json::Value::Null, None))?;
     }
     if writer.current_version().is_none() {
@@ -261,7 +261,7 @@ fn run_inner(
     let trained = start;
     let mut start = start;
     if is_robot {
-        while writer.is_committed(&episode::episode_uuid(&cfg.run_id, start as u64)) {
+        while writer.is_committed(&episode::episode_uuid(&cfg.run_id, start as u64))? {
             start += 1;
         }
         if start > trained {
@@ -451,7 +451,7 @@ fn run_inner(
     };
     // A run stopped before its first episode into a new dataset has nothing to publish: that
     // is a stop, not a failure (cut_version would fail with `Empty`).
-    if writer.episode_count() > 0 {
+    if writer.episode_count()? > 0 {
         let cut =
             writer.cut_version(provenance(&cfg.run_id, reason, config_json, Some(cfg.seed)))?;
         if cut.created {

@@ -234,11 +234,9 @@ impl RunManager {
                 ids.join(", ")
             )));
         }
-        if let Some((other, _)) = act.iter().find(|(_, a)| a.dataset == dataset) {
-            return Err(RunError::Conflict(format!(
-                "dataset '{dataset}' is being written by run '{other}' (one writer per dataset): stop that run or choose another dataset"
-            )));
-        }
+        // Several runs may write one dataset: commits are put-if-absent under unique keys and
+        // cuts go through the dataset's claim protocol (schema/DATASET.md). The dataset's
+        // spec check refuses a run whose spaces differ.
         let control = Arc::new(RunControl::default());
         act.insert(
             id.to_string(),
@@ -458,12 +456,9 @@ impl RunManager {
     }
 }
 
-/// Maps an error from before a run started: a busy or mismatched dataset is a 409.
+/// Maps an error from before a run started: a mismatched dataset is a 409.
 fn start_error(e: &anyhow::Error) -> RunError {
     match e.chain().find_map(|c| c.downcast_ref::<schema::Error>()) {
-        Some(schema::Error::Locked { holder, .. }) => RunError::Conflict(format!(
-            "the dataset is being written by another writer ({holder}): one writer per dataset; wait for it or choose another dataset"
-        )),
         Some(schema::Error::SpecMismatch { differences, .. }) => RunError::Conflict(format!(
             "the run's spaces differ from the existing dataset's ({}): choose another dataset name",
             differences.join("; ")

@@ -108,8 +108,8 @@ pub fn current_version(dataset_dir: &Path) -> Option<VersionId> {
         .ok()
 }
 
-/// Removes all but the newest `keep` versions of the dataset in `dir` (0 keeps all), never
-/// `CURRENT` nor a held version. A version is first renamed out of the version namespace
+/// Removes all but the newest `keep` published versions of the dataset in `dir` (0 keeps all),
+/// never `CURRENT`, a held version, or one above `CURRENT` (a cut in progress). A version is first renamed out of the version namespace
 /// (`versions/.pruning-vN`), so a crash mid-removal never leaves a half version that looks
 /// published. Returns the versions removed.
 pub fn prune(
@@ -174,16 +174,17 @@ mod tests {
 
     #[test]
     fn prune_keeps_the_newest_current_and_held_versions() {
-        // CURRENT names v2 (as if v3..v5 were cut by another writer not yet published there).
-        let t = fake_dataset(&[1, 2, 3, 4, 5], 2);
+        // CURRENT names v5; v6 is a cut in progress (another writer's): never touched.
+        let t = fake_dataset(&[1, 2, 3, 4, 5, 6], 5);
         let downloads = Arc::new(Downloads::default());
         let held = downloads.hold("ds", VersionId(1));
         let removed = prune(t.path(), "ds", 2, &downloads).unwrap();
-        assert_eq!(removed, vec![VersionId(3)]);
+        assert_eq!(removed, vec![VersionId(2), VersionId(3)]);
         assert_eq!(
             DatasetReader::versions(t.path()).unwrap(),
-            [1, 2, 4, 5].map(VersionId).to_vec()
+            [1, 4, 5].map(VersionId).to_vec()
         );
+        assert!(t.path().join("versions/v000006/manifest.json").exists());
         // Once the download ends, the held version goes too.
         drop(held);
         assert_eq!(downloads.in_flight(), 0);

@@ -1,7 +1,7 @@
 //! Reading an episode's MCAP file back: every record checked, the steps, their images and the
 //! final observation reassembled, the metadata parsed and the episode validated.
 
-use super::{pb, Assigned, RawEpisode, DATASET_MD, EPISODE_MD};
+use super::{pb, CommitStamp, RawEpisode, DATASET_MD, EPISODE_MD};
 use super::{FINAL_CAMERA_TOPIC, FINAL_OBSERVATION_TOPIC};
 use crate::episode::{Episode, EpisodeMeta, FinalObservation, Step};
 use crate::error::{Error, Result};
@@ -14,7 +14,11 @@ use std::path::Path;
 
 /// Reads an episode's MCAP file back, checking chunk CRCs and every record.
 pub fn read_episode(path: &Path) -> Result<RawEpisode> {
-    let bytes = fsutil::read(path)?;
+    read_episode_bytes(path, &fsutil::read(path)?)
+}
+
+/// Reads an episode from the bytes of its MCAP file (`path` names it in errors).
+pub fn read_episode_bytes(path: &Path, bytes: &[u8]) -> Result<RawEpisode> {
     let bad = |p: String| Error::corrupt(path, p);
     let mut topics: BTreeMap<u16, String> = BTreeMap::new();
     let mut steps: Vec<Option<Step>> = Vec::new();
@@ -25,7 +29,7 @@ pub fn read_episode(path: &Path) -> Result<RawEpisode> {
     let mut ep_md = None;
     let mut ds_md = None;
     let recs = ::mcap::read::ChunkFlattener::new_with_options(
-        &bytes,
+        bytes,
         ::mcap::read::Options::ValidateChunkCrcs.into(),
     )
     .map_err(|e| bad(format!("not an MCAP file: {e}")))?;
@@ -206,9 +210,18 @@ pub fn read_episode(path: &Path) -> Result<RawEpisode> {
     };
     episode.validate(&spec).map_err(|e| bad(e.to_string()))?;
     Ok(RawEpisode {
-        assigned: Assigned {
-            episode_index: num("episode_index")?,
-            from_index: num("dataset_from_index")?,
+        stamp: match md.get("commit_seq") {
+            Some(_) => CommitStamp {
+                unix_ms: num("commit_unix_ms")?,
+                writer: md.get("commit_writer").cloned().unwrap_or_default(),
+                seq: num("commit_seq")?,
+            },
+            // Schema 1.0 and 1.1 recorded the index assigned at commit instead.
+            None => CommitStamp {
+                unix_ms: 0,
+                writer: String::new(),
+                seq: num("episode_index")?,
+            },
         },
         episode,
         spec,
@@ -235,7 +248,7 @@ fn decode_image(data: &[u8]) -> std::result::Result<Vec<u8>, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mcap::{write_episode, McapImage};
+    use crate::mcap::{encode_episode, McapImage};
     use crate::spec::ImageSpec;
 
     fn spec() -> EnvSpec {
@@ -320,12 +333,15 @@ mod tests {
     fn topics_of_a_newer_minor_version_are_skipped_and_others_refused() {
         let dir = tempfile::tempdir().unwrap();
         let (s, e) = (spec(), episode());
-        let a = Assigned {
-            episode_index: 0,
-            from_index: 0,
+        let stamp = CommitStamp {
+            unix_ms: 1,
+            writer: "w".into(),
+            seq: 0,
         };
         let src = dir.path().join("e.mcap");
-        write_episode(&src, &e, &s, a, McapImage::Raw, "test").unwrap();
+        let bytes = encode_episode(&src, &e, &s, &stamp, McapImage::Raw, "test").unwrap();
+        std::fs::write(&src, bytes).unwrap();
+        assert_eq!(read_episode(&src).unwrap().stamp, stamp);
         assert_eq!(read_episode(&src).unwrap().episode, e);
         let newer = format!("{}.{}.0", crate::SCHEMA_MAJOR, crate::SCHEMA_MINOR + 1);
         let dst = dir.path().join("f.mcap");

@@ -93,7 +93,6 @@ impl From<schema::Error> for ApiError {
         match e {
             schema::Error::NotFound(m) => Self::not_found(m),
             schema::Error::Missing { .. } => Self::not_found(e.to_string()),
-            schema::Error::Locked { .. } => Self::conflict(e.to_string()),
             other => Self::internal(other),
         }
     }

@@ -1,0 +1,149 @@
+//! What a published version holds, read back: `CURRENT`, a manifest, and the episodes and
+//! tasks tables, from a writer's store or from a local version folder.
+
+use crate::error::{Error, Result};
+use crate::lerobot;
+use crate::manifest::{Manifest, VersionId, MANIFEST, MANIFEST_SHA};
+use crate::tables;
+use crate::writer::{Published, Writer};
+use std::path::PathBuf;
+
+/// The version `CURRENT` names, and the tag to move it with (both `None` before the first).
+pub(crate) fn read_current(w: &Writer) -> Result<(Option<VersionId>, Option<String>)> {
+    let key = w.key("CURRENT");
+    let Some((bytes, tag)) = w.store.get(&key)? else {
+        return Ok((None, None));
+    };
+    let s = String::from_utf8_lossy(&bytes);
+    let id = s.trim().parse().map_err(|_| {
+        Error::corrupt(
+            w.store.display_path(&key),
+            format!("{:?} is not a version name", s.trim()),
+        )
+    })?;
+    Ok((Some(id), Some(tag)))
+}
+
+/// Loads and checks the manifest of version `id` from the writer's store.
+pub(crate) fn load_manifest(w: &Writer, id: VersionId) -> Result<Manifest> {
+    let vprefix = w.key(&format!("versions/{id}"));
+    let get = |name: &str| -> Result<Vec<u8>> {
+        let key = format!("{vprefix}/{name}");
+        w.store
+            .get(&key)?
+            .map(|(b, _)| b)
+            .ok_or_else(|| Error::Missing {
+                path: w.store.display_path(&key),
+            })
+    };
+    let path = w.store.display_path(&format!("{vprefix}/{MANIFEST}"));
+    let m = Manifest::parse(&path, &get(MANIFEST)?, &get(MANIFEST_SHA)?)?;
+    if m.version != id {
+        return Err(Error::corrupt(path, format!("names version {}", m.version)));
+    }
+    Ok(m)
+}
+
+/// Makes `w`'s view of the newest version `cur`: loads its manifest (checked), checks every
+/// file's size against a listing, and loads its tables (hashed). Nothing if already there.
+pub(crate) fn refresh(w: &mut Writer, cur: Option<VersionId>) -> Result<()> {
+    if w.published.as_ref().map(|p| p.id) == cur {
+        return Ok(());
+    }
+    let Some(id) = cur else {
+        w.published = None;
+        w.in_published.clear();
+        return Ok(());
+    };
+    let m = load_manifest(w, id)?;
+    let vprefix = w.key(&format!("versions/{id}"));
+    let sizes: std::collections::HashMap<String, u64> = w
+        .store
+        .list(&format!("{vprefix}/"))?
+        .into_iter()
+        .map(|o| (o.key, o.size))
+        .collect();
+    for f in &m.files {
+        let key = format!("{vprefix}/{}", f.path);
+        match sizes.get(&key) {
+            None => {
+                return Err(Error::Missing {
+                    path: w.store.display_path(&key),
+                })
+            }
+            Some(&n) if n != f.bytes => {
+                return Err(Error::ChecksumMismatch {
+                    path: w.store.display_path(&key),
+                    expected: format!("{} bytes", f.bytes),
+                    actual: format!("{n} bytes"),
+                })
+            }
+            Some(_) => {}
+        }
+    }
+    let store = w.store.clone();
+    let fetch = |rel: &str| -> Result<Vec<u8>> {
+        let key = format!("{vprefix}/{rel}");
+        store
+            .get(&key)?
+            .map(|(b, _)| b)
+            .ok_or_else(|| Error::Missing {
+                path: store.display_path(&key),
+            })
+    };
+    let label = |rel: &str| store.display_path(&format!("{vprefix}/{rel}"));
+    let p = load(&fetch, &label, m)?;
+    w.in_published = p.rows.iter().map(|r| r.meta.uuid).collect();
+    w.published = Some(p);
+    Ok(())
+}
+
+/// Loads the tables of a version whose manifest has been checked: `fetch` gives a file's
+/// bytes, `label` its name in errors. Each table is hashed against the manifest.
+pub(crate) fn load(
+    fetch: &dyn Fn(&str) -> Result<Vec<u8>>,
+    label: &dyn Fn(&str) -> PathBuf,
+    manifest: Manifest,
+) -> Result<Published> {
+    let table = |rel: &str| -> Result<bytes::Bytes> {
+        let bytes = fetch(rel)?;
+        let entry = manifest
+            .file(rel)
+            .ok_or_else(|| Error::corrupt(label(MANIFEST), format!("does not list {rel}")))?;
+        let sha = crate::fsutil::sha256_hex(&bytes);
+        if sha != entry.sha256 {
+            return Err(Error::ChecksumMismatch {
+                path: label(rel),
+                expected: entry.sha256.clone(),
+                actual: sha,
+            });
+        }
+        Ok(bytes.into())
+    };
+    let tasks = tables::read_tasks(&label("meta/tasks.parquet"), table("meta/tasks.parquet")?)?;
+    let rows = tables::read_episodes(
+        &label(lerobot::EPISODES_PATH),
+        table(lerobot::EPISODES_PATH)?,
+        &tasks,
+    )?;
+    if rows.len() as u64 != manifest.total_episodes
+        || rows.last().map(|r| r.to_index).unwrap_or(0) != manifest.total_frames
+    {
+        return Err(Error::corrupt(
+            label(MANIFEST),
+            format!(
+                "says {} episodes / {} frames, the episodes table has {} / {}",
+                manifest.total_episodes,
+                manifest.total_frames,
+                rows.len(),
+                rows.last().map(|r| r.to_index).unwrap_or(0)
+            ),
+        ));
+    }
+    Ok(Published {
+        id: manifest.version,
+        manifest,
+        rows,
+        tasks,
+    })
+}

@@ -1,0 +1,152 @@
+//! Where datasets and runs live: a local folder or an S3-compatible bucket, behind one small
+//! key–value interface with the two conditional writes a multi-writer commit needs
+//! (put-if-absent and compare-and-swap on an ETag).
+//!
+//! - [`LocalStore`] keeps the local guarantees itself: every write goes to a temporary file,
+//!   is fsynced, and is renamed (or hard-linked, for put-if-absent) into place, then the folder
+//!   is fsynced. Compare-and-swap holds an advisory lock on `<root>/.store.lock`, so it is
+//!   atomic between processes on one machine. (`object_store`'s `LocalFileSystem` does not fsync
+//!   by default and has no `PutMode::Update`.)
+//! - [`S3Store`] is `object_store`'s S3 client with conditional puts through `If-None-Match: *`
+//!   and `If-Match`. Endpoint and credentials come from `AWS_ENDPOINT_URL`,
+//!   `AWS_ACCESS_KEY_ID`, `AWS_SECRET_ACCESS_KEY`, `AWS_REGION` and `AWS_ALLOW_HTTP`.
+//!
+//! Keys are `/`-separated paths relative to the location's root.
+
+mod local;
+mod s3;
+
+pub use local::LocalStore;
+pub use s3::S3Store;
+
+use crate::error::{Error, Result};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// A data location as a user writes it: a folder path or `s3://bucket/prefix`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Location {
+    /// A local folder.
+    Local(PathBuf),
+    /// A bucket and a key prefix (no leading or trailing `/`; may be empty).
+    S3 {
+        /// Bucket name.
+        bucket: String,
+        /// Key prefix.
+        prefix: String,
+    },
+}
+
+impl std::str::FromStr for Location {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        if let Some((scheme, rest)) = s.split_once("://") {
+            if !scheme.eq_ignore_ascii_case("s3") {
+                return Err(Error::Store(format!(
+                    "'{s}': unknown location scheme '{scheme}://': use a folder path or s3://bucket/prefix"
+                )));
+            }
+            let (bucket, prefix) = rest.split_once('/').unwrap_or((rest, ""));
+            if bucket.len() < 3 {
+                return Err(Error::Store(format!(
+                    "'{s}': a bucket name has at least 3 characters"
+                )));
+            }
+            return Ok(Location::S3 {
+                bucket: bucket.to_string(),
+                prefix: prefix.trim_matches('/').to_string(),
+            });
+        }
+        if s.is_empty() {
+            return Err(Error::Store("the data location is empty".into()));
+        }
+        Ok(Location::Local(PathBuf::from(s)))
+    }
+}
+
+impl std::fmt::Display for Location {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Location::Local(p) => write!(f, "{}", p.display()),
+            Location::S3 { bucket, prefix } if prefix.is_empty() => write!(f, "s3://{bucket}"),
+            Location::S3 { bucket, prefix } => write!(f, "s3://{bucket}/{prefix}"),
+        }
+    }
+}
+
+impl Location {
+    /// Opens the location's store.
+    pub fn open(&self) -> Result<Arc<dyn Store>> {
+        Ok(match self {
+            Location::Local(p) => Arc::new(LocalStore::new(p)),
+            Location::S3 { bucket, prefix } => Arc::new(S3Store::from_env(bucket, prefix)?),
+        })
+    }
+}
+
+/// An object's size and version tag.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ObjectMeta {
+    /// Key.
+    pub key: String,
+    /// Size in bytes.
+    pub size: u64,
+    /// Version tag: changes whenever the object is replaced.
+    pub etag: String,
+}
+
+/// The operations datasets and runs need.
+pub trait Store: Send + Sync + std::fmt::Debug {
+    /// The location, for messages.
+    fn describe(&self) -> String;
+    /// The object's bytes and tag, `None` if absent.
+    fn get(&self, key: &str) -> Result<Option<(Vec<u8>, String)>>;
+    /// The object's size and tag, `None` if absent.
+    fn head(&self, key: &str) -> Result<Option<ObjectMeta>>;
+    /// Writes the object durably, replacing any; readers see the old or the new bytes, never
+    /// a mix. Returns the new tag.
+    fn put(&self, key: &str, bytes: &[u8]) -> Result<String>;
+    /// Writes the object only if no object has the key; `None` if one had.
+    fn put_if_absent(&self, key: &str, bytes: &[u8]) -> Result<Option<String>>;
+    /// Replaces the object only if its tag is still `etag`; `None` if it changed or vanished.
+    fn put_if_match(&self, key: &str, bytes: &[u8], etag: &str) -> Result<Option<String>>;
+    /// Every object under `prefix` (a key prefix ending in `/`, or empty), in key order.
+    fn list(&self, prefix: &str) -> Result<Vec<ObjectMeta>>;
+    /// Removes the object; absent is not an error.
+    fn delete(&self, key: &str) -> Result<()>;
+    /// Copies an object inside the store (server-side on S3, a hard link locally).
+    fn copy(&self, from: &str, to: &str) -> Result<()>;
+    /// Stores the local file at `path` (a finished, fsynced file under
+    /// [`Store::staging_root`]) as `key`, replacing any; the file may be moved into place.
+    fn put_file(&self, key: &str, path: &Path) -> Result<String>;
+    /// A local folder to build files in before [`Store::put_file`]: inside the store's own
+    /// folder when local (so that a put is a rename), the system's temporary folder otherwise.
+    fn staging_root(&self) -> PathBuf;
+    /// Removes temporary files under `prefix` (and in the staging folder) that interrupted
+    /// writes left behind, if older than `max_age`; returns how many. Object stores have none
+    /// (a put is atomic), so the default does nothing.
+    fn sweep_abandoned(&self, prefix: &str, max_age: std::time::Duration) -> Result<usize> {
+        let _ = (prefix, max_age);
+        Ok(0)
+    }
+    /// The store's folder, when it is a local one.
+    fn local_root(&self) -> Option<&Path>;
+    /// A path-like name of `key` for messages (`/data/datasets/x/CURRENT`,
+    /// `s3://bucket/prefix/datasets/x/CURRENT`).
+    fn display_path(&self, key: &str) -> PathBuf {
+        PathBuf::from(format!("{}/{key}", self.describe().trim_end_matches('/')))
+    }
+}
+
+pub(crate) fn check_key(key: &str) -> Result<()> {
+    if key.is_empty()
+        || key.starts_with('/')
+        || key.contains('\\')
+        || key
+            .split('/')
+            .any(|c| c.is_empty() || c == "." || c == "..")
+    {
+        return Err(Error::Store(format!("'{key}' is not a valid key")));
+    }
+    Ok(())
+}

@@ -1,0 +1,226 @@
+//! The S3 store, on `object_store`'s client.
+
+use super::{check_key, ObjectMeta, Store};
+use crate::error::{Error, Result};
+use futures_util::TryStreamExt;
+use object_store::{ObjectStore, ObjectStoreExt};
+use std::path::{Path, PathBuf};
+
+/// A store in an S3-compatible bucket (see the module doc).
+pub struct S3Store {
+    store: object_store::aws::AmazonS3,
+    bucket: String,
+    prefix: String,
+    rt: tokio::runtime::Runtime,
+}
+
+impl std::fmt::Debug for S3Store {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "S3Store(s3://{}/{})", self.bucket, self.prefix)
+    }
+}
+
+impl S3Store {
+    /// The bucket with the endpoint and credentials of the standard `AWS_*` variables.
+    pub fn from_env(bucket: &str, prefix: &str) -> Result<Self> {
+        Self::from_vars(bucket, prefix, std::env::vars())
+    }
+
+    /// The bucket with the endpoint and credentials of the given `AWS_*` variables (the
+    /// process's environment is not read).
+    pub fn from_vars(
+        bucket: &str,
+        prefix: &str,
+        vars: impl IntoIterator<Item = (String, String)>,
+    ) -> Result<Self> {
+        use object_store::aws::{AmazonS3Builder, AmazonS3ConfigKey, S3ConditionalPut};
+        let mut b = AmazonS3Builder::new()
+            .with_bucket_name(bucket)
+            .with_conditional_put(S3ConditionalPut::ETagMatch);
+        let mut region = false;
+        for (k, v) in vars {
+            if k == "AWS_ENDPOINT_URL" {
+                b = b.with_endpoint(v);
+            } else if k.starts_with("AWS_") {
+                region |= k == "AWS_REGION" || k == "AWS_DEFAULT_REGION";
+                if let Ok(key) = k.to_ascii_lowercase().parse::<AmazonS3ConfigKey>() {
+                    b = b.with_config(key, v);
+                }
+            }
+        }
+        if !region {
+            b = b.with_region("us-east-1");
+        }
+        let store = b.build().map_err(|e| {
+            Error::Store(format!(
+                "s3://{bucket}: {e} (set AWS_ENDPOINT_URL, AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY; AWS_ALLOW_HTTP=true for http)"
+            ))
+        })?;
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(|e| Error::Store(format!("starting the S3 client's runtime: {e}")))?;
+        Ok(Self {
+            store,
+            bucket: bucket.to_string(),
+            prefix: prefix.trim_matches('/').to_string(),
+            rt,
+        })
+    }
+
+    fn path(&self, key: &str) -> Result<object_store::path::Path> {
+        check_key(key)?;
+        let full = if self.prefix.is_empty() {
+            key.to_string()
+        } else {
+            format!("{}/{key}", self.prefix)
+        };
+        object_store::path::Path::parse(&full)
+            .map_err(|e| Error::Store(format!("'{key}' is not a valid key: {e}")))
+    }
+
+    fn err(&self, key: &str, what: &str, e: object_store::Error) -> Error {
+        Error::Store(format!(
+            "s3://{}/{}: {what} {key}: {e}",
+            self.bucket, self.prefix
+        ))
+    }
+
+    fn key_of(&self, p: &object_store::path::Path) -> String {
+        let s = p.as_ref();
+        match self.prefix.is_empty() {
+            true => s.to_string(),
+            false => s
+                .strip_prefix(&format!("{}/", self.prefix))
+                .unwrap_or(s)
+                .to_string(),
+        }
+    }
+
+    fn put_mode(
+        &self,
+        key: &str,
+        bytes: &[u8],
+        mode: object_store::PutMode,
+    ) -> Result<Option<String>> {
+        let p = self.path(key)?;
+        let payload = object_store::PutPayload::from(bytes.to_vec());
+        let opts = object_store::PutOptions {
+            mode,
+            ..Default::default()
+        };
+        match self.rt.block_on(self.store.put_opts(&p, payload, opts)) {
+            Ok(r) => Ok(Some(r.e_tag.unwrap_or_default())),
+            Err(object_store::Error::AlreadyExists { .. })
+            | Err(object_store::Error::Precondition { .. }) => Ok(None),
+            Err(e) => Err(self.err(key, "writing", e)),
+        }
+    }
+}
+
+impl Store for S3Store {
+    fn describe(&self) -> String {
+        format!("s3://{}/{}", self.bucket, self.prefix)
+    }
+
+    fn get(&self, key: &str) -> Result<Option<(Vec<u8>, String)>> {
+        let p = self.path(key)?;
+        let r = self.rt.block_on(async {
+            match self.store.get(&p).await {
+                Ok(r) => {
+                    let etag = r.meta.e_tag.clone().unwrap_or_default();
+                    r.bytes().await.map(|b| Some((b.to_vec(), etag)))
+                }
+                Err(object_store::Error::NotFound { .. }) => Ok(None),
+                Err(e) => Err(e),
+            }
+        });
+        r.map_err(|e| self.err(key, "reading", e))
+    }
+
+    fn head(&self, key: &str) -> Result<Option<ObjectMeta>> {
+        let p = self.path(key)?;
+        match self.rt.block_on(self.store.head(&p)) {
+            Ok(m) => Ok(Some(ObjectMeta {
+                key: key.to_string(),
+                size: m.size,
+                etag: m.e_tag.unwrap_or_default(),
+            })),
+            Err(object_store::Error::NotFound { .. }) => Ok(None),
+            Err(e) => Err(self.err(key, "reading", e)),
+        }
+    }
+
+    fn put(&self, key: &str, bytes: &[u8]) -> Result<String> {
+        self.put_mode(key, bytes, object_store::PutMode::Overwrite)
+            .map(Option::unwrap_or_default)
+    }
+
+    fn put_if_absent(&self, key: &str, bytes: &[u8]) -> Result<Option<String>> {
+        self.put_mode(key, bytes, object_store::PutMode::Create)
+    }
+
+    fn put_if_match(&self, key: &str, bytes: &[u8], etag: &str) -> Result<Option<String>> {
+        let v = object_store::UpdateVersion {
+            e_tag: Some(etag.to_string()),
+            version: None,
+        };
+        self.put_mode(key, bytes, object_store::PutMode::Update(v))
+    }
+
+    fn list(&self, prefix: &str) -> Result<Vec<ObjectMeta>> {
+        let trimmed = prefix.trim_end_matches('/');
+        let p = match (self.prefix.is_empty(), trimmed.is_empty()) {
+            (true, true) => None,
+            (true, false) => Some(object_store::path::Path::from(trimmed)),
+            (false, true) => Some(object_store::path::Path::from(self.prefix.as_str())),
+            (false, false) => Some(object_store::path::Path::from(format!(
+                "{}/{trimmed}",
+                self.prefix
+            ))),
+        };
+        let metas: Vec<object_store::ObjectMeta> = self
+            .rt
+            .block_on(self.store.list(p.as_ref()).try_collect())
+            .map_err(|e| self.err(prefix, "listing", e))?;
+        let mut out: Vec<ObjectMeta> = metas
+            .into_iter()
+            .map(|m| ObjectMeta {
+                key: self.key_of(&m.location),
+                size: m.size,
+                etag: m.e_tag.unwrap_or_default(),
+            })
+            .collect();
+        out.sort_by(|a, b| a.key.cmp(&b.key));
+        Ok(out)
+    }
+
+    fn delete(&self, key: &str) -> Result<()> {
+        let p = self.path(key)?;
+        match self.rt.block_on(self.store.delete(&p)) {
+            Ok(()) | Err(object_store::Error::NotFound { .. }) => Ok(()),
+            Err(e) => Err(self.err(key, "removing", e)),
+        }
+    }
+
+    fn copy(&self, from: &str, to: &str) -> Result<()> {
+        let (a, b) = (self.path(from)?, self.path(to)?);
+        self.rt
+            .block_on(self.store.copy(&a, &b))
+            .map_err(|e| self.err(from, "copying", e))
+    }
+
+    fn put_file(&self, key: &str, path: &Path) -> Result<String> {
+        let bytes = std::fs::read(path)
+            .map_err(|e| Error::Store(format!("{}: reading: {e}", path.display())))?;
+        self.put(key, &bytes)
+    }
+
+    fn staging_root(&self) -> PathBuf {
+        std::env::temp_dir().join("beed-staging")
+    }
+
+    fn local_root(&self) -> Option<&Path> {
+        None
+    }
+}
