@@ -153,9 +153,12 @@ const COLLECT_AFTER_HELP: &str = r#"The authors' released code differs from the 
 
 #[derive(Args, Clone)]
 struct CollectArgs {
-    /// Data folder (datasets/ and runs/ live under it).
-    #[arg(long, default_value = "data", value_parser = daemon::location::parse_data_dir)]
-    data_dir: PathBuf,
+    /// Data location (datasets/ and runs/ live under it): a folder, or s3://bucket/prefix
+    /// (endpoint and credentials from AWS_ENDPOINT_URL, AWS_ACCESS_KEY_ID,
+    /// AWS_SECRET_ACCESS_KEY, AWS_REGION, AWS_ALLOW_HTTP; run folders are then mirrored to the
+    /// bucket from a working copy under ~/.cache/beed/s3/).
+    #[arg(long, default_value = "data", value_parser = daemon::location::parse_collect_dir)]
+    data_dir: daemon::location::DataDir,
     /// A run.toml with any of the fields below (flags given here override it).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -325,7 +328,7 @@ fn build_config(a: &CollectArgs) -> Result<RunConfig> {
     if let Some(p) = &a.robot {
         cfg.robot = Some(read_robot(p)?);
     }
-    cfg.resolve_example_set(&a.data_dir)?;
+    cfg.resolve_example_set(a.data_dir.local_root())?;
     cfg.resolve(runs::now_unix())?;
     Ok(cfg)
 }
@@ -440,10 +443,11 @@ fn worker_run(a: &CollectArgs, w: &str) -> Result<RunDir> {
     a2.run_id = Some(format!("{job}-w{n}"));
     a2.seed = Some(a.seed.unwrap_or(0) + n);
     let cfg = build_config(&a2)?;
-    let run = RunDir::new(&a.data_dir, &cfg.run_id);
-    if !run.path.join("config.toml").exists() {
+    let run = RunDir::in_data(&a.data_dir, &cfg.run_id);
+    if !run.exists()? {
         return RunDir::create(&a.data_dir, &cfg);
     }
+    run.pull()?;
     let old = run.config()?;
     for (what, was, now) in [
         ("domain", &old.domain, &cfg.domain),
@@ -476,9 +480,13 @@ fn collect_cmd(a: CollectArgs) -> Result<()> {
     let run = match (&a.resume, &a.worker) {
         (Some(_), Some(_)) => anyhow::bail!("give --resume or --worker, not both"),
         (Some(id), None) => {
-            let run = RunDir::new(&a.data_dir, id);
+            let run = RunDir::in_data(&a.data_dir, id);
+            if !run.exists()? {
+                anyhow::bail!("no run '{id}' in {}", a.data_dir);
+            }
+            run.pull()?;
             run.config()
-                .with_context(|| format!("no run '{id}' in {}", a.data_dir.display()))?;
+                .with_context(|| format!("reading run '{id}' in {}", a.data_dir))?;
             run
         }
         (None, Some(w)) => worker_run(&a, w)?,
@@ -540,7 +548,7 @@ fn collect_cmd(a: CollectArgs) -> Result<()> {
         anyhow::bail!(
             "{}\n  resume with: beed collect --data-dir {} --resume {}",
             state.error.as_deref().unwrap_or("paused"),
-            a.data_dir.display(),
+            a.data_dir,
             state.run_id
         );
     }

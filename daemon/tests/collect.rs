@@ -1,6 +1,7 @@
 //! Real collection runs with the `tiny` preset: real MuJoCo, real libtorch, real files.
 
 use daemon::collect::{self, config::RunConfig, control::RunControl};
+use daemon::location::DataDir;
 use daemon::runs::{RunDir, RunStatus};
 use schema::{DatasetReader, VersionSel};
 use std::process::Command;
@@ -28,9 +29,14 @@ fn every_method_on_every_domain_collects_a_dataset_that_verifies() {
     for domain in ["blocks", "door", "drawer"] {
         for method in ["bee", "disagreement", "smm", "random"] {
             let cfg = tiny(domain, method, 3);
-            let run = RunDir::create(data.path(), &cfg).unwrap();
-            let state =
-                collect::run(data.path(), &run, &RunControl::default(), &mut |_| {}).unwrap();
+            let run = RunDir::create(&DataDir::Local(data.path().to_path_buf()), &cfg).unwrap();
+            let state = collect::run(
+                &DataDir::Local(data.path().to_path_buf()),
+                &run,
+                &RunControl::default(),
+                &mut |_| {},
+            )
+            .unwrap();
             assert_eq!(state.status, RunStatus::Finished, "{domain}/{method}");
             assert_eq!(state.episodes_done, 3);
             let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
@@ -64,17 +70,22 @@ fn every_method_on_every_domain_collects_a_dataset_that_verifies() {
 fn a_stopped_run_commits_what_is_complete_and_resumes() {
     let data = tempfile::tempdir().unwrap();
     let cfg = tiny("blocks", "bee", 4);
-    let run = RunDir::create(data.path(), &cfg).unwrap();
+    let run = RunDir::create(&DataDir::Local(data.path().to_path_buf()), &cfg).unwrap();
     let control = RunControl::default();
     let mut seen = 0;
-    let state = collect::run(data.path(), &run, &control, &mut |ev| {
-        if let collect::RunEvent::Episode(_) = ev {
-            seen += 1;
-            if seen == 2 {
-                control.request_stop(collect::control::StopMode::Finish);
+    let state = collect::run(
+        &DataDir::Local(data.path().to_path_buf()),
+        &run,
+        &control,
+        &mut |ev| {
+            if let collect::RunEvent::Episode(_) = ev {
+                seen += 1;
+                if seen == 2 {
+                    control.request_stop(collect::control::StopMode::Finish);
+                }
             }
-        }
-    })
+        },
+    )
     .unwrap();
     assert_eq!(state.status, RunStatus::Stopped);
     assert_eq!(state.episodes_done, 2);
@@ -84,7 +95,13 @@ fn a_stopped_run_commits_what_is_complete_and_resumes() {
         2,
         "the stop cut a version with both episodes"
     );
-    let state = collect::run(data.path(), &run, &RunControl::default(), &mut |_| {}).unwrap();
+    let state = collect::run(
+        &DataDir::Local(data.path().to_path_buf()),
+        &run,
+        &RunControl::default(),
+        &mut |_| {},
+    )
+    .unwrap();
     assert_eq!(state.status, RunStatus::Finished);
     let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
     let idx: Vec<u64> = r

@@ -3,6 +3,7 @@
 //! and robot runs commit datasets that verify, without losing a committed episode.
 
 use daemon::collect::{self, config::RunConfig, control::RunControl};
+use daemon::location::DataDir;
 use daemon::runs::{RunDir, RunStatus};
 use robot::fake::{self, FakeBridge, FakeConfig, Faults};
 use robot::{PandaEnv, RobotConfig};
@@ -261,8 +262,14 @@ fn a_tiny_bee_run_on_the_fake_robot_commits_a_dataset_that_verifies() {
     examples(&b, &data.path().join("photos"));
     let cfg = robot_run(&b, &data.path().join("photos"), "panda-ok", 3);
     assert_eq!(cfg.domain, "panda");
-    let run = RunDir::create(data.path(), &cfg).unwrap();
-    let st = collect::run(data.path(), &run, &RunControl::default(), &mut |_| {}).unwrap();
+    let run = RunDir::create(&DataDir::Local(data.path().to_path_buf()), &cfg).unwrap();
+    let st = collect::run(
+        &DataDir::Local(data.path().to_path_buf()),
+        &run,
+        &RunControl::default(),
+        &mut |_| {},
+    )
+    .unwrap();
     assert_eq!(st.status, RunStatus::Finished, "{:?}", st.error);
     assert_eq!(
         st.interaction_rate_100, None,
@@ -306,8 +313,14 @@ fn a_user_stop_mid_run_pauses_keeps_every_episode_and_resumes() {
     let b = bridge(&["user_stop_at=150"]);
     examples(&b, &data.path().join("photos"));
     let cfg = robot_run(&b, &data.path().join("photos"), "panda-stop", 3);
-    let run = RunDir::create(data.path(), &cfg).unwrap();
-    let st = collect::run(data.path(), &run, &RunControl::default(), &mut |_| {}).unwrap();
+    let run = RunDir::create(&DataDir::Local(data.path().to_path_buf()), &cfg).unwrap();
+    let st = collect::run(
+        &DataDir::Local(data.path().to_path_buf()),
+        &run,
+        &RunControl::default(),
+        &mut |_| {},
+    )
+    .unwrap();
     assert_eq!(st.status, RunStatus::Paused);
     let why = st.error.clone().unwrap();
     assert!(why.contains("user stop") && why.contains("resume"), "{why}");
@@ -326,7 +339,13 @@ fn a_user_stop_mid_run_pauses_keeps_every_episode_and_resumes() {
     assert!(t.contains("49 of 100") && t.contains("user stop"), "{t}");
     // A person releases the stop; the run goes on with the next episode index.
     b.release_user_stop();
-    let st = collect::run(data.path(), &run, &RunControl::default(), &mut |_| {}).unwrap();
+    let st = collect::run(
+        &DataDir::Local(data.path().to_path_buf()),
+        &run,
+        &RunControl::default(),
+        &mut |_| {},
+    )
+    .unwrap();
     assert_eq!(st.status, RunStatus::Finished, "{:?}", st.error);
     let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
     r.verify().unwrap();
@@ -391,8 +410,14 @@ fn no_fault_loses_a_committed_episode() {
         let b = bridge(faults);
         examples(&b, &data.path().join("photos"));
         let cfg = robot_run(&b, &data.path().join("photos"), &format!("fault-{i}"), 2);
-        let run = RunDir::create(data.path(), &cfg).unwrap();
-        let st = collect::run(data.path(), &run, &RunControl::default(), &mut |_| {}).unwrap();
+        let run = RunDir::create(&DataDir::Local(data.path().to_path_buf()), &cfg).unwrap();
+        let st = collect::run(
+            &DataDir::Local(data.path().to_path_buf()),
+            &run,
+            &RunControl::default(),
+            &mut |_| {},
+        )
+        .unwrap();
         assert_eq!(st.status, *status, "{faults:?}: {:?}", st.error);
         let why = st.error.clone().unwrap_or_default();
         for w in *words {
@@ -536,14 +561,26 @@ fn an_episode_committed_ahead_of_its_checkpoint_is_kept_on_resume() {
     let b = bridge(&["user_stop_at=150"]);
     examples(&b, &data.path().join("photos"));
     let cfg = robot_run(&b, &data.path().join("photos"), "panda-crash", 3);
-    let run = RunDir::create(data.path(), &cfg).unwrap();
-    let st = collect::run(data.path(), &run, &RunControl::default(), &mut |_| {}).unwrap();
+    let run = RunDir::create(&DataDir::Local(data.path().to_path_buf()), &cfg).unwrap();
+    let st = collect::run(
+        &DataDir::Local(data.path().to_path_buf()),
+        &run,
+        &RunControl::default(),
+        &mut |_| {},
+    )
+    .unwrap();
     assert_eq!(st.status, RunStatus::Paused);
     // As if the process had died before the checkpoint counted the truncated episode.
     let meta = run.checkpoint().join("meta.json");
     std::fs::write(&meta, r#"{"episodes_done": 1}"#).unwrap();
     b.release_user_stop();
-    let st = collect::run(data.path(), &run, &RunControl::default(), &mut |_| {}).unwrap();
+    let st = collect::run(
+        &DataDir::Local(data.path().to_path_buf()),
+        &run,
+        &RunControl::default(),
+        &mut |_| {},
+    )
+    .unwrap();
     assert_eq!(st.status, RunStatus::Finished, "{:?}", st.error);
     let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
     r.verify().unwrap();

@@ -13,12 +13,13 @@ pub mod episode;
 pub mod examples;
 pub mod metrics;
 
+use crate::location::DataDir;
 use crate::runs::{now_unix, RunDir, RunState, RunStatus};
 use anyhow::{anyhow, Context, Result};
 use bee::{EpisodeData, Explorer, Replay};
 use control::{RunControl, StopMode};
 use metrics::EpisodeRow;
-use schema::{Dataset, DatasetReader, Provenance, VersionSel, Writer, WriterInfo};
+use schema::{Provenance, Writer, WriterInfo};
 use std::path::Path;
 use std::time::Instant;
 
@@ -72,7 +73,7 @@ fn save_checkpoint(run: &RunDir, explorer: &Explorer, episodes_done: usize) -> R
     std::fs::rename(&tmp, &dir)?;
     std::fs::File::open(&run.path)?.sync_all()?;
     let _ = std::fs::remove_dir_all(&old);
-    Ok(())
+    run.push_checkpoint(episodes_done)
 }
 
 /// Finds the newest complete checkpoint (a crash during the swap leaves `checkpoint.old`).
@@ -92,7 +93,7 @@ type Committed = (usize, EpisodeData, f32);
 /// transitions where the live buffer held T, and a resume cannot be exact.
 fn committed_episodes(
     writer: &mut Writer,
-    data_dir: &Path,
+    data: &DataDir,
     dataset: &str,
     run_id: &str,
     range: std::ops::Range<usize>,
@@ -106,7 +107,7 @@ fn committed_episodes(
     if writer.current_version().is_none() {
         return Ok((Vec::new(), true));
     }
-    let reader = DatasetReader::open(data_dir, dataset, VersionSel::Current)?;
+    let reader = data.open_reader(dataset)?;
     let mut out = Vec::new();
     let mut exact = true;
     for e in reader
@@ -185,14 +186,14 @@ fn provenance(
 /// Runs (or resumes) the run in `run`, until it has every episode or is asked to stop.
 /// `on_event` sees progress. Returns the final state, which is also saved in the run folder.
 pub fn run(
-    data_dir: &Path,
+    data: &DataDir,
     run: &RunDir,
     control: &RunControl,
     on_event: &mut dyn FnMut(&RunEvent),
 ) -> Result<RunState> {
     let cfg = run.config()?;
     let mut state = run.state()?.unwrap_or_else(|| RunState::pending(&cfg));
-    match run_inner(data_dir, run, &cfg, control, on_event, &mut state) {
+    match run_inner(data, run, &cfg, control, on_event, &mut state) {
         Ok(()) => Ok(state),
         Err(e) => {
             state.status = RunStatus::Failed;
@@ -205,7 +206,7 @@ pub fn run(
 }
 
 fn run_inner(
-    data_dir: &Path,
+    data: &DataDir,
     run: &RunDir,
     cfg: &config::RunConfig,
     control: &RunControl,
@@ -218,13 +219,11 @@ fn run_inner(
     let is_robot = cfg.robot.is_some();
     let spec = env.env().spec();
     let (h, w) = (spec.image.height as usize, spec.image.width as usize);
-    let mut writer = Dataset::create_or_open(
-        data_dir,
+    let mut writer = data.open_writer(
         &cfg.dataset,
         &spec,
         WriterInfo::new("beed", env!("CARGO_PKG_VERSION")),
-    )
-    .with_context(|| format!("opening dataset '{}'", cfg.dataset))?;
+    )?;
     let ex = examples::for_run(
         &mut env,
         &run.examples(),
@@ -233,6 +232,7 @@ fn run_inner(
         cfg.seed,
         cfg.example_style,
     )?;
+    run.push_dir("examples")?;
     let recent = bee_cfg.recent_episodes;
     let mut explorer = Explorer::new(bee_cfg, (h, w), spec.action_dim(), ex.frames, cfg.seed)?;
     state.warning = explorer.precision_warning().map(str::to_string);
@@ -276,13 +276,8 @@ fn run_inner(
     let mut replay = Replay::new(recent, h * w * 3, spec.action_dim());
     let from = trained.saturating_sub(replay.capacity());
     // One read of the dataset gives both the buffer's episodes and those ahead of the checkpoint.
-    let (episodes, exact) = committed_episodes(
-        &mut writer,
-        data_dir,
-        &cfg.dataset,
-        &cfg.run_id,
-        from..start,
-    )?;
+    let (episodes, exact) =
+        committed_episodes(&mut writer, data, &cfg.dataset, &cfg.run_id, from..start)?;
     let (held, ahead): (Vec<_>, Vec<_>) = episodes.into_iter().partition(|e| e.0 < trained);
     for (_, e, _) in held {
         replay.push(e);
@@ -292,6 +287,9 @@ fn run_inner(
         state.add_warning(INEXACT_RESUME);
     }
     let mut rows = metrics::load_and_truncate(&run.metrics_csv(), trained)?;
+    if run.metrics_csv().exists() {
+        run.push("metrics.csv")?;
+    }
     for (j, e, mean_reward) in ahead {
         replay.push(e);
         let stats = explorer.train(&replay, j + 1);
@@ -315,6 +313,7 @@ fn run_inner(
         };
         rows.push(row.clone());
         metrics::append(&run.metrics_csv(), &row)?;
+        run.push("metrics.csv")?;
     }
     let config_json = serde_json::to_value(cfg)?;
     state.status = RunStatus::Running;
@@ -421,6 +420,7 @@ fn run_inner(
         row.interaction_rate_100 = metrics::rate_100(&rows);
         *rows.last_mut().expect("just pushed") = row.clone();
         metrics::append(&run.metrics_csv(), &row)?;
+        run.push("metrics.csv")?;
         if cfg.method == bee::Method::Bee
             && metrics::discriminators_at_chance(&rows)
             && !state
@@ -437,6 +437,7 @@ fn run_inner(
                 &format!("{} ({})", cfg.method.as_str(), cfg.domain),
                 &rows,
             )?;
+            run.push("interaction.png")?;
         }
         state.episodes_done = i + 1;
         state.interaction_rate_100 = (!is_robot).then_some(row.interaction_rate_100);
@@ -470,6 +471,7 @@ fn run_inner(
             &format!("{} ({})", cfg.method.as_str(), cfg.domain),
             &rows,
         )?;
+        run.push("interaction.png")?;
     }
     if let Some(why) = paused {
         // Stop the arm before anyone walks up to it (the bridge's watchdog would too).

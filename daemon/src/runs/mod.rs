@@ -1,16 +1,26 @@
 //! The on-disk run folders: `<data dir>/runs/<run-id>/` holds `config.toml` (as resolved),
 //! `state.json` (status and progress, replaced atomically), `checkpoint/` (models, optimizers),
 //! `examples/` (the example images used), `metrics.csv` and `interaction.png`.
+//!
+//! With a bucket as the data location, the folder is a local working copy mirrored to
+//! `runs/<run-id>/` in the bucket after each write: files are put whole (a `metrics.csv`
+//! append becomes a rewrite of the object), and a checkpoint goes to a new prefix
+//! `checkpoints/<n>/` that the pointer `checkpoint.json` then names (the atomic swap of the
+//! local folder becomes new prefix + pointer). A collector rescheduled onto another machine
+//! pulls the folder back and resumes from that checkpoint.
 
 mod state;
 
 pub use state::{RunState, RunStatus};
 
 use crate::collect::config::RunConfig;
+use crate::location::DataDir;
 use anyhow::{Context, Result};
+use schema::store::Store;
 use std::fs;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Writes `bytes` to `path` through a temporary file, fsync and rename, then fsyncs the folder.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -44,35 +54,166 @@ pub fn now_unix() -> u64 {
 /// One run's folder.
 #[derive(Clone, Debug)]
 pub struct RunDir {
-    /// `<data dir>/runs/<run-id>`.
+    /// `<data dir>/runs/<run-id>` (for a bucket, the local working copy).
     pub path: PathBuf,
+    /// The bucket the folder is mirrored to, and its key prefix `runs/<run-id>`.
+    remote: Option<(Arc<dyn Store>, String)>,
 }
 
+/// Key (under a run's prefix) of the pointer to its newest complete checkpoint.
+const CHECKPOINT_POINTER: &str = "checkpoint.json";
+
 impl RunDir {
-    /// The folder of run `id` under `data_dir`.
+    /// The folder of run `id` under the local `data_dir`.
     pub fn new(data_dir: &Path, id: &str) -> Self {
         Self {
             path: data_dir.join("runs").join(id),
+            remote: None,
+        }
+    }
+
+    /// The folder of run `id` in `data`: local, or a working copy mirrored to the bucket.
+    pub fn in_data(data: &DataDir, id: &str) -> Self {
+        let mut r = Self::new(data.local_root(), id);
+        r.remote = data.remote().map(|s| (s.clone(), format!("runs/{id}")));
+        r
+    }
+
+    /// Whether the run exists (its config is stored, in the bucket when remote).
+    pub fn exists(&self) -> Result<bool> {
+        match &self.remote {
+            None => Ok(self.path.join("config.toml").exists()),
+            Some((s, p)) => Ok(s.head(&format!("{p}/config.toml"))?.is_some()),
         }
     }
 
     /// Creates the folder and stores the resolved config; fails if the run already exists.
-    pub fn create(data_dir: &Path, cfg: &RunConfig) -> Result<Self> {
-        let dir = Self::new(data_dir, &cfg.run_id);
-        if dir.path.join("config.toml").exists() {
-            anyhow::bail!(
-                "run {} already exists in {}: resume it instead",
-                cfg.run_id,
-                dir.path.display()
-            );
+    pub fn create(data: &DataDir, cfg: &RunConfig) -> Result<Self> {
+        let dir = Self::in_data(data, &cfg.run_id);
+        let exists = || {
+            anyhow::anyhow!(
+                "run {} already exists in {data}: resume it instead",
+                cfg.run_id
+            )
+        };
+        if dir.exists()? {
+            return Err(exists());
+        }
+        if dir.remote.is_some() {
+            // A stale working copy of an earlier run with this id (removed from the bucket).
+            let _ = fs::remove_dir_all(&dir.path);
         }
         fs::create_dir_all(&dir.path)
             .with_context(|| format!("creating {}", dir.path.display()))?;
-        write_atomic(
-            &dir.path.join("config.toml"),
-            toml::to_string(cfg)?.as_bytes(),
-        )?;
+        let text = toml::to_string(cfg)?;
+        if let Some((s, p)) = &dir.remote {
+            // Two machines creating one run id: exactly one wins.
+            if s.put_if_absent(&format!("{p}/config.toml"), text.as_bytes())?
+                .is_none()
+            {
+                return Err(exists());
+            }
+        }
+        write_atomic(&dir.path.join("config.toml"), text.as_bytes())?;
         Ok(dir)
+    }
+
+    /// Copies the file `rel` of the working copy to the bucket (nothing when local).
+    pub fn push(&self, rel: &str) -> Result<()> {
+        let Some((s, p)) = &self.remote else {
+            return Ok(());
+        };
+        let path = self.path.join(rel);
+        let bytes = fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+        s.put(&format!("{p}/{rel}"), &bytes)
+            .with_context(|| format!("mirroring {} to the bucket", path.display()))?;
+        Ok(())
+    }
+
+    /// Copies every file of the folder `rel` of the working copy to the bucket.
+    pub fn push_dir(&self, rel: &str) -> Result<()> {
+        if self.remote.is_none() {
+            return Ok(());
+        }
+        for e in fs::read_dir(self.path.join(rel))? {
+            let e = e?;
+            if e.file_type()?.is_file() {
+                self.push(&format!("{rel}/{}", e.file_name().to_string_lossy()))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Stores the checkpoint of the working copy (after `episodes_done` episodes) in the bucket:
+    /// its files under a new prefix `checkpoints/<n>/`, then the pointer `checkpoint.json`
+    /// names it, then the previous prefix is deleted. A crash at any point leaves the pointer
+    /// on a complete checkpoint.
+    pub fn push_checkpoint(&self, episodes_done: usize) -> Result<()> {
+        let Some((s, p)) = &self.remote else {
+            return Ok(());
+        };
+        let new = format!("checkpoints/{episodes_done:06}");
+        for e in fs::read_dir(self.checkpoint())? {
+            let e = e?;
+            let name = e.file_name().to_string_lossy().into_owned();
+            let bytes = fs::read(e.path())?;
+            s.put(&format!("{p}/{new}/{name}"), &bytes)?;
+        }
+        let old = self.remote_checkpoint()?;
+        let pointer = serde_json::json!({ "episodes_done": episodes_done, "prefix": new });
+        s.put(
+            &format!("{p}/{CHECKPOINT_POINTER}"),
+            pointer.to_string().as_bytes(),
+        )?;
+        if let Some(old) = old.filter(|o| *o != new) {
+            for o in s.list(&format!("{p}/{old}/"))? {
+                s.delete(&o.key)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn remote_checkpoint(&self) -> Result<Option<String>> {
+        let Some((s, p)) = &self.remote else {
+            return Ok(None);
+        };
+        Ok(match s.get(&format!("{p}/{CHECKPOINT_POINTER}"))? {
+            None => None,
+            Some((b, _)) => serde_json::from_slice::<serde_json::Value>(&b)?["prefix"]
+                .as_str()
+                .map(str::to_string),
+        })
+    }
+
+    /// Makes the working copy the bucket's run folder (on a new machine, or after another
+    /// machine ran it): every file but checkpoints, then the checkpoint the pointer names.
+    /// Nothing when local.
+    pub fn pull(&self) -> Result<()> {
+        let Some((s, p)) = &self.remote else {
+            return Ok(());
+        };
+        let _ = fs::remove_dir_all(&self.path);
+        fs::create_dir_all(&self.path)?;
+        let ckpt = self.remote_checkpoint()?;
+        for o in s.list(&format!("{p}/"))? {
+            let rel = o.key[p.len() + 1..].to_string();
+            let local = match (rel.strip_prefix("checkpoints/"), &ckpt) {
+                (None, _) if rel == CHECKPOINT_POINTER => continue,
+                (None, _) => self.path.join(&rel),
+                (Some(_), Some(c)) if rel.starts_with(&format!("{c}/")) => {
+                    self.checkpoint().join(&rel[c.len() + 1..])
+                }
+                (Some(_), _) => continue,
+            };
+            let (bytes, _) = s
+                .get(&o.key)?
+                .with_context(|| format!("{} vanished while pulling the run", o.key))?;
+            if let Some(d) = local.parent() {
+                fs::create_dir_all(d)?;
+            }
+            write_atomic(&local, &bytes)?;
+        }
+        Ok(())
     }
 
     /// The stored config.
@@ -95,12 +236,13 @@ impl RunDir {
         }
     }
 
-    /// Replaces the state atomically.
+    /// Replaces the state atomically (and mirrors it).
     pub fn save_state(&self, s: &RunState) -> Result<()> {
         write_atomic(
             &self.path.join("state.json"),
             &serde_json::to_vec_pretty(s)?,
-        )
+        )?;
+        self.push("state.json")
     }
 
     /// The checkpoint folder.
@@ -133,7 +275,10 @@ pub fn list(data_dir: &Path) -> Result<Vec<RunDir>> {
             for e in rd {
                 let e = e?;
                 if e.path().join("config.toml").exists() {
-                    out.push(RunDir { path: e.path() });
+                    out.push(RunDir {
+                        path: e.path(),
+                        remote: None,
+                    });
                 }
             }
         }

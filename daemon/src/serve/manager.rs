@@ -269,7 +269,10 @@ impl RunManager {
                 cfg.run_id, cfg.run_id
             )));
         }
-        let run = match RunDir::create(&self.data_dir, &cfg) {
+        let run = match RunDir::create(
+            &crate::location::DataDir::Local(self.data_dir.clone()),
+            &cfg,
+        ) {
             Ok(r) => r,
             Err(e) => {
                 self.release(&cfg.run_id);
@@ -362,7 +365,12 @@ impl RunManager {
                 let _ = events.send(ServerEvent::Run(ev.clone()));
             };
             std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                collect::run(&self.data_dir, run, control, &mut on_event)
+                collect::run(
+                    &crate::location::DataDir::Local(self.data_dir.clone()),
+                    run,
+                    control,
+                    &mut on_event,
+                )
             }))
             .unwrap_or_else(|p| {
                 let msg = p
