@@ -34,15 +34,7 @@ impl std::fmt::Display for DataDir {
     }
 }
 
-/// beed's cache folder: `$BEED_CACHE`, else `~/.cache/beed`.
-pub fn cache_dir() -> PathBuf {
-    std::env::var_os("BEED_CACHE")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(std::env::var_os("HOME").unwrap_or_else(|| ".".into()))
-                .join(".cache/beed")
-        })
-}
+pub use schema::store::cache_dir;
 
 impl DataDir {
     /// Parses a folder path or `s3://bucket/prefix` (its client built from the `AWS_*`

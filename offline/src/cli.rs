@@ -138,7 +138,8 @@ struct EvalForesight {
 /// Where the data is and which version to read.
 #[derive(Args)]
 struct DataArgs {
-    /// Data folder that holds datasets/<name>/ (the --data-dir of `beed collect`).
+    /// Data folder that holds datasets/<name>/ (the --data-dir of `beed collect`), or
+    /// s3://bucket/prefix (the version is pulled into ~/.cache/beed/pulled/ first).
     #[arg(long, default_value = "data")]
     data_dir: PathBuf,
     /// Dataset and version: NAME (the CURRENT version) or NAME@vN, e.g. drawer-bee@v3

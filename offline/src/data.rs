@@ -59,7 +59,9 @@ impl std::str::FromStr for DatasetArg {
 }
 
 impl DatasetArg {
-    /// Opens the dataset version under data root `root`.
+    /// Opens the dataset version under data root `root`: a folder, or `s3://bucket/prefix`
+    /// (the version is then pulled, checked, into `$BEED_CACHE/pulled/`, default
+    /// `~/.cache/beed/pulled/`, and read from there).
     pub fn open(&self, root: &Path) -> Result<DatasetReader> {
         if let Some(p) = &self.path {
             return DatasetReader::open_version_dir(p).map_err(|err| OfflineError::Dataset {
@@ -73,7 +75,14 @@ impl DatasetArg {
             Some(v) => VersionSel::Pinned(v.clone()),
             None => VersionSel::Current,
         };
-        DatasetReader::open(root, &self.name, sel).map_err(|err| OfflineError::Dataset {
+        let opened = match root.to_str().map(str::parse::<schema::store::Location>) {
+            Some(Ok(loc @ schema::store::Location::S3 { .. })) => {
+                let cache = schema::store::cache_dir().join("pulled");
+                DatasetReader::open_location(&loc, &self.name, sel, &cache)
+            }
+            _ => DatasetReader::open(root, &self.name, sel),
+        };
+        opened.map_err(|err| OfflineError::Dataset {
             root: root.to_path_buf(),
             name: self.name.clone(),
             version: self.version.clone().unwrap_or_else(|| "CURRENT".into()),

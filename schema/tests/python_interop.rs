@@ -5,32 +5,12 @@
 
 mod common;
 
-use common::{episode, spec, writer};
+use common::{episode, spec, test_python, writer};
 use schema::{Dataset, Provenance};
 use serde_json::json;
 use sha2::Digest;
 use std::path::PathBuf;
 use std::process::Command;
-
-/// The test venv's python: `BEED_TEST_PYTHON`, else `$BEED_CACHE/venv-test` (default
-/// `~/.cache/beed/venv-test`). Missing is a failure, never a skip.
-pub fn test_python() -> PathBuf {
-    if let Some(p) = std::env::var_os("BEED_TEST_PYTHON") {
-        return PathBuf::from(p);
-    }
-    let cache = std::env::var_os("BEED_CACHE")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(std::env::var_os("HOME").expect("HOME is set")).join(".cache/beed")
-        });
-    let py = cache.join("venv-test/bin/python");
-    assert!(
-        py.exists(),
-        "the Python test venv is missing ({}): run scripts/setup.sh --test (or set BEED_TEST_PYTHON)",
-        py.display()
-    );
-    py
-}
 
 #[test]
 fn pyarrow_pandas_pillow_and_mcap_read_what_rust_wrote() {

@@ -84,6 +84,17 @@ impl Location {
     }
 }
 
+/// beed's cache folder (working copies of run folders, pulled versions): `$BEED_CACHE`, else
+/// `~/.cache/beed`.
+pub fn cache_dir() -> PathBuf {
+    std::env::var_os("BEED_CACHE")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(std::env::var_os("HOME").unwrap_or_else(|| ".".into()))
+                .join(".cache/beed")
+        })
+}
+
 /// An object's size and version tag.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct ObjectMeta {

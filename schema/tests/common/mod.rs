@@ -125,3 +125,24 @@ pub fn old_episode(spec: &EnvSpec, k: u64, len: usize) -> Episode {
         ..episode(spec, k, len)
     }
 }
+
+/// The test venv's python: `BEED_TEST_PYTHON`, else `$BEED_CACHE/venv-test` (default
+/// `~/.cache/beed/venv-test`). Missing is a failure, never a skip.
+pub fn test_python() -> std::path::PathBuf {
+    if let Some(p) = std::env::var_os("BEED_TEST_PYTHON") {
+        return std::path::PathBuf::from(p);
+    }
+    let cache = std::env::var_os("BEED_CACHE")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::PathBuf::from(std::env::var_os("HOME").expect("HOME is set"))
+                .join(".cache/beed")
+        });
+    let py = cache.join("venv-test/bin/python");
+    assert!(
+        py.exists(),
+        "the Python test venv is missing ({}): run scripts/setup.sh --test (or set BEED_TEST_PYTHON)",
+        py.display()
+    );
+    py
+}
