@@ -16,3 +16,5 @@ echo "==> cargo build (the end-to-end tests drive the real binaries)"
 cargo build --release --locked --workspace --bins
 echo "==> cargo test"
 cargo test --release --locked --workspace
+echo "==> pytest scripts/tests (the Ray launcher, on the release beed)"
+BEED_BIN="${CARGO_TARGET_DIR:-$root/target}/release/beed" "$BEED_CACHE/venv-test/bin/python" -m pytest -q scripts/tests

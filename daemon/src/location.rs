@@ -111,8 +111,8 @@ pub fn local_path(s: &str) -> Result<PathBuf> {
     if let Some((scheme, _)) = s.split_once("://") {
         if scheme.eq_ignore_ascii_case("s3") {
             bail!(
-                "'{s}': this build keeps data in local folders only (object storage is not \
-                 supported yet); give a local path"
+                "'{s}': this command keeps its data in a local folder (s3:// works with \
+                 beed collect, pull, verify and cut, and bee-offline); give a local path"
             );
         }
         bail!("'{s}': unknown location scheme '{scheme}://'; give a local folder path");
@@ -143,7 +143,7 @@ mod tests {
         assert_eq!(local_path("data").unwrap(), PathBuf::from("data"));
         assert_eq!(local_path("/tmp/x").unwrap(), PathBuf::from("/tmp/x"));
         let e = local_path("s3://bucket/prefix").unwrap_err().to_string();
-        assert!(e.contains("local folders only"), "{e}");
+        assert!(e.contains("local folder"), "{e}");
         let e = local_path("gs://b").unwrap_err().to_string();
         assert!(e.contains("unknown location scheme 'gs://'"), "{e}");
         assert!(local_path("").is_err());

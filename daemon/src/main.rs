@@ -87,6 +87,17 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Publish everything committed to a dataset (by any writer) as a new version, and print it.
+    ///
+    /// For launchers that run many `beed collect --worker` processes: after they end, one cut
+    /// makes sure the last version holds every committed episode.
+    Cut {
+        /// Data location (datasets/ lives under it): a folder or s3://bucket/prefix.
+        #[arg(value_parser = daemon::location::parse_location)]
+        data_dir: schema::store::Location,
+        /// Dataset name.
+        dataset: String,
+    },
     /// Check a dataset's versions against their manifests: every file's size and sha256.
     ///
     /// Names every bad file; the exit code is non-zero if any version fails.
@@ -367,6 +378,23 @@ fn pull_cmd(
     Ok(())
 }
 
+fn cut_cmd(data_dir: &schema::store::Location, dataset: &str) -> Result<()> {
+    let info = schema::WriterInfo::new("beed cut", env!("CARGO_PKG_VERSION"));
+    let mut w = schema::Dataset::open_existing(data_dir.open()?, dataset, info)
+        .with_context(|| format!("opening dataset '{dataset}' in {data_dir}"))?;
+    // Opening already publishes what is pending (recovery); this cut catches the rest.
+    let cut = w.cut_version(schema::Provenance {
+        reason: "beed cut".into(),
+        ..Default::default()
+    })?;
+    println!(
+        "{dataset}@{} holds {} episodes (every committed episode)",
+        cut.version,
+        w.published_episodes()
+    );
+    Ok(())
+}
+
 fn verify_cmd(data_dir: &schema::store::Location, dataset: &str) -> Result<()> {
     let (name, v) = daemon::tools::pull::parse_dataset(dataset)?;
     let checks = daemon::tools::verify::verify(data_dir, &name, v)?;
@@ -615,6 +643,7 @@ fn main() -> ExitCode {
             quiet,
         } => pull_cmd(&source, &dataset, &dir, token_file.as_deref(), quiet),
         Command::Verify { data_dir, dataset } => verify_cmd(&data_dir, &dataset),
+        Command::Cut { data_dir, dataset } => cut_cmd(&data_dir, &dataset),
         Command::Doctor { out, robot } => {
             let robot = match robot.map(|p| read_robot(&p)).transpose() {
                 Ok(r) => r,

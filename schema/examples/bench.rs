@@ -3,6 +3,8 @@
 //! included), next to a Python reader (pyarrow + Pillow) doing the same reads on the same files.
 //!
 //! `cargo run --release -p schema --example bench [-- --episodes 100 --windows 2000 --horizon 10]`
+//! `cargo run --release -p schema --example bench -- --store s3`: commit and cut against a local
+//! S3 server (SeaweedFS `weed mini`, from `scripts/setup.sh --test`) instead of the local disk.
 //! The Python peer is `bench/pyarrow_window_read.py`, run through `bench/python` (the venv of
 //! `scripts/setup.sh --bench`, or `BEED_BENCH_PYTHON`).
 
@@ -132,13 +134,21 @@ fn main() {
     let tmp = tempfile::tempdir().expect("temp dir");
     let root_path = keep.unwrap_or_else(|| tmp.path().to_path_buf());
     let root = &root_path;
+    let s3 = a.windows(2).any(|w| w[0] == "--store" && w[1] == "s3");
+    let weed = s3.then(|| s3test::Weed::start().expect("weed (scripts/setup.sh --test)"));
+    let store: std::sync::Arc<dyn schema::store::Store> = match &weed {
+        Some(wd) => std::sync::Arc::new(
+            schema::store::S3Store::from_vars(s3test::BUCKET, "bench", wd.vars()).expect("s3"),
+        ),
+        None => std::sync::Arc::new(schema::store::LocalStore::new(root)),
+    };
     println!(
         "dataset store benchmark: {n} episodes x 50 steps, 64x64 RGB, in {}",
-        root.display()
+        store.describe()
     );
     let eps: Vec<Episode> = (0..2 * n).map(|k| episode(&s, k, 50)).collect();
     let mut w =
-        Dataset::create_or_open(root, "bench", &s, WriterInfo::new("bench", "0")).expect("open");
+        Dataset::open_in(store.clone(), "bench", &s, WriterInfo::new("bench", "0")).expect("open");
     let mut commit_ms = Vec::new();
     for e in &eps[..n as usize] {
         let t = Instant::now();
@@ -146,7 +156,12 @@ fn main() {
         commit_ms.push(t.elapsed().as_secs_f64() * 1e3);
     }
     println!(
-        "commit one 50-step episode (MCAP zstd + fsync + rename + dir fsync): {}",
+        "commit one 50-step episode (MCAP zstd, put-if-absent: {}): {}",
+        if s3 {
+            "If-None-Match PUT"
+        } else {
+            "fsync + link + dir fsync"
+        },
         stats(commit_ms)
     );
     let t = Instant::now();
@@ -160,9 +175,18 @@ fn main() {
     w.cut_version(Provenance::default()).expect("cut");
     let cut2 = t.elapsed().as_secs_f64() * 1e3;
     println!(
-        "cut version v2 of {n} new episodes on top of {n} (old data hard-linked): {cut2:.1} ms"
+        "cut version v2 of {n} new episodes on top of {n} (old data {}): {cut2:.1} ms",
+        if s3 {
+            "copied server-side"
+        } else {
+            "hard-linked"
+        }
     );
     drop(w);
+    if s3 {
+        // Reads go through a pulled local copy; the local run measures them.
+        return;
+    }
 
     let r = DatasetReader::open(root, "bench", VersionSel::Current).expect("reader");
     let mut rng = Rng(7);

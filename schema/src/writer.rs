@@ -141,6 +141,23 @@ impl Dataset {
     }
 }
 
+impl Dataset {
+    /// Opens the existing dataset `name` in `store` for writing, with the env spec it records
+    /// (e.g. to cut a version of what other writers committed).
+    pub fn open_existing(store: Arc<dyn Store>, name: &str, info: WriterInfo) -> Result<Writer> {
+        Self::check_name(name)?;
+        let key = format!("{}/dataset.json", Self::prefix(name));
+        let path = store.display_path(&key);
+        let (bytes, _) = store.get(&key)?.ok_or_else(|| {
+            Error::NotFound(format!("no dataset '{name}' in {}", store.describe()))
+        })?;
+        let ds: DatasetFile =
+            serde_json::from_slice(&bytes).map_err(|e| Error::corrupt(&path, e))?;
+        crate::check_schema_version(&path, &ds.schema_version)?;
+        Self::open_in(store, name, &ds.spec, info)
+    }
+}
+
 /// One writer of a dataset (others may write it at the same time).
 pub struct Writer {
     pub(crate) store: Arc<dyn Store>,
@@ -254,6 +271,13 @@ impl Writer {
     /// The newest version this writer has seen published, if any.
     pub fn current_version(&self) -> Option<VersionId> {
         self.published.as_ref().map(|p| p.id)
+    }
+
+    /// Episodes in the newest version this writer has seen.
+    pub fn published_episodes(&self) -> u64 {
+        self.published
+            .as_ref()
+            .map_or(0, |p| p.manifest.total_episodes)
     }
 
     /// Key of `rel` inside the dataset.

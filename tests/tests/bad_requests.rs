@@ -309,21 +309,16 @@ fn conflicts_get_409_with_the_reason() {
             .status,
         201
     );
-    // Same dataset while `a` writes it.
-    let r = d.post_json("/v1/runs", &tiny_run("b", "shared", 5));
-    assert_eq!(r.status, 409, "{}", r.text());
-    assert!(
-        r.text().contains("being written by run 'a'"),
-        "{}",
-        r.text()
+    // A second run may write the same dataset (the commit protocol allows many writers); it
+    // ends after its 5 episodes, and a cut on request works while `a` writes.
+    assert_eq!(
+        d.post_json("/v1/runs", &tiny_run("b", "shared", 5)).status,
+        201
     );
-    assert!(
-        !data.join("runs/b").exists(),
-        "a refused run leaves nothing behind"
-    );
-    // Cutting a version while `a` writes it.
+    let v = d.wait_run("b", 300, |v| v["active"] == false);
+    assert_eq!(v["status"], "finished", "{v}");
     let r = d.post("/v1/datasets/shared/versions");
-    assert_eq!(r.status, 409, "{}", r.text());
+    assert!(r.status == 200 || r.status == 201, "{}", r.text());
     // A second run on another dataset fits the limit of 2; a third does not.
     assert_eq!(
         d.post_json("/v1/runs", &tiny_run("c", "other", 500)).status,
@@ -351,16 +346,6 @@ fn conflicts_get_409_with_the_reason() {
     assert_eq!(r.status, 409, "{}", r.text());
     assert!(r.text().contains("spaces differ"), "{}", r.text());
     assert!(!data.join("runs/f").exists());
-    // Another process (here: this test) holds a dataset's lock, as `beed collect` would.
-    let ext = schema::Dataset::dir(&data, "external");
-    std::fs::create_dir_all(&ext).unwrap();
-    let lock = std::fs::File::create(ext.join("LOCK")).unwrap();
-    lock.try_lock().unwrap();
-    let r = d.post_json("/v1/runs", &tiny_run("g", "external", 2));
-    assert_eq!(r.status, 409, "{}", r.text());
-    assert!(r.text().contains("another writer"), "{}", r.text());
-    assert!(!data.join("runs/g").exists());
-    drop(lock);
     // Nothing published was touched: every version of `shared` verifies.
     let dir = schema::Dataset::dir(&data, "shared");
     for v in schema::DatasetReader::versions(&dir).unwrap() {

@@ -193,9 +193,9 @@ fn pull_copies_checks_repairs_and_verify_names_bad_files() {
     );
 
     // Bad arguments say what to do.
-    let o = beed(&["pull", "s3://bucket/x", "pull-ds", out.to_str().unwrap()]);
+    let o = beed(&["pull", "gs://bucket/x", "pull-ds", out.to_str().unwrap()]);
     assert!(
-        !o.status.success() && text(&o).contains("local folders only"),
+        !o.status.success() && text(&o).contains("unknown location scheme"),
         "{}",
         text(&o)
     );

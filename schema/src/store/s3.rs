@@ -12,6 +12,8 @@ pub struct S3Store {
     bucket: String,
     prefix: String,
     rt: tokio::runtime::Runtime,
+    /// What to say with a failed request when no endpoint or credentials were given.
+    hint: &'static str,
 }
 
 impl std::fmt::Debug for S3Store {
@@ -37,8 +39,10 @@ impl S3Store {
         let mut b = AmazonS3Builder::new()
             .with_bucket_name(bucket)
             .with_conditional_put(S3ConditionalPut::ETagMatch);
-        let mut region = false;
+        let (mut region, mut endpoint, mut key) = (false, false, false);
         for (k, v) in vars {
+            endpoint |= k == "AWS_ENDPOINT_URL";
+            key |= k == "AWS_ACCESS_KEY_ID";
             if k == "AWS_ENDPOINT_URL" {
                 b = b.with_endpoint(v);
             } else if k.starts_with("AWS_") {
@@ -60,11 +64,16 @@ impl S3Store {
             .enable_all()
             .build()
             .map_err(|e| Error::Store(format!("starting the S3 client's runtime: {e}")))?;
+        let hint = match (endpoint, key) {
+            (true, true) => "",
+            _ => " (AWS_ENDPOINT_URL or AWS_ACCESS_KEY_ID is not set: set AWS_ENDPOINT_URL, AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY, and AWS_ALLOW_HTTP=true for a plain-http server)",
+        };
         Ok(Self {
             store,
             bucket: bucket.to_string(),
             prefix: prefix.trim_matches('/').to_string(),
             rt,
+            hint,
         })
     }
 
@@ -81,8 +90,8 @@ impl S3Store {
 
     fn err(&self, key: &str, what: &str, e: object_store::Error) -> Error {
         Error::Store(format!(
-            "s3://{}/{}: {what} {key}: {e}",
-            self.bucket, self.prefix
+            "s3://{}/{}: {what} {key}: {e}{}",
+            self.bucket, self.prefix, self.hint
         ))
     }
 

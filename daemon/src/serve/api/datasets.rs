@@ -106,22 +106,21 @@ pub async fn show(
     Ok(Json(out))
 }
 
-/// `POST /v1/datasets/{name}/versions`: publishes every committed episode not yet in a version.
-/// Refused with 409 while a run writes the dataset (that run cuts a version every
-/// `version_every` episodes and when it stops).
+/// `POST /v1/datasets/{name}/versions`: publishes every committed episode not yet in a version,
+/// also while runs write the dataset (cuts go through the dataset's claim protocol, so this
+/// cut and theirs never collide).
 pub async fn cut(
     State(st): State<AppState>,
     Path(name): Path<String>,
 ) -> Result<Response, ApiError> {
     blocking(move || {
         let dir = dataset_dir(&st, &name)?;
-        if let Some(run) = st.manager.writer_of(&name) {
-            return Err(ApiError::conflict(format!(
-                "dataset '{name}' is being written by run '{run}', which cuts a version every version_every episodes and when it stops: POST /v1/runs/{run}/stop to cut one now"
-            )));
-        }
         let spec = read_spec(&dir)?;
-        let mut w = schema::Writer::open(&dir, &spec, WriterInfo::new("beed serve", env!("CARGO_PKG_VERSION")))?;
+        let mut w = schema::Writer::open(
+            &dir,
+            &spec,
+            WriterInfo::new("beed serve", env!("CARGO_PKG_VERSION")),
+        )?;
         let cut = w
             .cut_version(Provenance {
                 reason: "request".into(),
@@ -137,7 +136,11 @@ pub async fn cut(
         if let Err(e) = storage::prune(&dir, &name, keep, &st.downloads) {
             tracing::warn!(dataset = name, error = %e, "retention failed");
         }
-        let status = if cut.created { StatusCode::CREATED } else { StatusCode::OK };
+        let status = if cut.created {
+            StatusCode::CREATED
+        } else {
+            StatusCode::OK
+        };
         Ok((
             status,
             Json(serde_json::json!({
