@@ -559,7 +559,16 @@ fn collect_cmd(a: CollectArgs) -> Result<()> {
             "cut dataset version {version} (+{new_episodes} episodes)"
         )),
     };
-    let state = collect::run(&a.data_dir, &run, &control, &mut on_event)?;
+    let state = collect::run(&a.data_dir, &run, &control, &mut on_event).map_err(|e| {
+        if disk_full(&e) {
+            e.context(format!(
+                "the disk under {} is full (nothing published is damaged): free some space, then resume with `beed collect --data-dir {} --resume {}`",
+                a.data_dir, a.data_dir, cfg.run_id
+            ))
+        } else {
+            e
+        }
+    })?;
     bar.finish();
     println!(
         "run {}: {:?}, {} of {} episodes, dataset '{}' version {}\n  metrics: {}\n  plot:    {}",
@@ -581,6 +590,18 @@ fn collect_cmd(a: CollectArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// Whether an error comes from a full disk (ENOSPC, or a quota: EDQUOT).
+fn disk_full(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| matches!(io.raw_os_error(), Some(28 | 122)))
+    }) || {
+        // Library errors that carry the OS error as text.
+        let text = format!("{e:#}");
+        text.contains("os error 28") || text.contains("StorageFull")
+    }
 }
 
 fn fake_bridge_cmd(a: FakeBridgeArgs) -> Result<()> {

@@ -380,15 +380,28 @@ impl Explorer {
     }
 }
 
-/// Saves a network's variables (`<stem>.safetensors`) and optimizer state (`<stem>.adam.ot`).
+/// Saves a network's variables (`<stem>.safetensors`) and optimizer state
+/// (`<stem>.adam.safetensors`). Both are safetensors, written in Rust: libtorch's zip writer
+/// (`.ot`) aborts the process when a write fails (its destructor throws on a full disk).
 pub fn save_trained<M>(t: &crate::world::Trained<M>, stem: &Path) -> Result<(), tch::TchError> {
     t.vs.save(stem.with_extension("safetensors"))?;
-    Tensor::save_multi(&t.opt.state(), stem.with_extension("adam.ot"))
+    let state: Vec<(String, Tensor)> = t
+        .opt
+        .state()
+        .into_iter()
+        .map(|(k, v)| (k, v.to_device(tch::Device::Cpu).contiguous()))
+        .collect();
+    Tensor::write_safetensors(&state, stem.with_extension("adam.safetensors"))
 }
 
-/// Restores what [`save_trained`] wrote.
+/// Restores what [`save_trained`] wrote (or, from checkpoints of older builds, the optimizer
+/// state in `<stem>.adam.ot`).
 pub fn load_trained<M>(t: &mut crate::world::Trained<M>, stem: &Path) -> Result<(), tch::TchError> {
     t.vs.load(stem.with_extension("safetensors"))?;
-    t.opt
-        .load_state(Tensor::load_multi(stem.with_extension("adam.ot"))?)
+    let st = stem.with_extension("adam.safetensors");
+    let state = match st.exists() {
+        true => Tensor::read_safetensors(st)?,
+        false => Tensor::load_multi(stem.with_extension("adam.ot"))?,
+    };
+    t.opt.load_state(state)
 }
