@@ -213,6 +213,25 @@ fn every_method_resumes_bit_identically_after_ctrl_c_and_kill_9() {
             &outcome(&data, method),
         );
 
+        // kill -9 after episode 3's metrics row is written, before the checkpoint counts it:
+        // the resume drops the row and collects episode 3 again.
+        let data = root.join("before-checkpoint");
+        let out = start_with(
+            &data,
+            &cfg,
+            None,
+            &[("BEED_FAULT_ABORT_BEFORE_CHECKPOINT", "3")],
+        )
+        .wait_with_output()
+        .unwrap();
+        assert!(!out.status.success(), "{method}: the fault did not fire");
+        resume(&data);
+        assert_same(
+            &format!("{method} after kill -9 between metrics and checkpoint"),
+            &want,
+            &outcome(&data, method),
+        );
+
         // kill -9 at a moment inside the run.
         let data = root.join("random");
         let mut child = start(&data, &cfg, None);

@@ -54,11 +54,10 @@ fn checkpoint_meta(dir: &Path) -> Option<usize> {
         .map(|v| v as usize)
 }
 
-/// Writes the explorer into `checkpoint.tmp/`, then swaps it in for `checkpoint/`.
-fn save_checkpoint(run: &RunDir, explorer: &Explorer, episodes_done: usize) -> Result<()> {
-    let dir = run.checkpoint();
-    let tmp = dir.with_extension("tmp");
-    let old = dir.with_extension("old");
+/// Writes the checkpoint after `episodes_done` episodes to `checkpoint.tmp`, fsynced; nothing
+/// refers to it until [`publish_checkpoint`].
+fn prepare_checkpoint(run: &RunDir, explorer: &Explorer, episodes_done: usize) -> Result<()> {
+    let tmp = run.checkpoint().with_extension("tmp");
     let _ = std::fs::remove_dir_all(&tmp);
     explorer.save(&tmp)?;
     let meta = serde_json::json!({ "episodes_done": episodes_done });
@@ -66,6 +65,15 @@ fn save_checkpoint(run: &RunDir, explorer: &Explorer, episodes_done: usize) -> R
     for e in std::fs::read_dir(&tmp)? {
         std::fs::File::open(e?.path())?.sync_all()?;
     }
+    Ok(())
+}
+
+/// Swaps the prepared checkpoint in (`checkpoint` → `checkpoint.old`, `checkpoint.tmp` →
+/// `checkpoint`; a crash in between leaves `.old`, which [`find_checkpoint`] takes), and
+/// mirrors it to the bucket when the run lives in one.
+fn publish_checkpoint(run: &RunDir, episodes_done: usize) -> Result<()> {
+    let dir = run.checkpoint();
+    let (tmp, old) = (dir.with_extension("tmp"), dir.with_extension("old"));
     let _ = std::fs::remove_dir_all(&old);
     if dir.exists() {
         std::fs::rename(&dir, &old)?;
@@ -74,6 +82,12 @@ fn save_checkpoint(run: &RunDir, explorer: &Explorer, episodes_done: usize) -> R
     std::fs::File::open(&run.path)?.sync_all()?;
     let _ = std::fs::remove_dir_all(&old);
     run.push_checkpoint(episodes_done)
+}
+
+/// Writes and swaps in the checkpoint after `episodes_done` episodes.
+fn save_checkpoint(run: &RunDir, explorer: &Explorer, episodes_done: usize) -> Result<()> {
+    prepare_checkpoint(run, explorer, episodes_done)?;
+    publish_checkpoint(run, episodes_done)
 }
 
 /// Finds the newest complete checkpoint (a crash during the swap leaves `checkpoint.old`).
@@ -150,11 +164,12 @@ const INEXACT_RESUME: &str = "this dataset predates stored final observations: t
 /// right after that episode is committed, before its version cut, training and checkpoint, as a
 /// `kill -9` there would.
 fn fault_after_commit(index: usize) {
-    if std::env::var("BEED_FAULT_ABORT_AFTER_COMMIT")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        == Some(index)
-    {
+    fault("BEED_FAULT_ABORT_AFTER_COMMIT", index);
+}
+
+/// Test-only: aborts the process when the variable `var` holds `index`.
+fn fault(var: &str, index: usize) {
+    if std::env::var(var).ok().and_then(|v| v.parse().ok()) == Some(index) {
         std::process::abort();
     }
 }
@@ -293,7 +308,7 @@ fn run_inner(
     for (j, e, mean_reward) in ahead {
         replay.push(e);
         let stats = explorer.train(&replay, j + 1);
-        save_checkpoint(run, &explorer, j + 1)?;
+        prepare_checkpoint(run, &explorer, j + 1)?;
         let row = EpisodeRow {
             episode: j,
             // Nothing measures interaction on a robot; the timings were lost with the crash.
@@ -314,6 +329,7 @@ fn run_inner(
         rows.push(row.clone());
         metrics::append(&run.metrics_csv(), &row)?;
         run.push("metrics.csv")?;
+        publish_checkpoint(run, j + 1)?;
     }
     let config_json = serde_json::to_value(cfg)?;
     state.status = RunStatus::Running;
@@ -398,7 +414,7 @@ fn run_inner(
         let stats = explorer.train(&replay, i + 1);
         let train_s = tt.elapsed().as_secs_f64();
         let tk = Instant::now();
-        save_checkpoint(run, &explorer, i + 1)?;
+        prepare_checkpoint(run, &explorer, i + 1)?;
         let checkpoint_s = tk.elapsed().as_secs_f64();
         let mut row = EpisodeRow {
             episode: i,
@@ -419,8 +435,13 @@ fn run_inner(
         rows.push(row.clone());
         row.interaction_rate_100 = metrics::rate_100(&rows);
         *rows.last_mut().expect("just pushed") = row.clone();
+        // The row goes in before the checkpoint that counts its episode: a crash between the
+        // two leaves the row ahead of the checkpoint, which the resume drops and collects
+        // again; the other order could leave a checkpointed episode without its row.
         metrics::append(&run.metrics_csv(), &row)?;
         run.push("metrics.csv")?;
+        fault("BEED_FAULT_ABORT_BEFORE_CHECKPOINT", i);
+        publish_checkpoint(run, i + 1)?;
         if cfg.method == bee::Method::Bee
             && metrics::discriminators_at_chance(&rows)
             && !state
