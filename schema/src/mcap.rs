@@ -21,6 +21,7 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 mod read;
+pub(crate) use read::read_stamp;
 pub use read::{read_episode, read_episode_bytes};
 
 /// Generated from `proto/beed_step.proto`.

@@ -126,8 +126,9 @@ pub(crate) fn build(
         Ok(())
     };
     // The pending episodes in commit order (per writer, its commit order; across writers,
-    // by commit time).
-    let mut eps = Vec::with_capacity(pending.len());
+    // by commit time). Ordered on their stamps first, kept compressed, and decoded one at a
+    // time: a cut holds the MCAP bytes of its episodes in memory, not their frames.
+    let mut raws = Vec::with_capacity(pending.len());
     for uuid in &pending {
         claim.keep()?;
         let key = w.key(&format!("raw/{}", mcap::raw_name(uuid)));
@@ -136,17 +137,22 @@ pub(crate) fn build(
             .store
             .get(&key)?
             .ok_or_else(|| Error::Missing { path: path.clone() })?;
+        let stamp = mcap::read_stamp(&path, &bytes)?;
+        raws.push((stamp, *uuid, path, bytes));
+    }
+    raws.sort_by(|a, b| (&a.0, a.1).cmp(&(&b.0, b.1)));
+    let eps = raws.into_iter().map(|(_, uuid, path, bytes)| {
         let r = mcap::read_episode_bytes(&path, &bytes)?;
-        if r.episode.meta.uuid != *uuid {
+        if r.episode.meta.uuid != uuid {
             return Err(Error::corrupt(
                 &path,
                 format!("holds episode {}, not {uuid}", r.episode.meta.uuid),
             ));
         }
-        eps.push(r);
-    }
-    eps.sort_by(|a, b| (&a.stamp, a.episode.meta.uuid).cmp(&(&b.stamp, b.episode.meta.uuid)));
+        Ok(r)
+    });
     for r in eps {
+        let r = r?;
         let task_index = match tasks.iter().position(|t| *t == r.episode.meta.task) {
             Some(i) => i,
             None => {

@@ -17,6 +17,49 @@ pub fn read_episode(path: &Path) -> Result<RawEpisode> {
     read_episode_bytes(path, &fsutil::read(path)?)
 }
 
+/// The commit stamp in an episode's metadata record.
+fn stamp_of(path: &Path, md: &BTreeMap<String, String>) -> Result<CommitStamp> {
+    let num = |k: &str| -> Result<u64> {
+        md.get(k)
+            .ok_or_else(|| Error::corrupt(path, format!("{EPISODE_MD} metadata has no {k:?}")))?
+            .parse::<u64>()
+            .map_err(|e| Error::corrupt(path, format!("{EPISODE_MD} metadata {k:?}: {e}")))
+    };
+    Ok(match md.get("commit_seq") {
+        Some(_) => CommitStamp {
+            unix_ms: num("commit_unix_ms")?,
+            writer: md.get("commit_writer").cloned().unwrap_or_default(),
+            seq: num("commit_seq")?,
+        },
+        // Schema 1.0 and 1.1 recorded the index assigned at commit instead.
+        None => CommitStamp {
+            unix_ms: 0,
+            writer: String::new(),
+            seq: num("episode_index")?,
+        },
+    })
+}
+
+/// The commit stamp of an episode's MCAP file, read from its metadata record alone (chunks
+/// are not decompressed): what orders the episodes of a cut before any is decoded.
+pub(crate) fn read_stamp(path: &Path, bytes: &[u8]) -> Result<CommitStamp> {
+    let recs = ::mcap::read::LinearReader::new(bytes)
+        .map_err(|e| Error::corrupt(path, format!("not an MCAP file: {e}")))?;
+    for rec in recs {
+        if let ::mcap::records::Record::Metadata(m) =
+            rec.map_err(|e| Error::corrupt(path, format!("MCAP: {e}")))?
+        {
+            if m.name == EPISODE_MD {
+                return stamp_of(path, &m.metadata);
+            }
+        }
+    }
+    Err(Error::corrupt(
+        path,
+        format!("no {EPISODE_MD} metadata record"),
+    ))
+}
+
 /// Reads an episode from the bytes of its MCAP file (`path` names it in errors).
 pub fn read_episode_bytes(path: &Path, bytes: &[u8]) -> Result<RawEpisode> {
     let bad = |p: String| Error::corrupt(path, p);
@@ -210,19 +253,7 @@ pub fn read_episode_bytes(path: &Path, bytes: &[u8]) -> Result<RawEpisode> {
     };
     episode.validate(&spec).map_err(|e| bad(e.to_string()))?;
     Ok(RawEpisode {
-        stamp: match md.get("commit_seq") {
-            Some(_) => CommitStamp {
-                unix_ms: num("commit_unix_ms")?,
-                writer: md.get("commit_writer").cloned().unwrap_or_default(),
-                seq: num("commit_seq")?,
-            },
-            // Schema 1.0 and 1.1 recorded the index assigned at commit instead.
-            None => CommitStamp {
-                unix_ms: 0,
-                writer: String::new(),
-                seq: num("episode_index")?,
-            },
-        },
+        stamp: stamp_of(path, &md)?,
         episode,
         spec,
         schema_version,
@@ -327,6 +358,21 @@ mod tests {
             }
         }
         w.finish().unwrap();
+    }
+
+    #[test]
+    fn the_stamp_alone_reads_as_the_full_read_does() {
+        let (s, e) = (spec(), episode());
+        let stamp = CommitStamp {
+            unix_ms: 1_700_000_000_123,
+            writer: "abc".into(),
+            seq: 42,
+        };
+        let p = Path::new("e.mcap");
+        let bytes = encode_episode(p, &e, &s, &stamp, McapImage::Png, "test").unwrap();
+        assert_eq!(read_stamp(p, &bytes).unwrap(), stamp);
+        assert_eq!(read_episode_bytes(p, &bytes).unwrap().stamp, stamp);
+        assert!(read_stamp(p, b"not an mcap").is_err());
     }
 
     #[test]
