@@ -15,7 +15,7 @@
 
 use crate::claim::{self, Watch};
 use crate::error::{Error, Result};
-use crate::manifest::{Manifest, Provenance, VersionId, MANIFEST, MANIFEST_SHA};
+use crate::manifest::{Provenance, VersionId, MANIFEST, MANIFEST_SHA};
 use crate::published;
 use crate::writer::{CutInfo, Writer};
 use std::time::Duration;
@@ -58,12 +58,11 @@ pub(crate) fn cut(w: &mut Writer, provenance: Provenance) -> Result<CutInfo> {
         // Listed again under the claim: a dead holder may have written until its lease ran out.
         let leftovers = w.store.list(&vprefix)?;
         if !leftovers.is_empty() {
-            if let Some(m) = complete_leftover(w, target, cur)? {
+            if complete_leftover(w, target, cur)? {
                 tracing::info!(dataset = %w.dir().display(), version = %target, "publishing a version its writer completed but did not publish");
                 claim.check()?;
                 move_current(w, target, cur_tag.as_deref())?;
                 claim.release()?;
-                drop(m);
                 continue;
             }
             remove_leftovers(w, &leftovers)?;
@@ -117,29 +116,25 @@ fn move_current(w: &Writer, to: VersionId, from_tag: Option<&str>) -> Result<()>
     }
 }
 
-/// The manifest of a leftover `versions/<target>/` if it is complete, extends `parent`, and
-/// every file matches it (hashed in full: roll-forward is rare, and must never publish a bad
+/// Whether a leftover `versions/<target>/` is complete: it extends `parent`, and every file
+/// matches its manifest (hashed in full: roll-forward is rare, and must never publish a bad
 /// file).
-fn complete_leftover(
-    w: &Writer,
-    target: VersionId,
-    parent: Option<VersionId>,
-) -> Result<Option<Manifest>> {
+fn complete_leftover(w: &Writer, target: VersionId, parent: Option<VersionId>) -> Result<bool> {
     let Ok(m) = published::load_manifest(w, target) else {
-        return Ok(None);
+        return Ok(false);
     };
-    if m.version != target || m.parent != parent {
-        return Ok(None);
+    if m.parent != parent {
+        return Ok(false);
     }
     let vprefix = w.key(&format!("versions/{target}"));
     for f in &m.files {
         let key = format!("{vprefix}/{}", f.path);
         match w.store.get(&key)? {
             Some((bytes, _)) if crate::fsutil::sha256_hex(&bytes) == f.sha256 => {}
-            _ => return Ok(None),
+            _ => return Ok(false),
         }
     }
-    Ok(Some(m))
+    Ok(true)
 }
 
 /// Removes a dead holder's partial version, manifest first, so that it never looks complete.

@@ -4,40 +4,58 @@
 use crate::error::{Error, Result};
 use crate::lerobot;
 use crate::manifest::{Manifest, VersionId, MANIFEST, MANIFEST_SHA};
+use crate::store::Store;
 use crate::tables;
 use crate::writer::{Published, Writer};
 use std::path::PathBuf;
 
-/// The version `CURRENT` names, and the tag to move it with (both `None` before the first).
-pub(crate) fn read_current(w: &Writer) -> Result<(Option<VersionId>, Option<String>)> {
-    let key = w.key("CURRENT");
-    let Some((bytes, tag)) = w.store.get(&key)? else {
-        return Ok((None, None));
+/// The version `CURRENT` of the dataset under key `prefix` names, and its tag (`None` before
+/// the first version).
+pub(crate) fn current_in<S: Store + ?Sized>(
+    store: &S,
+    prefix: &str,
+) -> Result<Option<(VersionId, String)>> {
+    let key = format!("{prefix}/CURRENT");
+    let Some((bytes, tag)) = store.get(&key)? else {
+        return Ok(None);
     };
     let s = String::from_utf8_lossy(&bytes);
     let id = s.trim().parse().map_err(|_| {
         Error::corrupt(
-            w.store.display_path(&key),
+            store.display_path(&key),
             format!("{:?} is not a version name", s.trim()),
         )
     })?;
-    Ok((Some(id), Some(tag)))
+    Ok(Some((id, tag)))
+}
+
+/// The version `CURRENT` names, and the tag to move it with (both `None` before the first).
+pub(crate) fn read_current(w: &Writer) -> Result<(Option<VersionId>, Option<String>)> {
+    Ok(current_in(w.store.as_ref(), &w.prefix)?.unzip())
+}
+
+/// The bytes of `manifest.json` and `manifest.sha256` of version `id` of the dataset under
+/// `prefix`, unchecked; `None` if either is missing.
+pub(crate) fn manifest_files<S: Store + ?Sized>(
+    store: &S,
+    prefix: &str,
+    id: VersionId,
+) -> Result<Option<(Vec<u8>, Vec<u8>)>> {
+    let get = |name: &str| store.get(&format!("{prefix}/versions/{id}/{name}"));
+    Ok(match (get(MANIFEST)?, get(MANIFEST_SHA)?) {
+        (Some((m, _)), Some((sha, _))) => Some((m, sha)),
+        _ => None,
+    })
 }
 
 /// Loads and checks the manifest of version `id` from the writer's store.
 pub(crate) fn load_manifest(w: &Writer, id: VersionId) -> Result<Manifest> {
-    let vprefix = w.key(&format!("versions/{id}"));
-    let get = |name: &str| -> Result<Vec<u8>> {
-        let key = format!("{vprefix}/{name}");
-        w.store
-            .get(&key)?
-            .map(|(b, _)| b)
-            .ok_or_else(|| Error::Missing {
-                path: w.store.display_path(&key),
-            })
-    };
-    let path = w.store.display_path(&format!("{vprefix}/{MANIFEST}"));
-    let m = Manifest::parse(&path, &get(MANIFEST)?, &get(MANIFEST_SHA)?)?;
+    let path = w
+        .store
+        .display_path(&w.key(&format!("versions/{id}/{MANIFEST}")));
+    let (bytes, sha) = manifest_files(w.store.as_ref(), &w.prefix, id)?
+        .ok_or_else(|| Error::Missing { path: path.clone() })?;
+    let m = Manifest::parse(&path, &bytes, &sha)?;
     if m.version != id {
         return Err(Error::corrupt(path, format!("names version {}", m.version)));
     }

@@ -49,37 +49,24 @@ impl<S: Store + ?Sized> Source for S {
     }
 
     fn current(&self, name: &str) -> Result<VersionId> {
-        let key = format!("{}/CURRENT", crate::Dataset::prefix(name));
-        let (bytes, _) = self.get(&key)?.ok_or_else(|| {
+        let cur = crate::published::current_in(self, &crate::Dataset::prefix(name))?;
+        cur.map(|(v, _)| v).ok_or_else(|| {
             Error::NotFound(format!(
                 "{}: no dataset '{name}' with a published version",
                 Store::describe(self)
             ))
-        })?;
-        let s = String::from_utf8_lossy(&bytes);
-        s.trim().parse().map_err(|_| {
-            Error::corrupt(
-                self.display_path(&key),
-                format!("{:?} is not a version name", s.trim()),
-            )
         })
     }
 
     fn manifest(&self, name: &str, v: VersionId) -> Result<(Vec<u8>, String)> {
-        let get = |rel: &str| -> Result<Vec<u8>> {
-            let key = version_key(name, v, rel);
-            self.get(&key)?.map(|(b, _)| b).ok_or_else(|| {
+        let (m, sha) = crate::published::manifest_files(self, &crate::Dataset::prefix(name), v)?
+            .ok_or_else(|| {
                 Error::NotFound(format!(
                     "{}: no version {v} of '{name}'",
                     Store::describe(self)
                 ))
-            })
-        };
-        let m = get(MANIFEST)?;
-        let sha = String::from_utf8_lossy(&get(MANIFEST_SHA)?)
-            .trim()
-            .to_string();
-        Ok((m, sha))
+            })?;
+        Ok((m, String::from_utf8_lossy(&sha).trim().to_string()))
     }
 
     fn fetch(

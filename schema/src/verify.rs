@@ -3,7 +3,7 @@
 //! named, rather than stopping at the first.
 
 use crate::error::Result;
-use crate::manifest::{Manifest, VersionId, MANIFEST, MANIFEST_SHA};
+use crate::manifest::{Manifest, VersionId, MANIFEST};
 use crate::store::Store;
 use std::collections::HashMap;
 
@@ -23,7 +23,8 @@ pub struct VersionCheck {
 /// The published versions of dataset `name` in `store`, oldest first: those with a manifest,
 /// up to the one `CURRENT` names (one above it is a cut in progress, or an unfinished one).
 pub fn versions(store: &dyn Store, name: &str) -> Result<Vec<VersionId>> {
-    let Ok(current) = crate::pull::Source::current(store, name) else {
+    let Ok(Some((current, _))) = crate::published::current_in(store, &crate::Dataset::prefix(name))
+    else {
         return Ok(Vec::new());
     };
     let prefix = format!("{}/versions/", crate::Dataset::prefix(name));
@@ -49,19 +50,19 @@ pub fn check_version(store: &dyn Store, name: &str, v: VersionId) -> VersionChec
         bytes: 0,
         problems: Vec::new(),
     };
-    let vprefix = format!("{}/versions/{v}", crate::Dataset::prefix(name));
-    let get = |rel: &str| store.get(&format!("{vprefix}/{rel}"));
-    let m = match (get(MANIFEST), get(MANIFEST_SHA)) {
-        (Ok(Some((m, _))), Ok(Some((sha, _)))) => Manifest::parse(
+    let prefix = crate::Dataset::prefix(name);
+    let vprefix = format!("{prefix}/versions/{v}");
+    let m = match crate::published::manifest_files(store, &prefix, v) {
+        Ok(Some((m, sha))) => Manifest::parse(
             &store.display_path(&format!("{vprefix}/{MANIFEST}")),
             &m,
             &sha,
         ),
-        (Err(e), _) | (_, Err(e)) => Err(e),
-        _ => {
+        Ok(None) => {
             c.problems.push("manifest: missing".into());
             return c;
         }
+        Err(e) => Err(e),
     };
     let m = match m {
         Ok(m) => m,

@@ -251,10 +251,7 @@ pub(crate) fn build(
         parent: parent.map(|p| p.id),
         schema_version: crate::SCHEMA_VERSION.into(),
         writer: w.info.label(),
-        created_unix_ms: std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_millis() as u64)
-            .unwrap_or(0),
+        created_unix_ms: crate::claim::now_ms(),
         total_episodes: rows.len() as u64,
         total_frames: frames,
         provenance,
