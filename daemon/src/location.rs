@@ -7,7 +7,7 @@ use schema::store::{Location, Store};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-/// Where `beed collect` keeps datasets and run folders.
+/// Where `beed collect` and `beed serve` keep datasets and run folders.
 #[derive(Clone, Debug)]
 pub enum DataDir {
     /// A local folder.
@@ -101,8 +101,9 @@ impl DataDir {
     }
 }
 
-/// A `clap` value parser for `beed collect --data-dir`: a folder or `s3://bucket/prefix`.
-pub fn parse_collect_dir(s: &str) -> Result<DataDir, String> {
+/// A `clap` value parser for `--data-dir` of `beed collect` and `beed serve`: a folder or
+/// `s3://bucket/prefix`.
+pub fn parse_dir_or_bucket(s: &str) -> Result<DataDir, String> {
     DataDir::parse(s).map_err(|e| format!("{e:#}"))
 }
 
@@ -112,7 +113,7 @@ pub fn local_path(s: &str) -> Result<PathBuf> {
         if scheme.eq_ignore_ascii_case("s3") {
             bail!(
                 "'{s}': this command keeps its data in a local folder (s3:// works with \
-                 beed collect, pull, verify and cut, and bee-offline); give a local path"
+                 beed collect, serve, pull, verify and cut, and bee-offline); give a local path"
             );
         }
         bail!("'{s}': unknown location scheme '{scheme}://'; give a local folder path");

@@ -168,7 +168,7 @@ struct CollectArgs {
     /// (endpoint and credentials from AWS_ENDPOINT_URL, AWS_ACCESS_KEY_ID,
     /// AWS_SECRET_ACCESS_KEY, AWS_REGION, AWS_ALLOW_HTTP; run folders are then mirrored to the
     /// bucket from a working copy under ~/.cache/beed/s3/).
-    #[arg(long, default_value = "data", value_parser = daemon::location::parse_collect_dir)]
+    #[arg(long, default_value = "data", value_parser = daemon::location::parse_dir_or_bucket)]
     data_dir: daemon::location::DataDir,
     /// A run.toml with any of the fields below (flags given here override it).
     #[arg(long)]
@@ -230,9 +230,11 @@ struct CollectArgs {
 
 #[derive(Args)]
 struct ServeArgs {
-    /// Data folder (datasets/, runs/ and example-sets/ live under it).
-    #[arg(long, default_value = "data", value_parser = daemon::location::parse_data_dir)]
-    data_dir: PathBuf,
+    /// Data location: a folder (datasets/, runs/ and example-sets/ live under it), or
+    /// s3://bucket/prefix (datasets and run folders in the bucket; run working copies and
+    /// example sets under ~/.cache/beed/s3/; endpoint and credentials from AWS_*).
+    #[arg(long, default_value = "data", value_parser = daemon::location::parse_dir_or_bucket)]
+    data_dir: daemon::location::DataDir,
     /// Address to listen on (loopback by default; port 0 picks a free port).
     #[arg(long, default_value = "127.0.0.1:7878")]
     listen: std::net::SocketAddr,

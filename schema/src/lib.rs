@@ -21,7 +21,7 @@ pub mod image;
 pub mod lerobot;
 pub mod manifest;
 pub mod mcap;
-mod published;
+pub mod published;
 pub mod pull;
 pub mod reader;
 mod recover;

@@ -1,5 +1,7 @@
 //! What a published version holds, read back: `CURRENT`, a manifest, and the episodes and
-//! tasks tables, from a writer's store or from a local version folder.
+//! tasks tables, from a writer's store or from a local version folder. The public functions
+//! answer a server's questions about any store: which datasets, which version is current,
+//! and a version's manifest.
 
 use crate::error::{Error, Result};
 use crate::lerobot;
@@ -29,6 +31,53 @@ pub(crate) fn current_in<S: Store + ?Sized>(
     Ok(Some((id, tag)))
 }
 
+/// The datasets in `store`: every `datasets/<name>/` holding a `dataset.json`, sorted.
+pub fn datasets(store: &dyn Store) -> Result<Vec<String>> {
+    let mut out = Vec::new();
+    for name in store.list_dirs("datasets/")? {
+        if crate::Dataset::check_name(&name).is_ok()
+            && store
+                .head(&format!("{}/dataset.json", crate::Dataset::prefix(&name)))?
+                .is_some()
+        {
+            out.push(name);
+        }
+    }
+    Ok(out)
+}
+
+/// The version `CURRENT` of dataset `name` names (`None` before the first cut).
+pub fn current(store: &dyn Store, name: &str) -> Result<Option<VersionId>> {
+    Ok(current_in(store, &crate::Dataset::prefix(name))?.map(|(v, _)| v))
+}
+
+/// The checked manifest of version `id` of dataset `name`, with the bytes of its
+/// `manifest.json`; `None` if the version has no manifest.
+pub fn manifest(
+    store: &dyn Store,
+    name: &str,
+    id: VersionId,
+) -> Result<Option<(Manifest, Vec<u8>)>> {
+    manifest_at(store, &crate::Dataset::prefix(name), id)
+}
+
+/// [`manifest`] of the dataset under key `prefix`.
+fn manifest_at<S: Store + ?Sized>(
+    store: &S,
+    prefix: &str,
+    id: VersionId,
+) -> Result<Option<(Manifest, Vec<u8>)>> {
+    let Some((bytes, sha)) = manifest_files(store, prefix, id)? else {
+        return Ok(None);
+    };
+    let path = store.display_path(&format!("{prefix}/versions/{id}/{MANIFEST}"));
+    let m = Manifest::parse(&path, &bytes, &sha)?;
+    if m.version != id {
+        return Err(Error::corrupt(path, format!("names version {}", m.version)));
+    }
+    Ok(Some((m, bytes)))
+}
+
 /// The version `CURRENT` names, and the tag to move it with (both `None` before the first).
 pub(crate) fn read_current(w: &Writer) -> Result<(Option<VersionId>, Option<String>)> {
     Ok(current_in(w.store.as_ref(), &w.prefix)?.unzip())
@@ -50,16 +99,13 @@ pub(crate) fn manifest_files<S: Store + ?Sized>(
 
 /// Loads and checks the manifest of version `id` from the writer's store.
 pub(crate) fn load_manifest(w: &Writer, id: VersionId) -> Result<Manifest> {
-    let path = w
-        .store
-        .display_path(&w.key(&format!("versions/{id}/{MANIFEST}")));
-    let (bytes, sha) = manifest_files(w.store.as_ref(), &w.prefix, id)?
-        .ok_or_else(|| Error::Missing { path: path.clone() })?;
-    let m = Manifest::parse(&path, &bytes, &sha)?;
-    if m.version != id {
-        return Err(Error::corrupt(path, format!("names version {}", m.version)));
-    }
-    Ok(m)
+    let path = || {
+        w.store
+            .display_path(&w.key(&format!("versions/{id}/{MANIFEST}")))
+    };
+    manifest_at(w.store.as_ref(), &w.prefix, id)?
+        .map(|(m, _)| m)
+        .ok_or_else(|| Error::Missing { path: path() })
 }
 
 /// Makes `w`'s view of the newest version `cur`: loads its manifest (checked), checks every

@@ -39,6 +39,9 @@ pub trait Source {
     ) -> Result<u64>;
 }
 
+/// Bytes per ranged read when a file is copied out of a store.
+pub const FETCH_CHUNK: u64 = 8 << 20;
+
 fn version_key(name: &str, v: VersionId, rel: &str) -> String {
     format!("{}/versions/{v}/{rel}", crate::Dataset::prefix(name))
 }
@@ -79,16 +82,18 @@ impl<S: Store + ?Sized> Source for S {
     ) -> Result<u64> {
         let key = version_key(name, v, rel);
         let path = self.display_path(&key);
-        let (bytes, _) = self
-            .get(&key)?
-            .ok_or(Error::Missing { path: path.clone() })?;
-        let from = if (offset as usize) <= bytes.len() {
-            offset
-        } else {
-            0
-        };
-        out.write_all(&bytes[from as usize..])
-            .map_err(|e| Error::io(&path, "copying", e))?;
+        let missing = || Error::Missing { path: path.clone() };
+        let size = self.head(&key)?.ok_or_else(missing)?.size;
+        let from = if offset <= size { offset } else { 0 };
+        // In ranges, so that a large file never sits whole in memory.
+        let mut at = from;
+        while at < size {
+            let end = size.min(at + FETCH_CHUNK);
+            let bytes = self.get_range(&key, at..end)?.ok_or_else(missing)?;
+            out.write_all(&bytes)
+                .map_err(|e| Error::io(&path, "copying", e))?;
+            at = end;
+        }
         Ok(from)
     }
 }

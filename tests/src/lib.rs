@@ -85,6 +85,18 @@ impl Daemon {
     /// Starts `beed serve --data-dir DATA --listen 127.0.0.1:0 ARGS` and waits (≤ 60 s) for the
     /// address it prints.
     pub fn start(data_dir: &Path, args: &[&str]) -> Daemon {
+        Self::start_with(data_dir.as_os_str(), data_dir, &[], args)
+    }
+
+    /// Starts `beed serve` on `location` (a folder, or `s3://bucket/prefix`) with extra
+    /// environment `envs`; `local` names the log file (beside it) and is `data_dir`.
+    pub fn start_with(
+        location: &std::ffi::OsStr,
+        local: &Path,
+        envs: &[(String, String)],
+        args: &[&str],
+    ) -> Daemon {
+        let data_dir = local;
         let log = data_dir.with_extension(format!(
             "{}.log",
             std::time::SystemTime::now()
@@ -95,9 +107,10 @@ impl Daemon {
         let mut cmd = Command::new(workspace_bin("beed"));
         cmd.arg("serve")
             .arg("--data-dir")
-            .arg(data_dir)
+            .arg(location)
             .args(["--listen", "127.0.0.1:0"])
             .args(args)
+            .envs(envs.iter().map(|(k, v)| (k, v)))
             .env("LP_NUM_THREADS", "0")
             .env("MUJOCO_GL", "egl")
             .env(
@@ -190,7 +203,25 @@ impl Daemon {
 impl Client {
     /// Sends a request; any status comes back as a [`Resp`].
     pub fn request(&self, method: &str, path: &str, body: Option<(&str, &[u8])>) -> Resp {
+        self.send(method, path, &[], body)
+    }
+
+    /// A body-less request with extra headers.
+    pub fn request_with(&self, method: &str, path: &str, headers: &[(&str, &str)]) -> Resp {
+        self.send(method, path, headers, None)
+    }
+
+    fn send(
+        &self,
+        method: &str,
+        path: &str,
+        headers: &[(&str, &str)],
+        body: Option<(&str, &[u8])>,
+    ) -> Resp {
         let mut req = self.agent.request(method, &format!("{}{path}", self.base));
+        for (k, v) in headers {
+            req = req.set(k, v);
+        }
         if let Some(t) = &self.token {
             req = req.set("Authorization", &format!("Bearer {t}"));
         }

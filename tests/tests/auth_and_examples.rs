@@ -116,7 +116,8 @@ fn example_sets_are_decoded_checked_fitted_and_usable_by_a_run() {
     );
     // Over upload_limit_mib: refused from the announced length, before the body is sent.
     let (status, text) = d.raw_request(&format!(
-        "POST /v1/example-sets HTTP/1.1\r\nHost: x\r\nContent-Type: multipart/form-data; boundary=b\r\nContent-Length: {}\r\nExpect: 100-continue\r\nConnection: close\r\n\r\n",
+        "POST /v1/example-sets HTTP/1.1\r\nHost: {}\r\nContent-Type: multipart/form-data; boundary=b\r\nContent-Length: {}\r\nExpect: 100-continue\r\nConnection: close\r\n\r\n",
+        d.addr,
         2 << 20
     ));
     assert_eq!(status, 413, "{text}");

@@ -118,6 +118,21 @@ impl RunDir {
         Ok(dir)
     }
 
+    /// Removes the run: its folder, and its objects in the bucket when remote.
+    pub fn remove(&self) -> Result<()> {
+        if let Some((s, p)) = &self.remote {
+            for o in s.list(&format!("{p}/"))? {
+                s.delete(&o.key)?;
+            }
+        }
+        match fs::remove_dir_all(&self.path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                Err(e).with_context(|| format!("removing {}", self.path.display()))
+            }
+            _ => Ok(()),
+        }
+    }
+
     /// Copies the file `rel` of the working copy to the bucket (nothing when local).
     pub fn push(&self, rel: &str) -> Result<()> {
         let Some((s, p)) = &self.remote else {

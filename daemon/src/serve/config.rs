@@ -29,6 +29,9 @@ pub struct DaemonConfig {
     pub upload_limit_mib: u64,
     /// Most images in one example set.
     pub max_examples_per_set: usize,
+    /// Host names (besides localhost and the listen address) that requests may name in
+    /// `Host`, for a daemon reached by name; any other name is refused (DNS rebinding).
+    pub allowed_hosts: Vec<String>,
 }
 
 impl Default for DaemonConfig {
@@ -40,6 +43,7 @@ impl Default for DaemonConfig {
             token_protects_reads: false,
             upload_limit_mib: 64,
             max_examples_per_set: 1000,
+            allowed_hosts: Vec::new(),
         }
     }
 }

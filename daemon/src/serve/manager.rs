@@ -5,12 +5,14 @@
 
 use crate::collect::metrics::EpisodeRow;
 use crate::collect::{self, config::RunConfig, control::RunControl, control::StopMode, RunEvent};
+use crate::location::DataDir;
 use crate::runs::{self, RunDir, RunState, RunStatus};
 use crate::serve::config::DaemonConfig;
 use crate::serve::storage::{self, Downloads};
+use schema::store::{LocalStore, Store};
 use serde::Serialize;
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -79,15 +81,19 @@ struct Active {
     last: Option<EpisodeRow>,
 }
 
-/// Every run of the data folder and the ones running now.
+/// Every run of the data location and the ones running now.
 pub struct RunManager {
-    data_dir: PathBuf,
+    data: DataDir,
+    store: Arc<dyn Store>,
     cfg: DaemonConfig,
     downloads: Arc<Downloads>,
     active: Mutex<HashMap<String, Active>>,
     accepting: AtomicBool,
     running: watch::Sender<usize>,
 }
+
+/// Seconds after which a bucket's run that still says `running` is taken for dead.
+pub const STALE_REMOTE_RUN_S: u64 = 15 * 60;
 
 fn stop_name(m: StopMode) -> &'static str {
     match m {
@@ -112,16 +118,41 @@ pub fn valid_name(s: &str) -> bool {
 }
 
 impl RunManager {
-    /// Opens the run manager of `data_dir`: runs whose state says `running` were cut off by a crash
-    /// or a kill and become `interrupted` (resumable).
+    /// Opens the run manager of `data`: runs whose state says `running` were cut off by a crash
+    /// or a kill and become `interrupted` (resumable). With a bucket, the runs stored there
+    /// that have no working copy here are pulled first (a daemon moved to a new machine gets
+    /// its runs back), and a run that says `running` becomes `interrupted` only once its state
+    /// is [`STALE_REMOTE_RUN_S`] old: it may be a collector alive on another machine.
     pub fn open(
-        data_dir: &Path,
+        data: DataDir,
         cfg: DaemonConfig,
         downloads: Arc<Downloads>,
     ) -> anyhow::Result<Arc<Self>> {
-        for run in runs::list(data_dir)? {
+        let store: Arc<dyn Store> = match &data {
+            DataDir::Local(p) => Arc::new(LocalStore::new(p)),
+            DataDir::Remote { store, .. } => store.clone(),
+        };
+        if let DataDir::Remote { .. } = &data {
+            for id in store.list_dirs("runs/")? {
+                let run = RunDir::in_data(&data, &id);
+                if valid_name(&id) && !run.path.join("config.toml").exists() && run.exists()? {
+                    tracing::info!(run = %id, "pulling the run folder from the bucket");
+                    run.pull()?;
+                }
+            }
+        }
+        let remote = data.remote().is_some();
+        for run in runs::list(data.local_root())? {
+            let id = run
+                .path
+                .file_name()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .into_owned();
+            let run = RunDir::in_data(&data, &id);
             if let Ok(Some(mut st)) = run.state() {
-                if st.status == RunStatus::Running {
+                let age = runs::now_unix().saturating_sub(st.updated_unix);
+                if st.status == RunStatus::Running && (!remote || age >= STALE_REMOTE_RUN_S) {
                     st.status = RunStatus::Interrupted;
                     st.updated_unix = runs::now_unix();
                     run.save_state(&st)?;
@@ -130,7 +161,8 @@ impl RunManager {
             }
         }
         Ok(Arc::new(Self {
-            data_dir: data_dir.to_path_buf(),
+            data,
+            store,
             cfg,
             downloads,
             active: Mutex::new(HashMap::new()),
@@ -139,9 +171,20 @@ impl RunManager {
         }))
     }
 
-    /// The data folder.
+    /// The local folder: the data folder, or the working copy of a bucket (run folders,
+    /// example sets).
     pub fn data_dir(&self) -> &Path {
-        &self.data_dir
+        self.data.local_root()
+    }
+
+    /// The data location.
+    pub fn data(&self) -> &DataDir {
+        &self.data
+    }
+
+    /// The store holding the datasets (the data folder, or the bucket).
+    pub fn store(&self) -> &Arc<dyn Store> {
+        &self.store
     }
 
     /// The daemon settings.
@@ -168,7 +211,7 @@ impl RunManager {
         if !valid_name(id) {
             return Err(missing());
         }
-        let run = RunDir::new(&self.data_dir, id);
+        let run = RunDir::in_data(&self.data, id);
         if !run.path.join("config.toml").is_file() {
             return Err(missing());
         }
@@ -201,7 +244,7 @@ impl RunManager {
 
     /// Every run, sorted by id (blocking).
     pub fn list(&self) -> Result<Vec<RunView>, RunError> {
-        let dirs = runs::list(&self.data_dir).map_err(RunError::Internal)?;
+        let dirs = runs::list(self.data_dir()).map_err(RunError::Internal)?;
         Ok(dirs
             .iter()
             .filter_map(|d| {
@@ -261,28 +304,30 @@ impl RunManager {
     /// begun collecting, or with the reason it could not (a 409 leaves no run behind).
     pub async fn start(self: &Arc<Self>, cfg: RunConfig) -> Result<RunView, RunError> {
         let control = self.admit(&cfg.run_id, &cfg.dataset)?;
-        let run = RunDir::new(&self.data_dir, &cfg.run_id);
-        if run.path.join("config.toml").exists() {
-            self.release(&cfg.run_id);
-            return Err(RunError::Conflict(format!(
-                "run '{}' already exists: resume it with POST /v1/runs/{}/resume, or pick another run_id",
-                cfg.run_id, cfg.run_id
-            )));
-        }
-        let run = match RunDir::create(
-            &crate::location::DataDir::Local(self.data_dir.clone()),
-            &cfg,
-        ) {
+        // Blocking: with a bucket these are requests (on the store's own runtime).
+        let created = tokio::task::block_in_place(|| {
+            let run = RunDir::in_data(&self.data, &cfg.run_id);
+            if run.path.join("config.toml").exists() || run.exists().unwrap_or(false) {
+                return Err(RunError::Conflict(format!(
+                    "run '{}' already exists: resume it with POST /v1/runs/{}/resume, or pick another run_id",
+                    cfg.run_id, cfg.run_id
+                )));
+            }
+            RunDir::create(&self.data, &cfg).map_err(RunError::Internal)
+        });
+        let run = match created {
             Ok(r) => r,
             Err(e) => {
                 self.release(&cfg.run_id);
-                return Err(RunError::Internal(e));
+                return Err(e);
             }
         };
         let res = self.launch(run.clone(), control).await;
         if let Err(RunError::Conflict(_)) = &res {
             // Refused before it collected anything: leave no run behind.
-            let _ = std::fs::remove_dir_all(&run.path);
+            if let Err(e) = tokio::task::block_in_place(|| run.remove()) {
+                tracing::warn!(run = %cfg.run_id, error = %format!("{e:#}"), "removing a refused run");
+            }
         }
         res
     }
@@ -300,7 +345,15 @@ impl RunManager {
             )));
         }
         let control = self.admit(id, &view.state.dataset)?;
-        self.launch(RunDir::new(&self.data_dir, id), control).await
+        let run = RunDir::in_data(&self.data, id);
+        // The bucket's folder is the truth: another machine may have advanced the run.
+        if self.data.remote().is_some() {
+            if let Err(e) = tokio::task::block_in_place(|| run.pull()) {
+                self.release(id);
+                return Err(RunError::Internal(e.context("pulling the run folder")));
+            }
+        }
+        self.launch(run, control).await
     }
 
     async fn launch(
@@ -315,7 +368,7 @@ impl RunManager {
             .unwrap_or_default()
             .to_string();
         let reserve = self.cfg.reserve_bytes();
-        let dir = self.data_dir.clone();
+        let dir = self.data_dir().to_path_buf();
         control.set_preflight(move || storage::check_reserve(&dir, reserve));
         let (ready_tx, ready_rx) = oneshot::channel();
         let reg = self.clone();
@@ -365,12 +418,7 @@ impl RunManager {
                 let _ = events.send(ServerEvent::Run(ev.clone()));
             };
             std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                collect::run(
-                    &crate::location::DataDir::Local(self.data_dir.clone()),
-                    run,
-                    control,
-                    &mut on_event,
-                )
+                collect::run(&self.data, run, control, &mut on_event)
             }))
             .unwrap_or_else(|p| {
                 let msg = p
@@ -416,8 +464,7 @@ impl RunManager {
             Some(a) => a.dataset.clone(),
             None => return,
         };
-        let dir = schema::Dataset::dir(&self.data_dir, &dataset);
-        if let Err(e) = storage::prune(&dir, &dataset, keep, &self.downloads) {
+        if let Err(e) = storage::prune(self.store.as_ref(), &dataset, keep, &self.downloads) {
             tracing::warn!(dataset, error = %e, "retention failed");
         }
     }

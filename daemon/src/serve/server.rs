@@ -3,6 +3,7 @@
 //! API until SIGTERM/SIGINT, which stops every run gracefully (finish mode) before exiting.
 
 use crate::collect::control::StopMode;
+use crate::location::DataDir;
 use crate::serve::api::{self, AppState};
 use crate::serve::config::DaemonConfig;
 use crate::serve::manager::RunManager;
@@ -17,8 +18,8 @@ use std::time::Duration;
 /// What `beed serve` is given on the command line.
 #[derive(Clone, Debug)]
 pub struct ServeOptions {
-    /// Data folder (datasets/, runs/, example-sets/).
-    pub data_dir: PathBuf,
+    /// Data location: a folder (datasets/, runs/, example-sets/), or a bucket.
+    pub data_dir: DataDir,
     /// Address to listen on; port 0 picks a free port (the bound address is printed).
     pub listen: SocketAddr,
     /// File holding the bearer token.
@@ -42,29 +43,33 @@ pub fn read_token(path: &std::path::Path) -> Result<Arc<str>> {
     Ok(Arc::from(t))
 }
 
-/// Builds the app for `data_dir` (used by `serve` and by tests that drive the router directly).
+/// Builds the app for `data` (used by `serve` and by tests that drive the router directly).
 pub fn app(
-    data_dir: &std::path::Path,
+    data: DataDir,
     cfg: DaemonConfig,
     token: Option<Arc<str>>,
+    addr: SocketAddr,
 ) -> Result<(AppState, axum::Router)> {
-    std::fs::create_dir_all(data_dir)
-        .with_context(|| format!("creating the data folder {}", data_dir.display()))?;
+    let hosts = api::guard::AllowedHosts::new(addr, &cfg.allowed_hosts);
+    let root = data.local_root();
+    std::fs::create_dir_all(root)
+        .with_context(|| format!("creating the data folder {}", root.display()))?;
     let downloads = Arc::new(Downloads::default());
-    let manager = RunManager::open(data_dir, cfg.clone(), downloads.clone())?;
+    let manager = RunManager::open(data, cfg.clone(), downloads.clone())?;
     // Apply retention once at start (and clear leftovers of an interrupted prune).
-    if let Ok(rd) = std::fs::read_dir(data_dir.join("datasets")) {
-        for e in rd.flatten() {
-            let name = e.file_name().to_string_lossy().to_string();
-            if let Err(err) = storage::prune(&e.path(), &name, cfg.keep_versions, &downloads) {
-                tracing::warn!(dataset = name, error = %err, "retention failed");
-            }
+    let store = manager.store().as_ref();
+    let names = schema::published::datasets(store)
+        .with_context(|| format!("listing the datasets in {}", manager.data()))?;
+    for name in names {
+        if let Err(err) = storage::prune(store, &name, cfg.keep_versions, &downloads) {
+            tracing::warn!(dataset = name, error = %err, "retention failed");
         }
     }
     let state = AppState {
         manager,
         downloads,
         token,
+        hosts,
     };
     let router = api::router(state.clone());
     Ok((state, router))
@@ -83,13 +88,15 @@ pub fn serve(opts: ServeOptions) -> Result<()> {
         .build()
         .context("starting the async runtime")?;
     rt.block_on(async move {
-        let (state, router) = app(&opts.data_dir, cfg, token)?;
         let listener = tokio::net::TcpListener::bind(opts.listen)
             .await
             .with_context(|| format!("binding {}", opts.listen))?;
         let addr = listener.local_addr()?;
+        // Opening reads the data location (requests, for a bucket): off the async threads.
+        let (state, router) =
+            tokio::task::block_in_place(|| app(opts.data_dir.clone(), cfg, token, addr))?;
         // Tests and scripts read this line to find the port when given port 0.
-        println!("beed serve: listening on http://{addr} (data {})", opts.data_dir.display());
+        println!("beed serve: listening on http://{addr} (data {})", opts.data_dir);
         use std::io::Write;
         let _ = std::io::stdout().flush();
         let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();

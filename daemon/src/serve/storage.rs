@@ -1,7 +1,8 @@
 //! Disk-side services of `beed serve`: free space, download holds on versions, and retention
 //! (pruning old dataset versions without ever touching `CURRENT` or a version being read).
 
-use schema::{DatasetReader, VersionId};
+use schema::store::Store;
+use schema::VersionId;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
@@ -86,10 +87,10 @@ impl Drop for DownloadGuard {
 /// A retention failure.
 #[derive(Debug, thiserror::Error)]
 pub enum PruneError {
-    /// The dataset's versions could not be listed.
+    /// The dataset's versions could not be listed, or a version's files removed.
     #[error(transparent)]
     Schema(#[from] schema::Error),
-    /// A version could not be moved or removed.
+    /// A local version folder could not be removed.
     #[error("pruning {path}: {source}")]
     Io {
         /// The version folder.
@@ -99,56 +100,80 @@ pub enum PruneError {
     },
 }
 
-/// The version `CURRENT` names, if readable.
-pub fn current_version(dataset_dir: &Path) -> Option<VersionId> {
-    std::fs::read_to_string(dataset_dir.join("CURRENT"))
-        .ok()?
-        .trim()
-        .parse()
-        .ok()
+/// Removes every object of version `v` of the dataset under `prefix`, then (locally) its
+/// folder.
+fn remove_version(store: &dyn Store, prefix: &str, v: VersionId) -> Result<(), PruneError> {
+    let vprefix = format!("{prefix}/versions/{v}");
+    for o in store.list(&format!("{vprefix}/"))? {
+        store.delete(&o.key)?;
+    }
+    if let Some(root) = store.local_root() {
+        let dir = root.join(&vprefix);
+        match std::fs::remove_dir_all(&dir) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(PruneError::Io {
+                    path: dir,
+                    source: e,
+                })
+            }
+            _ => {}
+        }
+    }
+    Ok(())
 }
 
-/// Removes all but the newest `keep` published versions of the dataset in `dir` (0 keeps all),
-/// never `CURRENT`, a held version, or one above `CURRENT` (a cut in progress). A version is first renamed out of the version namespace
-/// (`versions/.pruning-vN`), so a crash mid-removal never leaves a half version that looks
-/// published. Returns the versions removed.
+/// Removes all but the newest `keep` published versions of dataset `name` in `store` (0 keeps
+/// all), never `CURRENT`, a held version, or one above `CURRENT` (a cut in progress, maybe
+/// another writer's). A version is unpublished first: its manifest goes before its data, so a
+/// crash mid-removal never leaves a half version that looks published; the next prune removes
+/// what is left (a folder below `CURRENT` without a manifest). Works the same on a local folder
+/// and on a bucket. Returns the versions removed.
 pub fn prune(
-    dir: &Path,
+    store: &dyn Store,
     name: &str,
     keep: usize,
     downloads: &Downloads,
 ) -> Result<Vec<VersionId>, PruneError> {
-    let vroot = dir.join("versions");
-    // Leftovers of an interrupted prune.
-    if let Ok(rd) = std::fs::read_dir(&vroot) {
-        for e in rd.flatten() {
-            if e.file_name().to_string_lossy().starts_with(".pruning-") {
-                let _ = std::fs::remove_dir_all(e.path());
+    let prefix = schema::Dataset::prefix(name);
+    if let Some(root) = store.local_root() {
+        // Leftovers of an interrupted prune of older builds (which renamed versions away).
+        if let Ok(rd) = std::fs::read_dir(root.join(&prefix).join("versions")) {
+            for e in rd.flatten() {
+                if e.file_name().to_string_lossy().starts_with(".pruning-") {
+                    let _ = std::fs::remove_dir_all(e.path());
+                }
             }
         }
     }
     if keep == 0 {
         return Ok(Vec::new());
     }
-    let versions = DatasetReader::versions(dir)?;
-    let current = current_version(dir);
+    let Some(current) = schema::published::current(store, name)? else {
+        return Ok(Vec::new());
+    };
+    let versions = schema::verify::versions(store, name)?;
+    // Leftovers of an interrupted prune: below CURRENT, no manifest.
+    for d in store.list_dirs(&format!("{prefix}/versions/"))? {
+        if let Ok(v) = d.parse::<VersionId>() {
+            if v < current && !versions.contains(&v) {
+                remove_version(store, &prefix, v)?;
+            }
+        }
+    }
     let mut removed = Vec::new();
     let old = versions.len().saturating_sub(keep);
     for v in &versions[..old] {
-        // The hold check and the rename happen under the downloads lock, so a download that
-        // starts now either sees the version or gets a clean 404.
+        // The hold check and the unpublishing happen under the downloads lock, so a download
+        // that starts now either sees the whole version or gets a clean 404.
         let held = downloads.held.lock().expect("downloads lock");
-        if Some(*v) == current || held.contains_key(&(name.to_string(), *v)) {
+        if *v == current || held.contains_key(&(name.to_string(), *v)) {
             continue;
         }
-        let from = vroot.join(v.to_string());
-        let to = vroot.join(format!(".pruning-{v}"));
-        std::fs::rename(&from, &to).map_err(|source| PruneError::Io {
-            path: from.clone(),
-            source,
-        })?;
+        let vprefix = format!("{prefix}/versions/{v}");
+        store.delete(&format!("{vprefix}/{}", schema::manifest::MANIFEST_SHA))?;
+        store.delete(&format!("{vprefix}/{}", schema::manifest::MANIFEST))?;
         drop(held);
-        std::fs::remove_dir_all(&to).map_err(|source| PruneError::Io { path: to, source })?;
+        remove_version(store, &prefix, *v)?;
         removed.push(*v);
     }
     if !removed.is_empty() {
@@ -161,44 +186,76 @@ pub fn prune(
 mod tests {
     use super::*;
 
-    fn fake_dataset(versions: &[u64], current: u64) -> tempfile::TempDir {
+    use schema::store::LocalStore;
+
+    /// A store holding dataset `ds` with the given versions (each a data file and a manifest,
+    /// unchecked: retention only looks for its presence).
+    fn fake_dataset(versions: &[u64], current: u64) -> (tempfile::TempDir, LocalStore) {
         let t = tempfile::tempdir().unwrap();
+        let s = LocalStore::new(t.path());
         for v in versions {
-            let d = t.path().join("versions").join(VersionId(*v).to_string());
-            std::fs::create_dir_all(d.join("data")).unwrap();
-            std::fs::write(d.join("manifest.json"), b"{}").unwrap();
+            let d = format!("datasets/ds/versions/{}", VersionId(*v));
+            s.put(&format!("{d}/data/chunk-000/file-000.parquet"), b"x")
+                .unwrap();
+            s.put(&format!("{d}/manifest.sha256"), b"0").unwrap();
+            s.put(&format!("{d}/manifest.json"), b"{}").unwrap();
         }
-        std::fs::write(t.path().join("CURRENT"), VersionId(current).to_string()).unwrap();
-        t
+        s.put(
+            "datasets/ds/CURRENT",
+            VersionId(current).to_string().as_bytes(),
+        )
+        .unwrap();
+        (t, s)
+    }
+
+    fn listed(s: &LocalStore) -> Vec<VersionId> {
+        schema::verify::versions(s, "ds").unwrap()
     }
 
     #[test]
     fn prune_keeps_the_newest_current_and_held_versions() {
         // CURRENT names v5; v6 is a cut in progress (another writer's): never touched.
-        let t = fake_dataset(&[1, 2, 3, 4, 5, 6], 5);
+        let (t, s) = fake_dataset(&[1, 2, 3, 4, 5, 6], 5);
         let downloads = Arc::new(Downloads::default());
         let held = downloads.hold("ds", VersionId(1));
-        let removed = prune(t.path(), "ds", 2, &downloads).unwrap();
+        let removed = prune(&s, "ds", 2, &downloads).unwrap();
         assert_eq!(removed, vec![VersionId(2), VersionId(3)]);
-        assert_eq!(
-            DatasetReader::versions(t.path()).unwrap(),
-            [1, 4, 5].map(VersionId).to_vec()
+        assert_eq!(listed(&s), [1, 4, 5].map(VersionId).to_vec());
+        let vroot = t.path().join("datasets/ds/versions");
+        assert!(vroot.join("v000006/manifest.json").exists());
+        assert!(
+            !vroot.join("v000002").exists(),
+            "a pruned version's folder stays"
         );
-        assert!(t.path().join("versions/v000006/manifest.json").exists());
         // Once the download ends, the held version goes too.
         drop(held);
         assert_eq!(downloads.in_flight(), 0);
-        assert_eq!(
-            prune(t.path(), "ds", 2, &downloads).unwrap(),
-            vec![VersionId(1)]
-        );
-        // keep = 0 keeps everything; no `.pruning-*` leftovers remain.
-        assert!(prune(t.path(), "ds", 0, &downloads).unwrap().is_empty());
-        let names: Vec<String> = std::fs::read_dir(t.path().join("versions"))
+        assert_eq!(prune(&s, "ds", 2, &downloads).unwrap(), vec![VersionId(1)]);
+        // keep = 0 keeps everything.
+        assert!(prune(&s, "ds", 0, &downloads).unwrap().is_empty());
+        assert_eq!(listed(&s), [4, 5].map(VersionId).to_vec());
+    }
+
+    #[test]
+    fn an_interrupted_prune_is_finished_and_never_looks_published() {
+        let (t, s) = fake_dataset(&[1, 2, 3], 3);
+        let vroot = t.path().join("datasets/ds/versions");
+        // A crash after v1's manifest went: its data is left, and it is no longer listed.
+        s.delete("datasets/ds/versions/v000001/manifest.sha256")
+            .unwrap();
+        s.delete("datasets/ds/versions/v000001/manifest.json")
+            .unwrap();
+        assert_eq!(listed(&s), [2, 3].map(VersionId).to_vec());
+        // An older build's renamed-away leftover.
+        std::fs::create_dir_all(vroot.join(".pruning-v000009/data")).unwrap();
+        let downloads = Arc::new(Downloads::default());
+        assert_eq!(prune(&s, "ds", 5, &downloads).unwrap(), vec![]);
+        let mut names: Vec<String> = std::fs::read_dir(&vroot)
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect();
-        assert!(names.iter().all(|n| !n.starts_with('.')), "{names:?}");
+        names.sort();
+        assert_eq!(names, ["v000002", "v000003"]);
     }
 
     #[test]

@@ -166,6 +166,43 @@ impl Store for LocalStore {
         }
     }
 
+    fn get_range(&self, key: &str, range: std::ops::Range<u64>) -> Result<Option<Vec<u8>>> {
+        use std::io::{Read, Seek};
+        let mut f = match std::fs::File::open(self.path(key)?) {
+            Ok(f) => f,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(self.io(key, "reading", e)),
+        };
+        let mut v = Vec::with_capacity(range.end.saturating_sub(range.start) as usize);
+        f.seek(std::io::SeekFrom::Start(range.start))
+            .and_then(|_| {
+                f.take(range.end.saturating_sub(range.start))
+                    .read_to_end(&mut v)
+            })
+            .map_err(|e| self.io(key, "reading", e))?;
+        Ok(Some(v))
+    }
+
+    fn list_dirs(&self, prefix: &str) -> Result<Vec<String>> {
+        let dir = self.root.join(prefix.trim_end_matches('/'));
+        let rd = match std::fs::read_dir(&dir) {
+            Ok(rd) => rd,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+            Err(e) => return Err(self.io(prefix, "listing", e)),
+        };
+        let mut out = Vec::new();
+        for e in rd {
+            let e = e.map_err(|e| self.io(prefix, "listing", e))?;
+            let name = e.file_name().to_string_lossy().into_owned();
+            let is_dir = e.file_type().is_ok_and(|t| t.is_dir());
+            if is_dir && !name.starts_with(TMP_PREFIX) && name != STAGING {
+                out.push(name);
+            }
+        }
+        out.sort();
+        Ok(out)
+    }
+
     fn put(&self, key: &str, bytes: &[u8]) -> Result<String> {
         let dest = self.path(key)?;
         let tmp = self.write_tmp(key, &dest, bytes)?;

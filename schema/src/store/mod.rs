@@ -121,8 +121,14 @@ pub trait Store: Send + Sync + std::fmt::Debug {
     fn put_if_absent(&self, key: &str, bytes: &[u8]) -> Result<Option<String>>;
     /// Replaces the object only if its tag is still `etag`; `None` if it changed or vanished.
     fn put_if_match(&self, key: &str, bytes: &[u8], etag: &str) -> Result<Option<String>>;
+    /// Bytes `range` of the object (a range inside it: callers take its size from
+    /// [`Store::head`]); `None` if absent.
+    fn get_range(&self, key: &str, range: std::ops::Range<u64>) -> Result<Option<Vec<u8>>>;
     /// Every object under `prefix` (a key prefix ending in `/`, or empty), in key order.
     fn list(&self, prefix: &str) -> Result<Vec<ObjectMeta>>;
+    /// The names of the "folders" right under `prefix` (a key prefix ending in `/`, or empty):
+    /// the next key component of every object below, sorted, without listing those objects.
+    fn list_dirs(&self, prefix: &str) -> Result<Vec<String>>;
     /// Removes the object; absent is not an error.
     fn delete(&self, key: &str) -> Result<()>;
     /// Copies an object inside the store (server-side on S3, a hard link locally).

@@ -88,6 +88,17 @@ impl S3Store {
             .map_err(|e| Error::Store(format!("'{key}' is not a valid key: {e}")))
     }
 
+    /// The bucket path a listing of `prefix` starts at (`None`: the whole bucket).
+    fn list_path(&self, prefix: &str) -> Option<object_store::path::Path> {
+        let trimmed = prefix.trim_end_matches('/');
+        match (self.prefix.is_empty(), trimmed.is_empty()) {
+            (true, true) => None,
+            (true, false) => Some(trimmed.into()),
+            (false, true) => Some(self.prefix.as_str().into()),
+            (false, false) => Some(format!("{}/{trimmed}", self.prefix).into()),
+        }
+    }
+
     fn err(&self, key: &str, what: &str, e: object_store::Error) -> Error {
         Error::Store(format!(
             "s3://{}/{}: {what} {key}: {e}{}",
@@ -160,6 +171,33 @@ impl Store for S3Store {
         }
     }
 
+    fn get_range(&self, key: &str, range: std::ops::Range<u64>) -> Result<Option<Vec<u8>>> {
+        let p = self.path(key)?;
+        if range.is_empty() {
+            return Ok(self.head(key)?.map(|_| Vec::new()));
+        }
+        match self.rt.block_on(self.store.get_range(&p, range)) {
+            Ok(b) => Ok(Some(b.to_vec())),
+            Err(object_store::Error::NotFound { .. }) => Ok(None),
+            Err(e) => Err(self.err(key, "reading", e)),
+        }
+    }
+
+    fn list_dirs(&self, prefix: &str) -> Result<Vec<String>> {
+        let p = self.list_path(prefix);
+        let r = self
+            .rt
+            .block_on(self.store.list_with_delimiter(p.as_ref()))
+            .map_err(|e| self.err(prefix, "listing", e))?;
+        let mut out: Vec<String> = r
+            .common_prefixes
+            .iter()
+            .filter_map(|c| c.filename().map(str::to_string))
+            .collect();
+        out.sort();
+        Ok(out)
+    }
+
     fn put(&self, key: &str, bytes: &[u8]) -> Result<String> {
         self.put_mode(key, bytes, object_store::PutMode::Overwrite)
             .map(Option::unwrap_or_default)
@@ -178,16 +216,7 @@ impl Store for S3Store {
     }
 
     fn list(&self, prefix: &str) -> Result<Vec<ObjectMeta>> {
-        let trimmed = prefix.trim_end_matches('/');
-        let p = match (self.prefix.is_empty(), trimmed.is_empty()) {
-            (true, true) => None,
-            (true, false) => Some(object_store::path::Path::from(trimmed)),
-            (false, true) => Some(object_store::path::Path::from(self.prefix.as_str())),
-            (false, false) => Some(object_store::path::Path::from(format!(
-                "{}/{trimmed}",
-                self.prefix
-            ))),
-        };
+        let p = self.list_path(prefix);
         let metas: Vec<object_store::ObjectMeta> = self
             .rt
             .block_on(self.store.list(p.as_ref()).try_collect())

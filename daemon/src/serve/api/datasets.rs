@@ -1,7 +1,8 @@
 //! `/v1/datasets`: list, details, cut a version now, manifests, single files and a streamed
-//! `.tar` of a whole version. File paths are checked so they cannot leave the version folder:
-//! only files the manifest lists (and the manifest itself) are served, `..`, `.`, absolute and
-//! backslash paths are refused, and no path component may be a symlink.
+//! `.tar` of a whole version, all read through the data location's store (a local folder or a
+//! bucket). File paths are checked so they cannot leave the version: only files the manifest
+//! lists (and the manifest itself) are served, `..`, `.`, absolute and backslash paths are
+//! refused, and locally no path component may be a symlink.
 
 use super::error::{blocking, ApiError};
 use super::AppState;
@@ -12,34 +13,52 @@ use axum::extract::{Path, State};
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use futures_util::StreamExt;
-use schema::{DatasetReader, EnvSpec, Manifest, Provenance, VersionId, WriterInfo};
-use std::path::{Path as FsPath, PathBuf};
+use schema::store::Store;
+use schema::{EnvSpec, Manifest, Provenance, VersionId, WriterInfo};
+use std::sync::Arc;
 
-fn dataset_dir(st: &AppState, name: &str) -> Result<PathBuf, ApiError> {
-    let dir = schema::Dataset::dir(st.manager.data_dir(), name);
-    if !valid_name(name) || !dir.join("dataset.json").is_file() {
-        return Err(ApiError::not_found(format!(
-            "no dataset '{name}': GET /v1/datasets lists them"
-        )));
+/// Checks that dataset `name` exists; its key prefix.
+fn dataset_prefix(st: &AppState, name: &str) -> Result<String, ApiError> {
+    let missing =
+        || ApiError::not_found(format!("no dataset '{name}': GET /v1/datasets lists them"));
+    if !valid_name(name) {
+        return Err(missing());
     }
-    Ok(dir)
+    let prefix = schema::Dataset::prefix(name);
+    match st.manager.store().head(&format!("{prefix}/dataset.json"))? {
+        Some(_) => Ok(prefix),
+        None => Err(missing()),
+    }
 }
 
-fn read_spec(dir: &FsPath) -> Result<EnvSpec, ApiError> {
-    let p = dir.join("dataset.json");
-    let v: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(&p).map_err(ApiError::internal)?)
-            .map_err(|e| ApiError::internal(format!("{}: {e}", p.display())))?;
+fn read_spec(store: &dyn Store, prefix: &str) -> Result<EnvSpec, ApiError> {
+    let key = format!("{prefix}/dataset.json");
+    let path = store.display_path(&key);
+    let (bytes, _) = store
+        .get(&key)?
+        .ok_or_else(|| ApiError::not_found(format!("{} vanished", path.display())))?;
+    let v: serde_json::Value = serde_json::from_slice(&bytes)
+        .map_err(|e| ApiError::internal(format!("{}: {e}", path.display())))?;
     serde_json::from_value(v["spec"].clone())
-        .map_err(|e| ApiError::internal(format!("{}: {e}", p.display())))
+        .map_err(|e| ApiError::internal(format!("{}: {e}", path.display())))
 }
 
-fn summary(st: &AppState, name: &str, dir: &FsPath) -> Result<serde_json::Value, ApiError> {
-    let versions = DatasetReader::versions(dir)?;
-    let current = storage::current_version(dir);
+/// The checked manifest of `name`@`id`, and its bytes.
+fn load_manifest(
+    store: &dyn Store,
+    name: &str,
+    id: VersionId,
+) -> Result<(Manifest, Vec<u8>), ApiError> {
+    schema::published::manifest(store, name, id)?
+        .ok_or_else(|| ApiError::not_found(format!("dataset '{name}' has no version {id}")))
+}
+
+fn summary(st: &AppState, name: &str) -> Result<serde_json::Value, ApiError> {
+    let store = st.manager.store().as_ref();
+    let versions = schema::verify::versions(store, name)?;
+    let current = schema::published::current(store, name)?;
     let cur = match current {
-        Some(v) => Some(Manifest::load(&dir.join("versions").join(v.to_string()))?),
+        Some(v) => Some(load_manifest(store, name, v)?.0),
         None => None,
     };
     Ok(serde_json::json!({
@@ -55,22 +74,11 @@ fn summary(st: &AppState, name: &str, dir: &FsPath) -> Result<serde_json::Value,
 /// `GET /v1/datasets`.
 pub async fn list(State(st): State<AppState>) -> Result<impl IntoResponse, ApiError> {
     let out = blocking(move || {
-        let root = st.manager.data_dir().join("datasets");
-        let mut names: Vec<String> = match std::fs::read_dir(&root) {
-            Ok(rd) => rd
-                .flatten()
-                .filter(|e| e.path().join("dataset.json").is_file())
-                .filter_map(|e| e.file_name().to_str().map(str::to_string))
-                .collect(),
-            Err(_) => Vec::new(),
-        };
-        names.sort();
-        let mut out = Vec::new();
-        for n in names {
-            let dir = root.join(&n);
-            out.push(summary(&st, &n, &dir)?);
-        }
-        Ok(out)
+        let names = schema::published::datasets(st.manager.store().as_ref())?;
+        names
+            .iter()
+            .map(|n| summary(&st, n))
+            .collect::<Result<Vec<_>, _>>()
     })
     .await?;
     Ok(Json(serde_json::json!({ "datasets": out })))
@@ -82,12 +90,13 @@ pub async fn show(
     Path(name): Path<String>,
 ) -> Result<impl IntoResponse, ApiError> {
     let out = blocking(move || {
-        let dir = dataset_dir(&st, &name)?;
-        let mut v = summary(&st, &name, &dir)?;
-        v["spec"] = serde_json::to_value(read_spec(&dir)?).map_err(ApiError::internal)?;
+        let prefix = dataset_prefix(&st, &name)?;
+        let store = st.manager.store().as_ref();
+        let mut v = summary(&st, &name)?;
+        v["spec"] = serde_json::to_value(read_spec(store, &prefix)?).map_err(ApiError::internal)?;
         let mut versions = Vec::new();
-        for id in DatasetReader::versions(&dir)? {
-            let m = Manifest::load(&dir.join("versions").join(id.to_string()))?;
+        for id in schema::verify::versions(store, &name)? {
+            let (m, _) = load_manifest(store, &name, id)?;
             versions.push(serde_json::json!({
                 "version": m.version,
                 "parent": m.parent,
@@ -114,11 +123,11 @@ pub async fn cut(
     Path(name): Path<String>,
 ) -> Result<Response, ApiError> {
     blocking(move || {
-        let dir = dataset_dir(&st, &name)?;
-        let spec = read_spec(&dir)?;
-        let mut w = schema::Writer::open(
-            &dir,
-            &spec,
+        dataset_prefix(&st, &name)?;
+        let store = st.manager.store().clone();
+        let mut w = schema::Dataset::open_existing(
+            store.clone(),
+            &name,
             WriterInfo::new("beed serve", env!("CARGO_PKG_VERSION")),
         )?;
         let cut = w
@@ -133,7 +142,7 @@ pub async fn cut(
             })?;
         drop(w);
         let keep = st.manager.config().keep_versions;
-        if let Err(e) = storage::prune(&dir, &name, keep, &st.downloads) {
+        if let Err(e) = storage::prune(store.as_ref(), &name, keep, &st.downloads) {
             tracing::warn!(dataset = name, error = %e, "retention failed");
         }
         let status = if cut.created {
@@ -154,20 +163,23 @@ pub async fn cut(
     .await
 }
 
-fn version_dir(st: &AppState, name: &str, v: &str) -> Result<(PathBuf, VersionId), ApiError> {
-    let dir = dataset_dir(st, name)?;
-    let id: VersionId = v.parse().map_err(|_| {
+/// Parses a version name from a path (`v000001`, `v1`).
+fn parse_version(v: &str) -> Result<VersionId, ApiError> {
+    v.parse().map_err(|_| {
         ApiError::not_found(format!(
             "'{v}' is not a version name (use v000001, v1, or v000001.tar)"
         ))
-    })?;
-    let vdir = dir.join("versions").join(id.to_string());
-    if !vdir.join(schema::manifest::MANIFEST).is_file() {
-        return Err(ApiError::not_found(format!(
-            "dataset '{name}' has no version {id}"
-        )));
-    }
-    Ok((vdir, id))
+    })
+}
+
+/// The checked manifest of version `id` of dataset `name`, and its bytes.
+fn version_manifest(
+    st: &AppState,
+    name: &str,
+    id: VersionId,
+) -> Result<(Manifest, Vec<u8>), ApiError> {
+    dataset_prefix(st, name)?;
+    load_manifest(st.manager.store().as_ref(), name, id)
 }
 
 /// Checks a request path: relative, `/`-separated, no empty, `.` or `..` component.
@@ -186,29 +198,27 @@ pub fn check_rel_path(p: &str) -> Result<(), ApiError> {
     Ok(())
 }
 
-/// Opens `rel` inside `vdir`, refusing symlinks on the way and anything resolving outside.
-fn open_in_version(vdir: &FsPath, rel: &str) -> Result<std::fs::File, ApiError> {
-    let mut p = vdir.to_path_buf();
-    for c in rel.split('/') {
+/// In a local folder, refuses `rel` inside version folder `vprefix` if a component of it is a
+/// symlink or it is not a regular file: beed never makes one, so one was planted there.
+fn check_local_file(store: &dyn Store, vprefix: &str, rel: &str) -> Result<(), ApiError> {
+    let Some(root) = store.local_root() else {
+        return Ok(());
+    };
+    let mut p = root.join(vprefix);
+    let parts: Vec<&str> = rel.split('/').collect();
+    for (i, c) in parts.iter().enumerate() {
         p.push(c);
         let md = std::fs::symlink_metadata(&p)
             .map_err(|_| ApiError::not_found(format!("no file '{rel}' in this version")))?;
-        if md.file_type().is_symlink() {
+        let last = i + 1 == parts.len();
+        if md.file_type().is_symlink() || (last && !md.is_file()) {
             return Err(ApiError::new(
                 StatusCode::FORBIDDEN,
-                format!("'{rel}' goes through a symlink; only regular files are served"),
+                format!("'{rel}' goes through a symlink or is not a regular file; only regular files are served"),
             ));
         }
     }
-    let real = std::fs::canonicalize(&p).map_err(ApiError::internal)?;
-    let root = std::fs::canonicalize(vdir).map_err(ApiError::internal)?;
-    if !real.starts_with(&root) || !real.is_file() {
-        return Err(ApiError::new(
-            StatusCode::FORBIDDEN,
-            format!("'{rel}' is not a regular file of this version"),
-        ));
-    }
-    std::fs::File::open(&real).map_err(ApiError::internal)
+    Ok(())
 }
 
 /// The files of a version: the manifest, its checksum, and every file it lists.
@@ -230,13 +240,55 @@ pub async fn version(
     if let Some(v) = v.strip_suffix(".tar") {
         return tar(st, name, v.to_string()).await;
     }
-    let bytes = blocking(move || {
-        let (vdir, _) = version_dir(&st, &name, &v)?;
-        Manifest::load(&vdir)?;
-        std::fs::read(vdir.join(schema::manifest::MANIFEST)).map_err(ApiError::internal)
-    })
-    .await?;
+    let bytes = blocking(move || Ok(version_manifest(&st, &name, parse_version(&v)?)?.1)).await?;
     Ok(([(header::CONTENT_TYPE, "application/json")], bytes).into_response())
+}
+
+/// Bytes per read from the store while streaming (and per chunk sent).
+const CHUNK: u64 = 1 << 20;
+
+/// Reads one stored object in ranges of [`CHUNK`], from `at` to `end`.
+struct StoreReader {
+    store: Arc<dyn Store>,
+    key: String,
+    at: u64,
+    end: u64,
+    buf: Bytes,
+}
+
+impl StoreReader {
+    /// The next chunk (empty at the end).
+    fn next_chunk(&mut self) -> Result<Bytes, schema::Error> {
+        if self.at >= self.end {
+            return Ok(Bytes::new());
+        }
+        let to = self.end.min(self.at + CHUNK);
+        let b = self
+            .store
+            .get_range(&self.key, self.at..to)?
+            .ok_or_else(|| schema::Error::Missing {
+                path: self.store.display_path(&self.key),
+            })?;
+        if b.is_empty() {
+            return Err(schema::Error::corrupt(
+                self.store.display_path(&self.key),
+                "shorter than its listed size",
+            ));
+        }
+        self.at += b.len() as u64;
+        Ok(Bytes::from(b))
+    }
+}
+
+impl std::io::Read for StoreReader {
+    fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
+        if self.buf.is_empty() {
+            self.buf = self.next_chunk().map_err(std::io::Error::other)?;
+        }
+        let n = out.len().min(self.buf.len());
+        out[..n].copy_from_slice(&self.buf.split_to(n));
+        Ok(n)
+    }
 }
 
 /// `GET /v1/datasets/{name}/versions/{v}/files/{*path}`: one file, streamed, with its sha256 in
@@ -248,46 +300,71 @@ pub async fn file(
 ) -> Result<Response, ApiError> {
     check_rel_path(&rel)?;
     let from = range_start(&headers)?;
-    let shown = rel.clone();
     let downloads = st.downloads.clone();
-    let (file, sha, len, guard) = blocking(move || {
-        let (vdir, id) = version_dir(&st, &name, &v)?;
-        // Hold the version before opening, so retention cannot remove it mid-download.
+    let (mut reader, first, sha, len, guard) = blocking(move || {
+        // Hold the version before reading, so retention cannot remove it mid-download.
+        let id = parse_version(&v)?;
         let guard = downloads.hold(&name, id);
-        let m = Manifest::load(&vdir)?;
+        let (m, _) = version_manifest(&st, &name, id)?;
         if !version_files(&m).contains(&rel) {
             return Err(ApiError::not_found(format!(
                 "version {id} of '{name}' has no file '{rel}' (its manifest lists them)"
             )));
         }
-        let f = open_in_version(&vdir, &rel)?;
-        let len = f.metadata().map_err(ApiError::internal)?.len();
-        Ok((f, m.file(&rel).map(|e| e.sha256.clone()), len, guard))
-    })
-    .await?;
-    let mut file = file;
-    let from = match from {
-        Some(n) if n >= len && len > 0 => {
+        let store = st.manager.store().clone();
+        let vprefix = format!("{}/versions/{id}", schema::Dataset::prefix(&name));
+        check_local_file(store.as_ref(), &vprefix, &rel)?;
+        let key = format!("{vprefix}/{rel}");
+        let len = store
+            .head(&key)?
+            .ok_or_else(|| ApiError::not_found(format!("no file '{rel}' in this version")))?
+            .size;
+        if let Some(n) = from.filter(|n| *n >= len && len > 0) {
             return Err(ApiError::new(
                 StatusCode::RANGE_NOT_SATISFIABLE,
-                format!("'{shown}' has {len} bytes; the range starts at {n}"),
-            ))
+                format!("'{rel}' has {len} bytes; the range starts at {n}"),
+            ));
         }
-        Some(n) if n > 0 => {
-            use std::io::Seek;
-            file.seek(std::io::SeekFrom::Start(n))
-                .map_err(ApiError::internal)?;
-            Some(n)
+        let mut reader = StoreReader {
+            store,
+            key,
+            at: from.unwrap_or(0),
+            end: len,
+            buf: Bytes::new(),
+        };
+        // The first chunk before any header, so that a refused file is a clean error.
+        let first = reader.next_chunk()?;
+        Ok((
+            reader,
+            first,
+            m.file(&rel).map(|e| e.sha256.clone()),
+            len,
+            guard,
+        ))
+    })
+    .await?;
+    let (tx, mut rx) = tokio::sync::mpsc::channel::<Result<Bytes, std::io::Error>>(4);
+    tokio::task::spawn_blocking(move || {
+        let _held = guard;
+        let mut chunk = Ok(first);
+        loop {
+            match chunk {
+                Ok(b) if b.is_empty() => break,
+                Ok(b) => {
+                    if tx.blocking_send(Ok(b)).is_err() {
+                        break; // the client went away
+                    }
+                }
+                Err(e) => {
+                    tracing::warn!(error = %e, "file stream aborted");
+                    let _ = tx.blocking_send(Err(std::io::Error::other(e)));
+                    break;
+                }
+            }
+            chunk = reader.next_chunk();
         }
-        _ => None,
-    };
-    let stream =
-        tokio_util::io::ReaderStream::with_capacity(tokio::fs::File::from_std(file), 64 << 10).map(
-            move |chunk| {
-                let _held = &guard;
-                chunk
-            },
-        );
+    });
+    let stream = futures_util::stream::poll_fn(move |cx| rx.poll_recv(cx));
     let mut resp = Response::new(Body::from_stream(stream));
     let h = resp.headers_mut();
     h.insert(
@@ -298,17 +375,19 @@ pub async fn file(
         header::ACCEPT_RANGES,
         header::HeaderValue::from_static("bytes"),
     );
-    match from {
+    match from.filter(|n| *n > 0) {
         Some(n) => {
             h.insert(header::CONTENT_LENGTH, (len - n).into());
             if let Ok(v) = header::HeaderValue::from_str(&format!("bytes {n}-{}/{len}", len - 1)) {
                 h.insert(header::CONTENT_RANGE, v);
             }
-            *resp.status_mut() = StatusCode::PARTIAL_CONTENT;
         }
         None => {
             h.insert(header::CONTENT_LENGTH, len.into());
         }
+    }
+    if from.is_some_and(|n| n > 0) {
+        *resp.status_mut() = StatusCode::PARTIAL_CONTENT;
     }
     let h = resp.headers_mut();
     if let Some(sha) = sha {
@@ -371,16 +450,19 @@ impl std::io::Write for ChannelWriter {
 
 async fn tar(st: AppState, name: String, v: String) -> Result<Response, ApiError> {
     let downloads = st.downloads.clone();
-    let (vdir, id, m, guard) = {
+    let (id, m, guard) = {
         let name = name.clone();
+        let st = st.clone();
         blocking(move || {
-            let (vdir, id) = version_dir(&st, &name, &v)?;
+            let id = parse_version(&v)?;
             let guard = downloads.hold(&name, id);
-            let m = Manifest::load(&vdir)?;
-            Ok((vdir, id, m, guard))
+            let (m, _) = version_manifest(&st, &name, id)?;
+            Ok((id, m, guard))
         })
         .await?
     };
+    let store = st.manager.store().clone();
+    let vprefix = format!("{}/versions/{id}", schema::Dataset::prefix(&name));
     let (tx, mut rx) = tokio::sync::mpsc::channel::<Result<Bytes, std::io::Error>>(8);
     tokio::task::spawn_blocking(move || {
         let _held = guard;
@@ -388,11 +470,27 @@ async fn tar(st: AppState, name: String, v: String) -> Result<Response, ApiError
             tx: tx.clone(),
             buf: Vec::new(),
         });
-        b.follow_symlinks(false);
         let res = (|| -> Result<(), String> {
             for rel in version_files(&m) {
-                let mut f = open_in_version(&vdir, &rel).map_err(|e| e.error)?;
-                b.append_file(format!("{id}/{rel}"), &mut f)
+                check_local_file(store.as_ref(), &vprefix, &rel).map_err(|e| e.error)?;
+                let key = format!("{vprefix}/{rel}");
+                let size = store
+                    .head(&key)
+                    .map_err(|e| e.to_string())?
+                    .ok_or_else(|| format!("{rel}: missing"))?
+                    .size;
+                let mut h = tar::Header::new_gnu();
+                h.set_size(size);
+                h.set_mode(0o644);
+                h.set_mtime(m.created_unix_ms / 1000);
+                let reader = StoreReader {
+                    store: store.clone(),
+                    key,
+                    at: 0,
+                    end: size,
+                    buf: Bytes::new(),
+                };
+                b.append_data(&mut h, format!("{id}/{rel}"), reader)
                     .map_err(|e| format!("{rel}: {e}"))?;
             }
             b.into_inner()

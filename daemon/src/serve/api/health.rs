@@ -44,13 +44,7 @@ pub async fn metrics(State(st): State<AppState>) -> Result<impl IntoResponse, Ap
             *by_status.entry(status_name(s)).or_default() += 1;
             episodes += st.map_or(0, |s| s.episodes_done as u64);
         }
-        let datasets = std::fs::read_dir(data.join("datasets"))
-            .map(|rd| {
-                rd.flatten()
-                    .filter(|e| e.path().join("dataset.json").exists())
-                    .count()
-            })
-            .unwrap_or(0);
+        let datasets = schema::published::datasets(reg.store().as_ref()).map_or(0, |d| d.len());
         let mut t = String::new();
         let mut gauge = |name: &str, help: &str, lines: Vec<(String, u64)>| {
             let _ = writeln!(t, "# HELP {name} {help}\n# TYPE {name} gauge");
@@ -93,7 +87,7 @@ pub async fn metrics(State(st): State<AppState>) -> Result<impl IntoResponse, Ap
         );
         gauge(
             "beed_datasets",
-            "Datasets in the data folder.",
+            "Datasets in the data location (folder or bucket).",
             vec![(String::new(), datasets as u64)],
         );
         gauge(

@@ -6,6 +6,7 @@ pub mod auth;
 pub mod datasets;
 pub mod error;
 pub mod examples;
+pub mod guard;
 pub mod health;
 pub mod runs;
 
@@ -28,6 +29,8 @@ pub struct AppState {
     pub downloads: Arc<Downloads>,
     /// The bearer token, when one is configured (never logged).
     pub token: Option<Arc<str>>,
+    /// The `Host` names this daemon answers to.
+    pub hosts: guard::AllowedHosts,
 }
 
 /// Every route: its path (axum syntax), its methods, and its handlers.
@@ -95,6 +98,10 @@ pub fn router(state: AppState) -> Router {
             auth::require_token,
         ))
         .layer(DefaultBodyLimit::max(limit))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            guard::browser_safety,
+        ))
         .layer(tower_http::trace::TraceLayer::new_for_http())
         .with_state(state)
 }

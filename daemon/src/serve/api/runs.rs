@@ -117,7 +117,12 @@ pub fn parse_run_config(body: &[u8], data_dir: &std::path::Path) -> Result<RunCo
 }
 
 /// `POST /v1/runs`: 201 with the run once it is collecting.
-pub async fn start(State(st): State<AppState>, body: Bytes) -> Result<impl IntoResponse, ApiError> {
+pub async fn start(
+    State(st): State<AppState>,
+    headers: axum::http::HeaderMap,
+    body: Bytes,
+) -> Result<impl IntoResponse, ApiError> {
+    super::guard::require_json(&headers)?;
     let data = st.manager.data_dir().to_path_buf();
     let cfg = blocking(move || parse_run_config(&body, &data)).await?;
     let view = st.manager.start(cfg).await?;
