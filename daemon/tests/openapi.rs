@@ -41,3 +41,20 @@ fn every_route_is_in_the_openapi_file_and_back() {
         }
     }
 }
+
+/// The dashboard's page and assets are not API: they are exempt, by name, and stay out of the
+/// route table and of openapi.json.
+#[test]
+fn the_dashboard_routes_are_exempt_by_name() {
+    assert_eq!(daemon::serve::api::PAGE_ROUTES, ["/", "/assets/{file}"]);
+    let doc: serde_json::Value = serde_json::from_str(daemon::serve::api::OPENAPI).unwrap();
+    for p in daemon::serve::api::PAGE_ROUTES {
+        assert!(doc["paths"].get(p).is_none(), "{p} is in openapi.json");
+        assert!(
+            daemon::serve::api::route_table()
+                .iter()
+                .all(|(r, _, _)| *r != p),
+            "{p} is in the API route table"
+        );
+    }
+}

@@ -363,6 +363,8 @@ pub fn save_reward(
             y_label: "BCE (log)",
             y_range: None,
             log_y: true,
+            integer_x: true,
+            ..Default::default()
         },
         &[plot::Series {
             label: "BCE (mean of 20)".into(),

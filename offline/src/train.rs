@@ -287,6 +287,8 @@ pub fn save_sv2p(out: &Path, t: &Trained, dataset: DatasetRef) -> Result<()> {
             y_label: "loss (log)",
             y_range: None,
             log_y: true,
+            integer_x: true,
+            ..Default::default()
         },
         &[
             plot::Series {

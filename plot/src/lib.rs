@@ -1,5 +1,6 @@
-//! `plot` owns the PNG charts people look at instead of CSV files: interaction-rate curves of
-//! collection runs and loss curves of offline training. Text is drawn with plotters' pure-Rust
+//! `plot` owns the charts people look at instead of CSV files: interaction-rate curves of
+//! collection runs and loss curves of collection and offline training, drawn once and written
+//! as PNG files or as SVG text (the dashboard's charts), from the same code. Text is drawn with plotters' pure-Rust
 //! `ab_glyph` renderer from a system TrueType font (Debian's `fonts-dejavu-core`, installed by
 //! `scripts/setup.sh`), so there is no fontconfig/freetype dependency.
 
@@ -63,6 +64,7 @@ pub struct Series {
 }
 
 /// A line chart.
+#[derive(Default)]
 pub struct Chart<'a> {
     /// Title at the top.
     pub title: &'a str,
@@ -74,6 +76,16 @@ pub struct Chart<'a> {
     pub y_range: Option<(f64, f64)>,
     /// Log-scale y (for losses).
     pub log_y: bool,
+    /// The x axis counts things (episodes, steps): integer tick labels.
+    pub integer_x: bool,
+    /// Vertical dashed lines with a label at their top (e.g. where a curriculum steps).
+    pub markers: &'a [(f64, String)],
+}
+
+/// Whether values spanning `lo..hi` (positive) read better on a log axis: more than two
+/// decades.
+pub fn spans_decades(lo: f64, hi: f64) -> bool {
+    lo > 0.0 && hi / lo > 100.0
 }
 
 /// Draws `series` as a 900×540 PNG at `path`.
@@ -90,26 +102,74 @@ pub fn line_chart_with_bands(
     bands: &[Vec<(f64, f64, f64)>],
 ) -> Result<(), PlotError> {
     ensure_font()?;
-    let err = |e: String| PlotError::Draw {
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    draw(root, chart, series, bands).map_err(|message| PlotError::Draw {
         path: path.display().to_string(),
-        message: e,
-    };
+        message,
+    })
+}
+
+/// The same chart as [`line_chart_with_bands`], as SVG text.
+pub fn svg_chart(
+    chart: &Chart,
+    series: &[Series],
+    bands: &[Vec<(f64, f64, f64)>],
+) -> Result<String, PlotError> {
+    ensure_font()?;
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, SIZE).into_drawing_area();
+        draw(root, chart, series, bands).map_err(|message| PlotError::Draw {
+            path: format!("{} (svg)", chart.title),
+            message,
+        })?;
+    }
+    Ok(out)
+}
+
+/// Pixels of every chart.
+const SIZE: (u32, u32) = (900, 540);
+
+const COLORS: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+
+/// Draws the chart on any plotters backend.
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    chart: &Chart,
+    series: &[Series],
+    bands: &[Vec<(f64, f64, f64)>],
+) -> Result<(), String> {
+    let err = |e: &dyn std::fmt::Display| e.to_string();
+    let ok_y = |y: f64| y.is_finite() && (!chart.log_y || y > 0.0);
     let pts = series.iter().flat_map(|s| s.points.iter());
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for &(x, y) in pts.filter(|(x, y)| x.is_finite() && y.is_finite() && (!chart.log_y || *y > 0.0))
-    {
+    for &(x, y) in pts.filter(|(x, y)| x.is_finite() && ok_y(*y)) {
         x0 = x0.min(x);
         x1 = x1.max(x);
         y0 = y0.min(y);
         y1 = y1.max(y);
     }
     for &(x, lo, hi) in bands.iter().flatten() {
-        if x.is_finite() && lo.is_finite() && hi.is_finite() && (!chart.log_y || lo > 0.0) {
+        if x.is_finite() && ok_y(lo) && hi.is_finite() {
             (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(lo), y1.max(hi));
         }
     }
     if x0 > x1 {
         (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+        if chart.log_y {
+            (y0, y1) = (0.1, 1.0);
+        }
     }
     if x1 <= x0 {
         x1 = x0 + 1.0;
@@ -119,22 +179,15 @@ pub fn line_chart_with_bands(
     } else if y1 <= y0 {
         y1 = y0 + 1.0;
     }
-    let root = BitMapBackend::new(path, (900, 540)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-    let colors = [
-        RGBColor(31, 119, 180),
-        RGBColor(214, 39, 40),
-        RGBColor(44, 160, 44),
-        RGBColor(255, 127, 14),
-        RGBColor(148, 103, 189),
-        RGBColor(140, 86, 75),
-        RGBColor(227, 119, 194),
-        RGBColor(127, 127, 127),
-        RGBColor(188, 189, 34),
-        RGBColor(23, 190, 207),
-    ];
-    macro_rules! draw {
-        ($ctx:expr) => {{
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    // Integer axes get at most one label per unit, so small ranges never read "1, 1, 2".
+    let x_labels = if chart.integer_x {
+        ((x1 - x0).floor() as usize + 1).clamp(2, 10)
+    } else {
+        10
+    };
+    macro_rules! draw_in {
+        ($ctx:expr, $y_lo:expr, $y_hi:expr) => {{
             let mut ctx = $ctx;
             // Log axes get scientific tick labels (plotters prints raw floats otherwise).
             let y_fmt = |y: &f64| {
@@ -144,31 +197,63 @@ pub fn line_chart_with_bands(
                     format!("{y:.2}")
                 }
             };
+            let x_fmt = |x: &f64| {
+                if chart.integer_x {
+                    format!("{}", x.round() as i64)
+                } else {
+                    format!("{x}")
+                }
+            };
             ctx.configure_mesh()
                 .x_desc(chart.x_label)
                 .y_desc(chart.y_label)
+                .x_labels(x_labels)
+                .x_label_formatter(&x_fmt)
                 .y_label_formatter(&y_fmt)
                 .draw()
-                .map_err(|e| err(e.to_string()))?;
+                .map_err(|e| err(&e))?;
             for (i, band) in bands.iter().enumerate().filter(|(_, b)| b.len() >= 2) {
-                let c = colors[i % colors.len()];
-                let ok = |v: f64| v.is_finite() && (!chart.log_y || v > 0.0);
-                let b: Vec<_> = band.iter().filter(|p| ok(p.1) && ok(p.2)).collect();
+                let c = COLORS[i % COLORS.len()];
+                let b: Vec<_> = band.iter().filter(|p| ok_y(p.1) && ok_y(p.2)).collect();
                 let mut outline: Vec<(f64, f64)> = b.iter().map(|p| (p.0, p.2)).collect();
                 outline.extend(b.iter().rev().map(|p| (p.0, p.1)));
                 ctx.draw_series(std::iter::once(Polygon::new(outline, c.mix(0.2).filled())))
-                    .map_err(|e| err(e.to_string()))?;
+                    .map_err(|e| err(&e))?;
+            }
+            for (x, label) in chart.markers {
+                let grey = RGBColor(110, 110, 110);
+                let dashes = (0..40).filter(|i| i % 2 == 0).map(|i| {
+                    let f = |k: f64| $y_lo * ($y_hi / $y_lo).powf(k);
+                    let lin = |k: f64| $y_lo + ($y_hi - $y_lo) * k;
+                    let at = |k: f64| if chart.log_y { f(k) } else { lin(k) };
+                    PathElement::new(
+                        vec![(*x, at(i as f64 / 40.0)), (*x, at((i + 1) as f64 / 40.0))],
+                        grey.stroke_width(1),
+                    )
+                });
+                ctx.draw_series(dashes).map_err(|e| err(&e))?;
+                let top = if chart.log_y {
+                    $y_hi / 1.15
+                } else {
+                    $y_hi - ($y_hi - $y_lo) * 0.03
+                };
+                ctx.draw_series(std::iter::once(Text::new(
+                    label.clone(),
+                    (*x, top),
+                    ("sans-serif", 13).into_font().color(&grey),
+                )))
+                .map_err(|e| err(&e))?;
             }
             for (i, s) in series.iter().enumerate() {
-                let c = colors[i % colors.len()];
+                let c = COLORS[i % COLORS.len()];
                 let pts: Vec<(f64, f64)> = s
                     .points
                     .iter()
                     .copied()
-                    .filter(|(x, y)| x.is_finite() && y.is_finite() && (!chart.log_y || *y > 0.0))
+                    .filter(|(x, y)| x.is_finite() && ok_y(*y))
                     .collect();
                 ctx.draw_series(LineSeries::new(pts, c.stroke_width(2)))
-                    .map_err(|e| err(e.to_string()))?
+                    .map_err(|e| err(&e))?
                     .label(s.label.clone())
                     .legend(move |(x, y)| {
                         PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
@@ -178,7 +263,7 @@ pub fn line_chart_with_bands(
                 .background_style(WHITE.mix(0.8))
                 .border_style(BLACK)
                 .draw()
-                .map_err(|e| err(e.to_string()))?;
+                .map_err(|e| err(&e))?;
         }};
     }
     let mut builder = ChartBuilder::on(&root);
@@ -188,17 +273,18 @@ pub fn line_chart_with_bands(
         .x_label_area_size(44)
         .y_label_area_size(64);
     if chart.log_y {
+        let (lo, hi) = (y0.max(1e-12), y1.max(y0 * 10.0));
         let ctx = builder
-            .build_cartesian_2d(x0..x1, (y0.max(1e-12)..y1.max(y0 * 10.0)).log_scale())
-            .map_err(|e| err(e.to_string()))?;
-        draw!(ctx);
+            .build_cartesian_2d(x0..x1, (lo..hi).log_scale())
+            .map_err(|e| err(&e))?;
+        draw_in!(ctx, lo, hi);
     } else {
         let ctx = builder
             .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(|e| err(e.to_string()))?;
-        draw!(ctx);
+            .map_err(|e| err(&e))?;
+        draw_in!(ctx, y0, y1);
     }
-    root.present().map_err(|e| err(e.to_string()))?;
+    root.present().map_err(|e| err(&e))?;
     Ok(())
 }
 
@@ -248,7 +334,7 @@ mod tests {
                 x_label: "episode",
                 y_label: "rate",
                 y_range: Some((0.0, 1.0)),
-                log_y: false,
+                ..Default::default()
             },
             &[s],
         )
@@ -276,7 +362,7 @@ mod tests {
             x_label: "x",
             y_label: "y",
             y_range: Some((0.0, 1.0)),
-            log_y: false,
+            ..Default::default()
         };
         line_chart(&plain, &chart, &[s()]).unwrap();
         let band = vec![(0.0, 0.2, 0.8), (10.0, 0.2, 0.8)];
@@ -293,5 +379,46 @@ mod tests {
         };
         let (a, b) = (light_blue(&plain), light_blue(&banded));
         assert!(b > a + 50_000, "band pixels: {a} without, {b} with");
+    }
+
+    #[test]
+    fn svg_has_integer_episode_ticks_markers_and_a_log_axis() {
+        let s = Series {
+            label: "vae".into(),
+            points: vec![(1.0, 1000.0), (2.0, 50.0), (3.0, 4.0), (4.0, 0.5)],
+        };
+        assert!(spans_decades(0.5, 1000.0) && !spans_decades(0.5, 20.0));
+        let markers = [(2.5, "horizon 4".to_string())];
+        let svg = svg_chart(
+            &Chart {
+                title: "losses",
+                x_label: "episode",
+                y_label: "loss",
+                log_y: true,
+                integer_x: true,
+                markers: &markers,
+                ..Default::default()
+            },
+            &[s],
+            &[],
+        )
+        .unwrap();
+        assert!(svg.starts_with("<svg"), "{}", &svg[..80]);
+        assert!(svg.contains(">horizon 4<"), "marker label missing");
+        assert!(svg.contains(">vae<"), "legend missing");
+        let ticks: Vec<&str> = svg
+            .split("<text")
+            .filter_map(|t| t.split('>').nth(1)?.split('<').next())
+            .collect();
+        assert!(ticks.contains(&"2") && ticks.contains(&"3"), "{ticks:?}");
+        assert!(
+            !ticks.iter().any(|t| *t == "2.0" || *t == "2.5"),
+            "{ticks:?}"
+        );
+        // Scientific labels on the log axis.
+        assert!(
+            ticks.iter().any(|t| t.contains("e2") || t.contains("e3")),
+            "{ticks:?}"
+        );
     }
 }

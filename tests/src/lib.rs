@@ -271,11 +271,20 @@ impl Client {
 
     /// Opens the run's event stream; returns a reader of `(event, data)` pairs.
     pub fn events(&self, run: &str) -> EventStream {
-        let r = self
-            .agent
-            .get(&format!("{}/v1/runs/{run}/events", self.base))
-            .call()
-            .expect("events");
+        self.stream(&format!("/v1/runs/{run}/events"))
+    }
+
+    /// Subscribes to every run's events (`/v1/events`).
+    pub fn all_events(&self) -> EventStream {
+        self.stream("/v1/events")
+    }
+
+    fn stream(&self, path: &str) -> EventStream {
+        let mut req = self.agent.get(&format!("{}{path}", self.base));
+        if let Some(t) = &self.token {
+            req = req.set("Authorization", &format!("Bearer {t}"));
+        }
+        let r = req.call().expect("events");
         assert!(r
             .header("content-type")
             .unwrap_or("")

@@ -132,9 +132,126 @@ pub fn rate_series(label: &str, rows: &[EpisodeRow]) -> plot::Series {
     }
 }
 
-/// Draws one run's interaction rate over the last 100 episodes against the episode count.
-pub fn plot(path: &Path, label: &str, rows: &[EpisodeRow]) -> Result<()> {
-    plot_series(path, &[rate_series(label, rows)])
+/// The charts of one run: `interaction.png` and `losses.png` in its folder, and the
+/// dashboard's SVGs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RunChart {
+    /// The rolling interaction rate (sim runs).
+    Interaction,
+    /// The training losses, log-scaled when they span decades, with the horizon curriculum's
+    /// steps marked.
+    Losses,
+}
+
+impl RunChart {
+    /// Parses `interaction` / `losses`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "interaction" => Some(Self::Interaction),
+            "losses" => Some(Self::Losses),
+            _ => None,
+        }
+    }
+}
+
+/// The series of each loss a run logs (episodes without one are skipped).
+pub fn loss_series(rows: &[EpisodeRow]) -> Vec<plot::Series> {
+    type Pick = fn(&EpisodeRow) -> Option<f64>;
+    let pick: [(&str, Pick); 3] = [
+        ("VAE", |r| r.vae_loss),
+        ("dynamics", |r| r.dynamics_loss),
+        ("reward models", |r| r.reward_loss),
+    ];
+    pick.iter()
+        .map(|(label, f)| plot::Series {
+            label: label.to_string(),
+            points: rows
+                .iter()
+                .filter_map(|r| f(r).map(|v| ((r.episode + 1) as f64, v)))
+                .collect(),
+        })
+        .filter(|s| !s.points.is_empty())
+        .collect()
+}
+
+/// Where the dynamics horizon grows: `(episode, "horizon H")`.
+pub fn horizon_markers(rows: &[EpisodeRow]) -> Vec<(f64, String)> {
+    rows.windows(2)
+        .filter(|w| w[1].horizon != w[0].horizon)
+        .map(|w| {
+            (
+                w[1].episode as f64 + 0.5,
+                format!("horizon {}", w[1].horizon),
+            )
+        })
+        .collect()
+}
+
+/// Draws chart `kind` of a run's `rows` (`label`: method and domain) as a PNG at `path`, or
+/// as SVG text when `path` is `None`.
+pub fn draw_chart(
+    kind: RunChart,
+    label: &str,
+    rows: &[EpisodeRow],
+    path: Option<&Path>,
+) -> Result<Option<String>> {
+    let (series, markers, chart) = match kind {
+        RunChart::Interaction => (
+            vec![rate_series(label, rows)],
+            Vec::new(),
+            plot::Chart {
+                title: "Interaction with the target (rate over the last 100 episodes)",
+                x_label: "episodes collected",
+                y_label: "interaction rate",
+                y_range: Some((0.0, 1.0)),
+                integer_x: true,
+                ..Default::default()
+            },
+        ),
+        RunChart::Losses => {
+            let series = loss_series(rows);
+            let ys = series.iter().flat_map(|s| s.points.iter().map(|p| p.1));
+            let (lo, hi) = ys.fold((f64::MAX, f64::MIN), |(a, b), y| (a.min(y), b.max(y)));
+            let log = plot::spans_decades(lo, hi);
+            (
+                series,
+                horizon_markers(rows),
+                plot::Chart {
+                    title: "Training losses (per episode)",
+                    x_label: "episodes collected",
+                    y_label: if log { "loss (log scale)" } else { "loss" },
+                    log_y: log,
+                    integer_x: true,
+                    ..Default::default()
+                },
+            )
+        }
+    };
+    let chart = plot::Chart {
+        markers: &markers,
+        ..chart
+    };
+    let res = match path {
+        Some(p) => plot::line_chart(p, &chart, &series).map(|_| None),
+        None => plot::svg_chart(&chart, &series, &[]).map(Some),
+    };
+    res.map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+/// Writes a run's charts into its folder (and mirrors them): `interaction.png` for a sim run,
+/// and `losses.png`.
+pub fn write_charts(
+    run: &crate::runs::RunDir,
+    label: &str,
+    rows: &[EpisodeRow],
+    sim: bool,
+) -> Result<()> {
+    if sim {
+        draw_chart(RunChart::Interaction, label, rows, Some(&run.plot()))?;
+        run.push("interaction.png")?;
+    }
+    draw_chart(RunChart::Losses, label, rows, Some(&run.losses_plot()))?;
+    run.push("losses.png")
 }
 
 /// Draws several runs' rolling interaction rates on one chart (the paper's figure).
@@ -144,7 +261,8 @@ pub fn plot_series(path: &Path, series: &[plot::Series]) -> Result<()> {
         x_label: "episodes collected",
         y_label: "interaction rate",
         y_range: Some((0.0, 1.0)),
-        log_y: false,
+        integer_x: true,
+        ..Default::default()
     };
     plot::line_chart(path, &chart, series).map_err(|e| anyhow::anyhow!("{e}"))
 }

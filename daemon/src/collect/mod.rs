@@ -12,6 +12,7 @@ pub mod control;
 pub mod episode;
 pub mod examples;
 pub mod metrics;
+pub mod strip;
 
 use crate::location::DataDir;
 use crate::runs::{now_unix, RunDir, RunState, RunStatus};
@@ -382,6 +383,10 @@ fn run_inner(
             .commit_episode(&c.episode)
             .context("committing the episode")?;
         fault_after_commit(i);
+        // A picture for people: a failure to draw it never stops the run.
+        if let Err(e) = write_strip(run, &c.episode, writer.spec()) {
+            tracing::warn!(run = %cfg.run_id, error = %format!("{e:#}"), "could not write last-episode.png");
+        }
         if (i + 1) % cfg.version_every == 0 {
             let cut = writer.cut_version(provenance(
                 &cfg.run_id,
@@ -452,13 +457,8 @@ fn run_inner(
             tracing::warn!(run = %cfg.run_id, episode = i, "{}", metrics::DISCRIMINATORS_AT_CHANCE);
             state.add_warning(metrics::DISCRIMINATORS_AT_CHANCE);
         }
-        if (i + 1) % 10 == 0 && !is_robot {
-            metrics::plot(
-                &run.plot(),
-                &format!("{} ({})", cfg.method.as_str(), cfg.domain),
-                &rows,
-            )?;
-            run.push("interaction.png")?;
+        if (i + 1) % 10 == 0 {
+            metrics::write_charts(run, &chart_label(cfg), &rows, !is_robot)?;
         }
         state.episodes_done = i + 1;
         state.interaction_rate_100 = (!is_robot).then_some(row.interaction_rate_100);
@@ -486,13 +486,8 @@ fn run_inner(
     if writer.current_version().is_some() {
         state.last_version = writer.current_version().map(|v| v.to_string());
     }
-    if !rows.is_empty() && !is_robot {
-        metrics::plot(
-            &run.plot(),
-            &format!("{} ({})", cfg.method.as_str(), cfg.domain),
-            &rows,
-        )?;
-        run.push("interaction.png")?;
+    if !rows.is_empty() {
+        metrics::write_charts(run, &chart_label(cfg), &rows, !is_robot)?;
     }
     if let Some(why) = paused {
         // Stop the arm before anyone walks up to it (the bridge's watchdog would too).
@@ -512,4 +507,18 @@ fn run_inner(
     state.updated_unix = now_unix();
     run.save_state(state)?;
     Ok(())
+}
+
+/// The legend label of a run's charts: method and domain.
+pub fn chart_label(cfg: &config::RunConfig) -> String {
+    format!("{} ({})", cfg.method.as_str(), cfg.domain)
+}
+
+/// Replaces the run's `last-episode.png` with a strip of `ep`'s frames (and mirrors it).
+fn write_strip(run: &RunDir, ep: &schema::Episode, spec: &schema::EnvSpec) -> Result<()> {
+    let frames: Vec<&[u8]> = ep.steps.iter().map(|s| s.image.as_slice()).collect();
+    let (w, h) = (spec.image.width as usize, spec.image.height as usize);
+    let png = strip::encode(&frames, w, h)?;
+    crate::runs::write_atomic(&run.last_frames(), &png)?;
+    run.push("last-episode.png")
 }

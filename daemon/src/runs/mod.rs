@@ -1,6 +1,7 @@
 //! The on-disk run folders: `<data dir>/runs/<run-id>/` holds `config.toml` (as resolved),
 //! `state.json` (status and progress, replaced atomically), `checkpoint/` (models, optimizers),
-//! `examples/` (the example images used), `metrics.csv` and `interaction.png`.
+//! `examples/` (the example images used), `metrics.csv`, `interaction.png`, `losses.png` and
+//! `last-episode.png` (a strip of the last episode's frames).
 //!
 //! With a bucket as the data location, the folder is a local working copy mirrored to
 //! `runs/<run-id>/` in the bucket after each write: files are put whole (a `metrics.csv`
@@ -273,6 +274,16 @@ impl RunDir {
     /// The interaction-rate plot.
     pub fn plot(&self) -> PathBuf {
         self.path.join("interaction.png")
+    }
+
+    /// The loss plot.
+    pub fn losses_plot(&self) -> PathBuf {
+        self.path.join("losses.png")
+    }
+
+    /// The last episode's frames, as a strip (the dashboard shows it).
+    pub fn last_frames(&self) -> PathBuf {
+        self.path.join("last-episode.png")
     }
 
     /// The example images used by the run.

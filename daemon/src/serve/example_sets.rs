@@ -168,7 +168,7 @@ pub fn store(data_dir: &Path, set: &ExampleSet, info: &SetInfo) -> Result<(), Se
 }
 
 /// Tiles the frames in a near-square grid with 2-pixel gaps: `(rgb, width, height)`.
-fn contact_sheet(frames: &[u8], w: usize, h: usize) -> (Vec<u8>, u32, u32) {
+pub fn contact_sheet(frames: &[u8], w: usize, h: usize) -> (Vec<u8>, u32, u32) {
     let n = frames.len() / (w * h * 3);
     let cols = (n as f64).sqrt().ceil().max(1.0) as usize;
     let rows = n.div_ceil(cols).max(1);

@@ -90,6 +90,8 @@ pub struct RunManager {
     active: Mutex<HashMap<String, Active>>,
     accepting: AtomicBool,
     running: watch::Sender<usize>,
+    /// Every run's events, tagged with its id (`/v1/events`).
+    all: broadcast::Sender<(String, ServerEvent)>,
 }
 
 /// Seconds after which a bucket's run that still says `running` is taken for dead.
@@ -168,6 +170,7 @@ impl RunManager {
             active: Mutex::new(HashMap::new()),
             accepting: AtomicBool::new(true),
             running: watch::channel(0).0,
+            all: broadcast::channel(1024).0,
         }))
     }
 
@@ -416,6 +419,9 @@ impl RunManager {
                     RunEvent::Version { .. } => self.apply_retention(id),
                 }
                 let _ = events.send(ServerEvent::Run(ev.clone()));
+                let _ = self
+                    .all
+                    .send((id.to_string(), ServerEvent::Run(ev.clone())));
             };
             std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                 collect::run(&self.data, run, control, &mut on_event)
@@ -448,6 +454,7 @@ impl RunManager {
         self.apply_retention(id);
         self.release(id);
         if let Some(s) = state {
+            let _ = self.all.send((id.to_string(), ServerEvent::End(s.clone())));
             let _ = events.send(ServerEvent::End(s));
         }
         if let (Some(tx), Err(e)) = (ready, res) {
@@ -493,6 +500,52 @@ impl RunManager {
     pub fn subscribe(&self, id: &str) -> Option<broadcast::Receiver<ServerEvent>> {
         let act = self.active.lock().expect("run manager lock");
         act.get(id).map(|a| a.events.subscribe())
+    }
+
+    /// Subscribes to every run's events, tagged with the run id.
+    pub fn subscribe_all(&self) -> broadcast::Receiver<(String, ServerEvent)> {
+        self.all.subscribe()
+    }
+
+    /// Removes run `id` (its folder, and its objects in the bucket), refused while it runs
+    /// (blocking). Its datasets stay.
+    pub fn delete(&self, id: &str) -> Result<(), RunError> {
+        let view = self.view(id)?;
+        // Under the lock, so that no resume starts it while its files go.
+        let act = self.active.lock().expect("run manager lock");
+        if act.contains_key(id) {
+            return Err(RunError::Conflict(format!(
+                "run '{id}' is collecting: stop it (POST /v1/runs/{id}/stop) before deleting it"
+            )));
+        }
+        RunDir::in_data(&self.data, id)
+            .remove()
+            .map_err(RunError::Internal)?;
+        drop(act);
+        tracing::info!(run = id, dataset = %view.state.dataset, "run deleted; its dataset stays");
+        Ok(())
+    }
+
+    /// Removes dataset `name` from the data location, refused while a run of this daemon
+    /// writes it or one of its versions is being downloaded (blocking).
+    pub fn delete_dataset(&self, name: &str) -> Result<(), RunError> {
+        // Under the lock, so that no run starts writing it meanwhile.
+        let act = self.active.lock().expect("run manager lock");
+        if let Some((id, _)) = act.iter().find(|(_, a)| a.dataset == name) {
+            return Err(RunError::Conflict(format!(
+                "run '{id}' writes dataset '{name}': stop it before deleting the dataset"
+            )));
+        }
+        if storage::downloading(&self.downloads, name) {
+            return Err(RunError::Conflict(format!(
+                "a version of '{name}' is being downloaded: delete it once the download ends"
+            )));
+        }
+        storage::remove_dataset(self.store.as_ref(), name)
+            .map_err(|e| RunError::Internal(e.into()))?;
+        drop(act);
+        tracing::info!(dataset = name, "dataset deleted");
+        Ok(())
     }
 
     /// Refuses new runs, asks every run to stop with `mode`, and waits until all have ended.

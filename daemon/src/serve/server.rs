@@ -70,6 +70,7 @@ pub fn app(
         downloads,
         token,
         hosts,
+        tickets: Default::default(),
     };
     let router = api::router(state.clone());
     Ok((state, router))

@@ -122,6 +122,60 @@ fn remove_version(store: &dyn Store, prefix: &str, v: VersionId) -> Result<(), P
     Ok(())
 }
 
+/// Removes published version `v` of dataset `name` unless it is being downloaded (then
+/// `false`): unpublished first (manifest before data), so it never looks half there. The
+/// caller makes sure it is not `CURRENT`.
+pub fn remove_published(
+    store: &dyn Store,
+    name: &str,
+    v: VersionId,
+    downloads: &Downloads,
+) -> Result<bool, PruneError> {
+    let prefix = schema::Dataset::prefix(name);
+    // The hold check and the unpublishing happen under the downloads lock, so a download
+    // that starts now either sees the whole version or gets a clean 404.
+    let held = downloads.held.lock().expect("downloads lock");
+    if held.contains_key(&(name.to_string(), v)) {
+        return Ok(false);
+    }
+    let vprefix = format!("{prefix}/versions/{v}");
+    store.delete(&format!("{vprefix}/{}", schema::manifest::MANIFEST_SHA))?;
+    store.delete(&format!("{vprefix}/{}", schema::manifest::MANIFEST))?;
+    drop(held);
+    remove_version(store, &prefix, v)?;
+    Ok(true)
+}
+
+/// Whether any version of dataset `name` is being downloaded.
+pub fn downloading(downloads: &Downloads, name: &str) -> bool {
+    let held = downloads.held.lock().expect("downloads lock");
+    held.keys().any(|(n, _)| n == name)
+}
+
+/// Removes dataset `name` from `store`: `dataset.json` first (from then on it is not listed
+/// nor opened), then every other object, then (locally) its folder.
+pub fn remove_dataset(store: &dyn Store, name: &str) -> Result<(), PruneError> {
+    let prefix = schema::Dataset::prefix(name);
+    store.delete(&format!("{prefix}/dataset.json"))?;
+    store.delete(&format!("{prefix}/CURRENT"))?;
+    for o in store.list(&format!("{prefix}/"))? {
+        store.delete(&o.key)?;
+    }
+    if let Some(root) = store.local_root() {
+        let dir = root.join(&prefix);
+        match std::fs::remove_dir_all(&dir) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(PruneError::Io {
+                    path: dir,
+                    source: e,
+                })
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
 /// Removes all but the newest `keep` published versions of dataset `name` in `store` (0 keeps
 /// all), never `CURRENT`, a held version, or one above `CURRENT` (a cut in progress, maybe
 /// another writer's). A version is unpublished first: its manifest goes before its data, so a
@@ -163,18 +217,9 @@ pub fn prune(
     let mut removed = Vec::new();
     let old = versions.len().saturating_sub(keep);
     for v in &versions[..old] {
-        // The hold check and the unpublishing happen under the downloads lock, so a download
-        // that starts now either sees the whole version or gets a clean 404.
-        let held = downloads.held.lock().expect("downloads lock");
-        if *v == current || held.contains_key(&(name.to_string(), *v)) {
-            continue;
+        if *v != current && remove_published(store, name, *v, downloads)? {
+            removed.push(*v);
         }
-        let vprefix = format!("{prefix}/versions/{v}");
-        store.delete(&format!("{vprefix}/{}", schema::manifest::MANIFEST_SHA))?;
-        store.delete(&format!("{vprefix}/{}", schema::manifest::MANIFEST))?;
-        drop(held);
-        remove_version(store, &prefix, *v)?;
-        removed.push(*v);
     }
     if !removed.is_empty() {
         tracing::info!(dataset = name, ?removed, "retention pruned versions");

@@ -335,6 +335,8 @@ pub fn compare(data_dir: &Path, args: &[String], out_dir: &Path, by: GroupBy) ->
             y_label: "interaction rate (mean over seeds ± s.e.)",
             y_range: Some((0.0, 1.0)),
             log_y: false,
+            integer_x: true,
+            ..Default::default()
         };
         let fig = out_dir.join(format!("{domain}.png"));
         plot::line_chart_with_bands(&fig, &chart, &series, &bands)
@@ -346,6 +348,8 @@ pub fn compare(data_dir: &Path, args: &[String], out_dir: &Path, by: GroupBy) ->
             y_label: "loss (log scale)",
             y_range: None,
             log_y: true,
+            integer_x: true,
+            ..Default::default()
         };
         let lfig = out_dir.join(format!("{domain}-losses.png"));
         plot::line_chart(&lfig, &chart, &losses).map_err(|e| anyhow::anyhow!("{e}"))?;

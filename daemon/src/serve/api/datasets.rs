@@ -163,6 +163,72 @@ pub async fn cut(
     .await
 }
 
+/// `DELETE /v1/datasets/{name}`: removes the dataset, every version and raw episode (409
+/// while a run writes it or a download reads it). Its runs stay.
+pub async fn delete(
+    State(st): State<AppState>,
+    Path(name): Path<String>,
+) -> Result<Response, ApiError> {
+    blocking(move || {
+        dataset_prefix(&st, &name)?;
+        Ok(st.manager.delete_dataset(&name)?)
+    })
+    .await?;
+    Ok(StatusCode::NO_CONTENT.into_response())
+}
+
+/// `DELETE /v1/datasets/{name}/versions/{v}`: removes one published version; refused (409)
+/// for the one `CURRENT` names and for one being downloaded.
+pub async fn delete_version(
+    State(st): State<AppState>,
+    Path((name, v)): Path<(String, String)>,
+) -> Result<Response, ApiError> {
+    blocking(move || {
+        let id = parse_version(&v)?;
+        version_manifest(&st, &name, id)?;
+        let store = st.manager.store().as_ref();
+        if schema::published::current(store, &name)? == Some(id) {
+            return Err(ApiError::conflict(format!(
+                "{id} is the version CURRENT names: it cannot be deleted (cut a newer one first)"
+            )));
+        }
+        if !storage::remove_published(store, &name, id, &st.downloads)
+            .map_err(|e| ApiError::internal(format!("{e:#}")))?
+        {
+            return Err(ApiError::conflict(format!(
+                "{id} of '{name}' is being downloaded: delete it once the download ends"
+            )));
+        }
+        tracing::info!(dataset = name, version = %id, "version deleted");
+        Ok(())
+    })
+    .await?;
+    Ok(StatusCode::NO_CONTENT.into_response())
+}
+
+/// `POST /v1/datasets/{name}/versions/{v}/download-ticket`: a single-use ticket, valid for
+/// [`super::auth::TICKET_TTL`], that opens `GET …/{v}.tar?ticket=…` without the bearer
+/// header (a browser download cannot send one).
+pub async fn ticket(
+    State(st): State<AppState>,
+    Path((name, v)): Path<(String, String)>,
+) -> Result<Response, ApiError> {
+    let st2 = st.clone();
+    let (name, id) = blocking(move || {
+        let id = parse_version(&v)?;
+        version_manifest(&st2, &name, id)?;
+        Ok((name, id))
+    })
+    .await?;
+    let t = st.tickets.issue(&name, id);
+    Ok(Json(serde_json::json!({
+        "ticket": t,
+        "expires_in_s": super::auth::TICKET_TTL.as_secs(),
+        "url": format!("/v1/datasets/{name}/versions/{id}.tar?ticket={t}"),
+    }))
+    .into_response())
+}
+
 /// Parses a version name from a path (`v000001`, `v1`).
 fn parse_version(v: &str) -> Result<VersionId, ApiError> {
     v.parse().map_err(|_| {

@@ -1,13 +1,17 @@
-//! The HTTP API of `beed serve` (axum): thin handlers over a typed [`AppState`]. Every route is
-//! declared once in [`route_table`], which builds the router and which a test checks against
-//! `daemon/openapi.json`.
+//! The HTTP API of `beed serve` (axum): thin handlers over a typed [`AppState`]. Every API
+//! route is declared once in [`route_table`], which builds the router and which a test checks
+//! against `daemon/openapi.json`; the dashboard's page and assets ([`PAGE_ROUTES`]) are not API
+//! and are exempt.
 
 pub mod auth;
+pub mod dashboard;
 pub mod datasets;
 pub mod error;
+pub mod events;
 pub mod examples;
 pub mod guard;
 pub mod health;
+pub mod run_files;
 pub mod runs;
 
 use crate::serve::manager::RunManager;
@@ -31,7 +35,12 @@ pub struct AppState {
     pub token: Option<Arc<str>>,
     /// The `Host` names this daemon answers to.
     pub hosts: guard::AllowedHosts,
+    /// Download tickets for tars.
+    pub tickets: Arc<auth::Tickets>,
 }
+
+/// The dashboard's routes, outside the API (and outside `daemon/openapi.json`).
+pub const PAGE_ROUTES: [&str; 2] = ["/", "/assets/{file}"];
 
 /// Every route: its path (axum syntax), its methods, and its handlers.
 pub fn route_table() -> Vec<(
@@ -48,10 +57,31 @@ pub fn route_table() -> Vec<(
             &["get", "post"],
             get(runs::list).post(runs::start),
         ),
-        ("/v1/runs/{id}", &["get"], get(runs::status)),
+        ("/v1/events", &["get"], get(events::all)),
+        (
+            "/v1/runs/{id}",
+            &["get", "delete"],
+            get(runs::status).delete(runs::delete),
+        ),
         ("/v1/runs/{id}/stop", &["post"], post(runs::stop)),
         ("/v1/runs/{id}/resume", &["post"], post(runs::resume)),
-        ("/v1/runs/{id}/events", &["get"], get(runs::events)),
+        ("/v1/runs/{id}/events", &["get"], get(events::run)),
+        ("/v1/runs/{id}/config", &["get"], get(run_files::config)),
+        (
+            "/v1/runs/{id}/last-episode.png",
+            &["get"],
+            get(run_files::last_episode),
+        ),
+        (
+            "/v1/runs/{id}/examples.png",
+            &["get"],
+            get(run_files::examples),
+        ),
+        (
+            "/v1/runs/{id}/charts/{file}",
+            &["get"],
+            get(run_files::chart),
+        ),
         ("/v1/example-sets", &["post"], post(examples::create)),
         ("/v1/example-sets/{id}", &["get"], get(examples::show)),
         (
@@ -60,7 +90,11 @@ pub fn route_table() -> Vec<(
             get(examples::preview),
         ),
         ("/v1/datasets", &["get"], get(datasets::list)),
-        ("/v1/datasets/{name}", &["get"], get(datasets::show)),
+        (
+            "/v1/datasets/{name}",
+            &["get", "delete"],
+            get(datasets::show).delete(datasets::delete),
+        ),
         (
             "/v1/datasets/{name}/versions",
             &["post"],
@@ -68,8 +102,13 @@ pub fn route_table() -> Vec<(
         ),
         (
             "/v1/datasets/{name}/versions/{v}",
-            &["get"],
-            get(datasets::version),
+            &["get", "delete"],
+            get(datasets::version).delete(datasets::delete_version),
+        ),
+        (
+            "/v1/datasets/{name}/versions/{v}/download-ticket",
+            &["post"],
+            post(datasets::ticket),
         ),
         (
             "/v1/datasets/{name}/versions/{v}/files/{*path}",
@@ -91,7 +130,10 @@ pub fn router(state: AppState) -> Router {
     for (path, _, handlers) in route_table() {
         r = r.route(path, handlers);
     }
-    r.fallback(health::not_found)
+    r = r
+        .route(PAGE_ROUTES[0], get(dashboard::index))
+        .route(PAGE_ROUTES[1], get(dashboard::asset));
+    r.fallback(dashboard::fallback)
         .method_not_allowed_fallback(health::method_not_allowed)
         .layer(axum::middleware::from_fn_with_state(
             state.clone(),

@@ -1,20 +1,16 @@
-//! `/v1/runs`: start (a JSON run config), list, status, stop, resume, and server-sent events.
+//! `/v1/runs`: start (a JSON run config), list, status, stop, resume and delete.
 
 use super::error::{blocking, ApiError};
 use super::AppState;
 use crate::collect::config::RunConfig;
 use crate::collect::control::StopMode;
-use crate::serve::manager::{valid_name, ServerEvent};
+use crate::serve::manager::valid_name;
 use axum::body::Bytes;
 use axum::extract::{Path, Query, State};
 use axum::http::StatusCode;
-use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::IntoResponse;
 use axum::Json;
-use futures_util::stream::{self, Stream};
 use std::collections::HashMap;
-use std::convert::Infallible;
-use tokio::sync::broadcast::error::RecvError;
 
 /// Upper bounds that catch absurd requests (a typo'd extra digit) with a clear 422.
 const MAX_EPISODES: usize = 1_000_000;
@@ -179,54 +175,12 @@ pub async fn resume(
     Ok(Json(st.manager.resume(&id).await?))
 }
 
-/// Where an event stream is: events queued to send first, then the live receiver, if any.
-struct Sub {
-    queued: std::collections::VecDeque<Event>,
-    rx: Option<tokio::sync::broadcast::Receiver<ServerEvent>>,
-}
-
-fn json_event(name: &str, v: &impl serde::Serialize) -> Event {
-    Event::default()
-        .event(name)
-        .json_data(v)
-        .unwrap_or_else(|_| Event::default().event(name))
-}
-
-/// `GET /v1/runs/{id}/events`: `state` first, then `started` / `episode` / `version` as they
-/// happen, and `end` with the final state when the run's thread ends (for a run that is not
-/// running: `state` and `end` at once).
-pub async fn events(
+/// `DELETE /v1/runs/{id}`: removes a run that is not collecting (its folder; its datasets stay).
+pub async fn delete(
     State(st): State<AppState>,
     Path(id): Path<String>,
-) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
+) -> Result<impl IntoResponse, ApiError> {
     let reg = st.manager.clone();
-    let rx = reg.subscribe(&id);
-    let view = blocking(move || Ok(reg.view(&id)?)).await?;
-    let mut queued = std::collections::VecDeque::from([json_event("state", &view)]);
-    if rx.is_none() {
-        queued.push_back(json_event("end", &view.state));
-    }
-    let s = stream::unfold(Sub { queued, rx }, |mut sub| async move {
-        if let Some(ev) = sub.queued.pop_front() {
-            return Some((Ok(ev), sub));
-        }
-        let rx = sub.rx.as_mut()?;
-        let ev = match rx.recv().await {
-            Ok(ServerEvent::Run(ev)) => {
-                let v = serde_json::to_value(&ev).unwrap_or_default();
-                let name = v["event"].as_str().unwrap_or("event").to_string();
-                json_event(&name, &v)
-            }
-            Ok(ServerEvent::End(state)) => {
-                sub.rx = None;
-                json_event("end", &state)
-            }
-            Err(RecvError::Lagged(n)) => {
-                Event::default().comment(format!("{n} events dropped (slow reader)"))
-            }
-            Err(RecvError::Closed) => return None,
-        };
-        Some((Ok(ev), sub))
-    });
-    Ok(Sse::new(s).keep_alive(KeepAlive::default()))
+    blocking(move || Ok(reg.delete(&id)?)).await?;
+    Ok(StatusCode::NO_CONTENT)
 }
