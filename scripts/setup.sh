@@ -54,7 +54,9 @@ done
 # ---- 1. Debian packages ----------------------------------------------------------------------
 step "checking Debian packages"
 missing=()
-for p in $APT_PACKAGES; do
+apt_wanted="$APT_PACKAGES"
+[ "$want_test" = 1 ] && apt_wanted="$apt_wanted $APT_TEST_PACKAGES"
+for p in $apt_wanted; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
 if [ ${#missing[@]} -gt 0 ]; then

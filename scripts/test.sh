@@ -18,3 +18,5 @@ echo "==> cargo test"
 cargo test --release --locked --workspace
 echo "==> pytest scripts/tests (the Ray launcher, on the release beed)"
 BEED_BIN="${CARGO_TARGET_DIR:-$root/target}/release/beed" "$BEED_CACHE/venv-test/bin/python" -m pytest -q scripts/tests
+echo "==> pytest tests/browser (the dashboard in headless Chromium, on the release beed)"
+BEED_BIN="${CARGO_TARGET_DIR:-$root/target}/release/beed" "$BEED_CACHE/venv-test/bin/python" -m pytest -q tests/browser

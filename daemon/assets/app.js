@@ -5,7 +5,7 @@
 "use strict";
 
 const TOKEN_KEY = "beed-token";
-const state = { runs: new Map(), datasets: [], live: false, streamAbort: null };
+const state = { runs: new Map(), loaded: false, live: false, streamAbort: null };
 
 // ---- API ---------------------------------------------------------------------------------
 
@@ -194,6 +194,7 @@ function onEvent(name, data) {
   try { v = JSON.parse(data); } catch { v = data; }
   if (name === "runs") {
     state.runs = new Map(v.runs.map((r) => [r.run_id, r]));
+    state.loaded = true;
     rerender();
     return;
   }
@@ -220,6 +221,7 @@ async function refreshRuns() {
   try {
     const v = await api.get("/v1/runs");
     state.runs = new Map(v.runs.map((r) => [r.run_id, r]));
+    state.loaded = true;
     rerender();
   } catch (e) { /* shown by the next render */ }
 }
@@ -276,6 +278,10 @@ function renderRunsTable() {
   const holder = document.getElementById("runs-table");
   if (!holder) return;
   const runs = [...state.runs.values()].sort((a, b) => b.updated_unix - a.updated_unix);
+  if (!state.loaded) {
+    holder.replaceChildren(el("p", { class: "muted", text: "Loading…" }));
+    return;
+  }
   if (!runs.length) {
     holder.replaceChildren(el("p", { class: "muted" }, "No runs yet. ", el("a", { href: "#/start", text: "Start one" }), "."));
     return;
@@ -337,7 +343,7 @@ function renderRunLive(id, eventName) {
   const r = state.runs.get(id);
   if (!r) { box.replaceChildren(el("p", { class: "error", text: `No run '${id}'.` })); return; }
   const le = r.last_episode || {};
-  box.replaceChildren(
+  box.replaceChildren(...[
     el("p", {}, statusCell(r), ` · ${r.method} on ${r.domain} (${r.preset}) · dataset `,
       el("a", { href: `#/dataset/${encodeURIComponent(r.dataset)}`, text: r.dataset }),
       r.last_version ? ` · newest version ${r.last_version}` : ""),
@@ -345,7 +351,8 @@ function renderRunLive(id, eventName) {
       ` ${r.episodes_done}/${r.episodes_total} episodes · interaction (last 100) ${fmt.num(r.interaction_rate_100)} · last episode ${fmt.num(r.episode_seconds, 1)} s · losses VAE ${fmt.loss(le.vae_loss)}, dynamics ${fmt.loss(le.dynamics_loss)}, reward ${fmt.loss(le.reward_loss)}`),
     r.error ? el("p", { class: "error", id: "run-error", text: r.error }) : null,
     r.error ? el("p", { class: "muted", text: hint(r) }) : null,
-    r.warning ? el("p", { class: "warning", text: r.warning }) : null);
+    r.warning ? el("p", { class: "warning", text: r.warning }) : null,
+  ].filter(Boolean));
   document.getElementById("stop-finish").disabled = !r.active;
   document.getElementById("stop-abandon").disabled = !r.active;
   document.getElementById("resume").disabled = r.active || r.status === "finished";

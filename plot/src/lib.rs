@@ -252,6 +252,11 @@ fn draw<DB: DrawingBackend>(
                     .copied()
                     .filter(|(x, y)| x.is_finite() && ok_y(*y))
                     .collect();
+                // A lone point draws no line: mark it.
+                if let [p] = pts[..] {
+                    ctx.draw_series(std::iter::once(Circle::new(p, 4, c.filled())))
+                        .map_err(|e| err(&e))?;
+                }
                 ctx.draw_series(LineSeries::new(pts, c.stroke_width(2)))
                     .map_err(|e| err(&e))?
                     .label(s.label.clone())
@@ -404,12 +409,15 @@ mod tests {
         )
         .unwrap();
         assert!(svg.starts_with("<svg"), "{}", &svg[..80]);
-        assert!(svg.contains(">horizon 4<"), "marker label missing");
-        assert!(svg.contains(">vae<"), "legend missing");
+        // plotters' SVG puts each text on its own line inside <text>…</text>.
         let ticks: Vec<&str> = svg
             .split("<text")
-            .filter_map(|t| t.split('>').nth(1)?.split('<').next())
+            .filter_map(|t| Some(t.split('>').nth(1)?.split('<').next()?.trim()))
             .collect();
+        assert!(ticks.contains(&"horizon 4"), "marker label missing: {ticks:?}");
+        assert!(ticks.contains(&"vae"), "legend missing: {ticks:?}");
+        // The series is drawn in the first colour.
+        assert!(svg.contains(r##"stroke="#1F77B4" stroke-width="2" points="##));
         assert!(ticks.contains(&"2") && ticks.contains(&"3"), "{ticks:?}");
         assert!(
             !ticks.iter().any(|t| *t == "2.0" || *t == "2.5"),

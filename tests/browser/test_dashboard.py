@@ -1,0 +1,182 @@
+"""The dashboard in a real browser: Debian's headless Chromium driven through Selenium (given
+/usr/bin/chromedriver, so nothing is downloaded), against a real `beed serve` on loopback.
+
+It opens the page, submits a bad form and sees the field's error, starts a tiny run from the
+form, sees progress arrive without a reload, stops the run, finds its dataset and version,
+deletes the run; and with a token configured, sees a wrong token refused and the right one
+accepted. A screenshot of each page goes to $BEED_SCREENSHOTS (default: the test's temporary
+folder). Needs the release `beed` (cargo build --release) or $BEED_BIN."""
+import os
+import re
+import subprocess
+import time
+
+import pytest
+from selenium import webdriver
+from selenium.common.exceptions import NoAlertPresentException
+from selenium.webdriver.chrome.service import Service
+from selenium.webdriver.common.by import By
+from selenium.webdriver.support import expected_conditions as EC
+from selenium.webdriver.support.ui import Select, WebDriverWait
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+BEED = os.environ.get("BEED_BIN", os.path.join(ROOT, "target", "release", "beed"))
+CHROMEDRIVER = "/usr/bin/chromedriver"
+CHROMIUM = "/usr/bin/chromium"
+TOKEN = "browser-test-token-0123456789abcdef"
+
+
+def serve(data, *args):
+    env = dict(os.environ, MUJOCO_GL="egl", RUST_LOG="warn")
+    p = subprocess.Popen([BEED, "serve", "--data-dir", str(data), "--listen", "127.0.0.1:0", *args],
+                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env)
+    line = p.stdout.readline()
+    m = re.search(r"listening on (http://[0-9.:]+)", line)
+    assert m, f"beed serve did not start: {line!r}"
+    return p, m.group(1)
+
+
+@pytest.fixture
+def browser():
+    if not (os.path.exists(CHROMEDRIVER) and os.path.exists(CHROMIUM)):
+        msg = "chromium and chromium-driver are missing: run scripts/setup.sh --test"
+        if os.environ.get("CI"):
+            pytest.fail(msg)
+        pytest.skip(msg)
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1280,1000"):
+        opts.add_argument(a)
+    d = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+    yield d
+    d.quit()
+
+
+@pytest.fixture
+def shots(tmp_path):
+    out = os.environ.get("BEED_SCREENSHOTS") or str(tmp_path / "screenshots")
+    os.makedirs(out, exist_ok=True)
+    return lambda d, name: d.save_screenshot(os.path.join(out, f"{name}.png"))
+
+
+def wait(d, cond, secs=60):
+    return WebDriverWait(d, secs, poll_frequency=0.2).until(cond)
+
+
+def text_of(d, css):
+    return d.find_element(By.CSS_SELECTOR, css).text
+
+
+def accept_confirm(d):
+    wait(d, EC.alert_is_present(), 10)
+    d.switch_to.alert.accept()
+
+
+def test_start_watch_stop_find_and_delete_a_run(tmp_path, browser, shots):
+    proc, base = serve(tmp_path / "data")
+    d = browser
+    try:
+        d.get(base + "/")
+        wait(d, lambda d: "No runs yet" in text_of(d, "main"))
+        # Marks this page load: a reload would lose it.
+        d.execute_script("window.__sameLoad = 'yes'")
+
+        # A bad form: the API's error shows next to the field it names.
+        d.find_element(By.LINK_TEXT, "Start a run").click()
+        wait(d, EC.presence_of_element_located((By.ID, "start-form")))
+        Select(d.find_element(By.ID, "f-preset")).select_by_value("tiny")
+        for field, value in (("run_id", "ui"), ("dataset", "ui-ds"), ("episodes", "0"), ("examples", "4")):
+            e = d.find_element(By.ID, f"f-{field}")
+            e.clear()
+            e.send_keys(value)
+        d.find_element(By.ID, "start").click()
+        err = wait(d, lambda d: text_of(d, "#err-episodes") or None)
+        assert "episodes" in err and "between 1" in err, err
+        assert d.find_element(By.ID, "f-episodes").get_attribute("aria-invalid") == "true"
+        shots(d, "start-form-error")
+
+        # A tiny run from the form.
+        e = d.find_element(By.ID, "f-episodes")
+        e.clear()
+        e.send_keys("200")
+        d.find_element(By.ID, "start").click()
+        wait(d, lambda d: d.current_url.endswith("#/run/ui"))
+
+        # Progress arrives without a reload.
+        def progressed(d):
+            m = re.search(r"(\d+)/200 episodes", text_of(d, "#run-summary"))
+            return m and int(m.group(1)) >= 2 and m
+        wait(d, progressed, 180)
+        assert d.execute_script("return window.__sameLoad") == "yes", "the page reloaded"
+        assert "null" not in text_of(d, "#run-summary"), text_of(d, "#run-summary")
+        assert "undefined" not in text_of(d, "main")
+        wait(d, lambda d: d.find_element(By.CSS_SELECTOR, ".frames img").get_attribute("src").startswith("blob:"))
+        shots(d, "run")
+
+        # The list shows it too, live (a hash change, not a load).
+        d.find_element(By.LINK_TEXT, "Runs").click()
+        row = wait(d, EC.presence_of_element_located((By.CSS_SELECTOR, 'tr[data-run="ui"]')))
+        assert "running" in row.text and "/200" in row.text, row.text
+        shots(d, "runs")
+        row.find_element(By.LINK_TEXT, "ui").click()
+        wait(d, lambda d: "/200 episodes" in text_of(d, "#run-summary"))
+
+        # Stop it (finish the episode in flight), confirmed.
+        d.find_element(By.ID, "stop-finish").click()
+        accept_confirm(d)
+        wait(d, lambda d: "stopped" in text_of(d, "#run-summary"), 120)
+        assert d.execute_script("return window.__sameLoad") == "yes"
+
+        # Its dataset and its new version are listed.
+        d.find_element(By.LINK_TEXT, "Datasets").click()
+        row = wait(d, EC.presence_of_element_located((By.CSS_SELECTOR, 'tr[data-dataset="ui-ds"]')))
+        assert re.search(r"v0000\d\d", row.text), row.text
+        row.find_element(By.LINK_TEXT, "ui-ds").click()
+        wait(d, EC.presence_of_element_located((By.CSS_SELECTOR, "#versions tbody tr")))
+        assert "(CURRENT)" in text_of(d, "#versions")
+        shots(d, "dataset")
+
+        # Delete the run (confirmed): gone from the list; the dataset stays.
+        d.get(base + "/#/run/ui")
+        btn = wait(d, EC.element_to_be_clickable((By.ID, "delete-run")))
+        btn.click()
+        accept_confirm(d)
+        wait(d, lambda d: d.current_url.endswith("#/"))
+        wait(d, lambda d: "No runs yet" in text_of(d, "main"))
+        assert not (tmp_path / "data" / "runs" / "ui").exists()
+        assert (tmp_path / "data" / "datasets" / "ui-ds" / "CURRENT").exists()
+        shots(d, "runs-after-delete")
+    finally:
+        proc.terminate()
+        proc.wait(60)
+
+
+def test_a_wrong_token_is_refused_and_the_right_one_accepted(tmp_path, browser, shots):
+    tf = tmp_path / "token"
+    tf.write_text(TOKEN)
+    cfg = tmp_path / "daemon.toml"
+    cfg.write_text("token_protects_reads = true\n")
+    proc, base = serve(tmp_path / "data", "--token-file", str(tf), "--config", str(cfg))
+    d = browser
+    try:
+        d.get(base + "/")
+        wait(d, EC.visibility_of_element_located((By.ID, "token-form")))
+        d.find_element(By.ID, "token").send_keys("not-the-token")
+        d.find_element(By.CSS_SELECTOR, "#token-form button").click()
+        err = wait(d, lambda d: text_of(d, "#token-error") or None)
+        assert "wrong" in err, err
+        shots(d, "token-refused")
+        e = d.find_element(By.ID, "token")
+        e.clear()
+        e.send_keys(TOKEN)
+        d.find_element(By.CSS_SELECTOR, "#token-form button").click()
+        wait(d, lambda d: "No runs yet" in text_of(d, "main"))
+        assert not d.find_element(By.ID, "token-form").is_displayed()
+        wait(d, lambda d: text_of(d, "#live") == "live")
+    finally:
+        try:
+            d.switch_to.alert.dismiss()
+        except NoAlertPresentException:
+            pass
+        proc.terminate()
+        proc.wait(60)
