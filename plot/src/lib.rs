@@ -414,7 +414,10 @@ mod tests {
             .split("<text")
             .filter_map(|t| Some(t.split('>').nth(1)?.split('<').next()?.trim()))
             .collect();
-        assert!(ticks.contains(&"horizon 4"), "marker label missing: {ticks:?}");
+        assert!(
+            ticks.contains(&"horizon 4"),
+            "marker label missing: {ticks:?}"
+        );
         assert!(ticks.contains(&"vae"), "legend missing: {ticks:?}");
         // The series is drawn in the first colour.
         assert!(svg.contains(r##"stroke="#1F77B4" stroke-width="2" points="##));

@@ -270,7 +270,11 @@ fn bad_requests_get_their_documented_status_and_the_daemon_keeps_serving() {
     // Outside /v1, an unknown path is a plain page (the dashboard's), not JSON.
     let r = d.get("/v2/everything");
     assert_eq!(r.status, 404);
-    assert!(r.content_type.starts_with("text/html"), "{}", r.content_type);
+    assert!(
+        r.content_type.starts_with("text/html"),
+        "{}",
+        r.content_type
+    );
     // Unnormalised traversal, as raw bytes (HTTP clients would collapse the `..`).
     for p in [
         format!("{files}/../../dataset.json"),
