@@ -1,4 +1,4 @@
-"""Python-bindings peer of `sim`'s benchmark (sim/examples/bench.rs runs it through bench/python).
+"""Python-bindings peer of `sim`'s benchmark (sim/examples/env_bench.rs runs it through bench/python).
 
 Loads the same scene XML, and per control step does what TabletopEnv::step does: move the mocap
 target by a random bounded displacement interpolated over the substeps, step physics, and (with

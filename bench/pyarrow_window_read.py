@@ -1,4 +1,4 @@
-"""The Python peer of the schema benchmark (schema/examples/bench.rs runs it through bench/python).
+"""The Python peer of the schema benchmark (schema/examples/dataset_bench.rs runs it through bench/python).
 
 Reads the same training windows as the Rust reader (row group of the episode, rows start..start+H)
 with pyarrow, decodes the PNGs with Pillow into uint8 arrays and the vectors into float32 arrays.

@@ -151,6 +151,40 @@ def test_start_watch_stop_find_and_delete_a_run(tmp_path, browser, shots):
         proc.wait(60)
 
 
+def test_a_run_from_uploaded_example_photos(tmp_path, browser, shots):
+    from PIL import Image
+    photos = []
+    for i, rgb in enumerate([(220, 60, 140), (200, 80, 150), (230, 50, 120)]):
+        p = tmp_path / f"photo-{i}.png"
+        Image.new("RGB", (96, 80), rgb).save(p)
+        photos.append(str(p))
+    proc, base = serve(tmp_path / "data")
+    d = browser
+    try:
+        d.get(base + "/#/start")
+        wait(d, EC.presence_of_element_located((By.ID, "start-form")))
+        Select(d.find_element(By.ID, "f-preset")).select_by_value("tiny")
+        Select(d.find_element(By.ID, "f-method")).select_by_value("random")
+        for field, value in (("run_id", "photos"), ("episodes", "1")):
+            e = d.find_element(By.ID, f"f-{field}")
+            e.clear()
+            e.send_keys(value)
+        d.find_element(By.ID, "f-files").send_keys("\n".join(photos))
+        d.find_element(By.ID, "start").click()
+        wait(d, lambda d: d.current_url.endswith("#/run/photos"))
+        wait(d, lambda d: "finished" in text_of(d, "#run-summary"), 120)
+        img = d.find_element(By.CSS_SELECTOR, ".examples img")
+        wait(d, lambda d: img.get_attribute("src").startswith("blob:"))
+        # The contact sheet of the 3 uploaded photos, fitted to the 64x64 camera: 2 columns.
+        w = d.execute_script("return arguments[0].naturalWidth", img)
+        assert w == 2 * (64 + 2), w
+        cfg = text_of(d, "#run-config")
+        assert "es-" in cfg, cfg
+    finally:
+        proc.terminate()
+        proc.wait(60)
+
+
 def test_a_wrong_token_is_refused_and_the_right_one_accepted(tmp_path, browser, shots):
     tf = tmp_path / "token"
     tf.write_text(TOKEN)

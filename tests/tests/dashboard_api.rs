@@ -263,4 +263,15 @@ fn tar_downloads_take_a_single_use_ticket_when_reads_need_the_token() {
     assert!(tar::Archive::new(&r.body[..]).entries().unwrap().count() > 3);
     assert_eq!(d.get(&url).status, 401, "a ticket is single-use");
     assert_eq!(d.get(&format!("{tar}?ticket=made-up")).status, 401);
+    // Deleting needs the token too; nothing goes without it.
+    for p in [
+        format!("/v1/datasets/ds/versions/{v}"),
+        "/v1/datasets/ds".into(),
+        "/v1/runs/t".into(),
+    ] {
+        assert_eq!(d.request("DELETE", &p, None).status, 401, "DELETE {p}");
+    }
+    assert_eq!(a.get("/v1/datasets/ds").json()["current"], v.as_str());
+    assert_eq!(a.get("/v1/runs/t").status, 200);
+    assert_eq!(a.request("DELETE", "/v1/runs/t", None).status, 204);
 }

@@ -2,8 +2,8 @@
 //! of cutting a version of 100 episodes, and training-window read throughput (PNG decode
 //! included), next to a Python reader (pyarrow + Pillow) doing the same reads on the same files.
 //!
-//! `cargo run --release -p schema --example bench [-- --episodes 100 --windows 2000 --horizon 10]`
-//! `cargo run --release -p schema --example bench -- --store s3`: commit and cut against a local
+//! `cargo run --release -p schema --example dataset_bench [-- --episodes 100 --windows 2000 --horizon 10]`
+//! `cargo run --release -p schema --example dataset_bench -- --store s3`: commit and cut against a local
 //! S3 server (SeaweedFS `weed mini`, from `scripts/setup.sh --test`) instead of the local disk.
 //! The Python peer is `bench/pyarrow_window_read.py`, run through `bench/python` (the venv of
 //! `scripts/setup.sh --bench`, or `BEED_BENCH_PYTHON`).

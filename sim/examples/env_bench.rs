@@ -1,7 +1,7 @@
 //! Benchmark: control steps per second of every domain on one core, physics only and with the
 //! 64×64 render, next to the same scene XML driven through the Python `mujoco` bindings.
 //!
-//! `cargo run --release -p sim --example bench -- [--steps N]`
+//! `cargo run --release -p sim --example env_bench -- [--steps N]`
 //! Run it pinned to one core (`taskset -c 0 …`) for per-core figures. The Python peer is
 //! `bench/mujoco_step.py`, run through `bench/python` (the venv of `scripts/setup.sh --bench`,
 //! or `BEED_BENCH_PYTHON`); without it, the Python columns are skipped with a note.
