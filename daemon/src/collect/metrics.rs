@@ -196,18 +196,7 @@ pub fn draw_chart(
     path: Option<&Path>,
 ) -> Result<Option<String>> {
     let (series, markers, chart) = match kind {
-        RunChart::Interaction => (
-            vec![rate_series(label, rows)],
-            Vec::new(),
-            plot::Chart {
-                title: "Interaction with the target (rate over the last 100 episodes)",
-                x_label: "episodes collected",
-                y_label: "interaction rate",
-                y_range: Some((0.0, 1.0)),
-                integer_x: true,
-                ..Default::default()
-            },
-        ),
+        RunChart::Interaction => (vec![rate_series(label, rows)], Vec::new(), rate_chart()),
         RunChart::Losses => {
             let series = loss_series(rows);
             let ys = series.iter().flat_map(|s| s.points.iter().map(|p| p.1));
@@ -256,15 +245,19 @@ pub fn write_charts(
 
 /// Draws several runs' rolling interaction rates on one chart (the paper's figure).
 pub fn plot_series(path: &Path, series: &[plot::Series]) -> Result<()> {
-    let chart = plot::Chart {
+    plot::line_chart(path, &rate_chart(), series).map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+/// The interaction-rate chart: episodes on x, the rate in [0, 1] on y.
+fn rate_chart() -> plot::Chart<'static> {
+    plot::Chart {
         title: "Interaction with the target (rate over the last 100 episodes)",
         x_label: "episodes collected",
         y_label: "interaction rate",
         y_range: Some((0.0, 1.0)),
         integer_x: true,
         ..Default::default()
-    };
-    plot::line_chart(path, &chart, series).map_err(|e| anyhow::anyhow!("{e}"))
+    }
 }
 
 #[cfg(test)]

@@ -103,12 +103,16 @@ pub enum PruneError {
 /// Removes every object of version `v` of the dataset under `prefix`, then (locally) its
 /// folder.
 fn remove_version(store: &dyn Store, prefix: &str, v: VersionId) -> Result<(), PruneError> {
-    let vprefix = format!("{prefix}/versions/{v}");
-    for o in store.list(&format!("{vprefix}/"))? {
+    remove_prefix(store, &format!("{prefix}/versions/{v}"))
+}
+
+/// Removes every object under key prefix `prefix`, then (locally) its folder.
+fn remove_prefix(store: &dyn Store, prefix: &str) -> Result<(), PruneError> {
+    for o in store.list(&format!("{prefix}/"))? {
         store.delete(&o.key)?;
     }
     if let Some(root) = store.local_root() {
-        let dir = root.join(&vprefix);
+        let dir = root.join(prefix);
         match std::fs::remove_dir_all(&dir) {
             Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
                 return Err(PruneError::Io {
@@ -158,22 +162,7 @@ pub fn remove_dataset(store: &dyn Store, name: &str) -> Result<(), PruneError> {
     let prefix = schema::Dataset::prefix(name);
     store.delete(&format!("{prefix}/dataset.json"))?;
     store.delete(&format!("{prefix}/CURRENT"))?;
-    for o in store.list(&format!("{prefix}/"))? {
-        store.delete(&o.key)?;
-    }
-    if let Some(root) = store.local_root() {
-        let dir = root.join(&prefix);
-        match std::fs::remove_dir_all(&dir) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                return Err(PruneError::Io {
-                    path: dir,
-                    source: e,
-                })
-            }
-            _ => {}
-        }
-    }
-    Ok(())
+    remove_prefix(store, &prefix)
 }
 
 /// Removes all but the newest `keep` published versions of dataset `name` in `store` (0 keeps

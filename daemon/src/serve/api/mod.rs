@@ -6,6 +6,7 @@
 pub mod auth;
 pub mod dashboard;
 pub mod datasets;
+pub mod downloads;
 pub mod error;
 pub mod events;
 pub mod examples;
@@ -113,7 +114,7 @@ pub fn route_table() -> Vec<(
         (
             "/v1/datasets/{name}/versions/{v}/files/{*path}",
             &["get"],
-            get(datasets::file),
+            get(downloads::file),
         ),
     ]
 }

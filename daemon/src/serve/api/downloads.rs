@@ -1,0 +1,290 @@
+//! Downloads of a version: one file (with `Range: bytes=N-`) or the whole version as a
+//! streamed tar, read from the store in 1 MiB ranges on a blocking thread and sent through a
+//! small channel, so a slow client holds little memory. Each holds its version against
+//! retention and deletion until the last byte is sent.
+
+use super::datasets::{
+    check_local_file, check_rel_path, parse_version, version_files, version_manifest,
+};
+use super::error::{blocking, ApiError};
+use super::AppState;
+use axum::body::{Body, Bytes};
+use axum::extract::{Path, State};
+use axum::http::{header, StatusCode};
+use axum::response::Response;
+use schema::store::Store;
+use std::sync::Arc;
+
+/// Bytes per read from the store while streaming (and per chunk sent).
+const CHUNK: u64 = 1 << 20;
+
+/// Reads one stored object in ranges of [`CHUNK`], from `at` to `end`.
+struct StoreReader {
+    store: Arc<dyn Store>,
+    key: String,
+    at: u64,
+    end: u64,
+    buf: Bytes,
+}
+
+impl StoreReader {
+    /// The next chunk (empty at the end).
+    fn next_chunk(&mut self) -> Result<Bytes, schema::Error> {
+        if self.at >= self.end {
+            return Ok(Bytes::new());
+        }
+        let to = self.end.min(self.at + CHUNK);
+        let b = self
+            .store
+            .get_range(&self.key, self.at..to)?
+            .ok_or_else(|| schema::Error::Missing {
+                path: self.store.display_path(&self.key),
+            })?;
+        if b.is_empty() {
+            return Err(schema::Error::corrupt(
+                self.store.display_path(&self.key),
+                "shorter than its listed size",
+            ));
+        }
+        self.at += b.len() as u64;
+        Ok(Bytes::from(b))
+    }
+}
+
+impl std::io::Read for StoreReader {
+    fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
+        if self.buf.is_empty() {
+            self.buf = self.next_chunk().map_err(std::io::Error::other)?;
+        }
+        let n = out.len().min(self.buf.len());
+        out[..n].copy_from_slice(&self.buf.split_to(n));
+        Ok(n)
+    }
+}
+
+/// `GET /v1/datasets/{name}/versions/{v}/files/{*path}`: one file, streamed, with its sha256 in
+/// `ETag` and `X-Sha256`.
+pub async fn file(
+    State(st): State<AppState>,
+    Path((name, v, rel)): Path<(String, String, String)>,
+    headers: axum::http::HeaderMap,
+) -> Result<Response, ApiError> {
+    check_rel_path(&rel)?;
+    let from = range_start(&headers)?;
+    let downloads = st.downloads.clone();
+    let (mut reader, first, sha, len, guard) = blocking(move || {
+        // Hold the version before reading, so retention cannot remove it mid-download.
+        let id = parse_version(&v)?;
+        let guard = downloads.hold(&name, id);
+        let (m, _) = version_manifest(&st, &name, id)?;
+        if !version_files(&m).contains(&rel) {
+            return Err(ApiError::not_found(format!(
+                "version {id} of '{name}' has no file '{rel}' (its manifest lists them)"
+            )));
+        }
+        let store = st.manager.store().clone();
+        let vprefix = format!("{}/versions/{id}", schema::Dataset::prefix(&name));
+        check_local_file(store.as_ref(), &vprefix, &rel)?;
+        let key = format!("{vprefix}/{rel}");
+        let len = store
+            .head(&key)?
+            .ok_or_else(|| ApiError::not_found(format!("no file '{rel}' in this version")))?
+            .size;
+        if let Some(n) = from.filter(|n| *n >= len && len > 0) {
+            return Err(ApiError::new(
+                StatusCode::RANGE_NOT_SATISFIABLE,
+                format!("'{rel}' has {len} bytes; the range starts at {n}"),
+            ));
+        }
+        let mut reader = StoreReader {
+            store,
+            key,
+            at: from.unwrap_or(0),
+            end: len,
+            buf: Bytes::new(),
+        };
+        // The first chunk before any header, so that a refused file is a clean error.
+        let first = reader.next_chunk()?;
+        Ok((
+            reader,
+            first,
+            m.file(&rel).map(|e| e.sha256.clone()),
+            len,
+            guard,
+        ))
+    })
+    .await?;
+    let (tx, mut rx) = tokio::sync::mpsc::channel::<Result<Bytes, std::io::Error>>(4);
+    tokio::task::spawn_blocking(move || {
+        let _held = guard;
+        let mut chunk = Ok(first);
+        loop {
+            match chunk {
+                Ok(b) if b.is_empty() => break,
+                Ok(b) => {
+                    if tx.blocking_send(Ok(b)).is_err() {
+                        break; // the client went away
+                    }
+                }
+                Err(e) => {
+                    tracing::warn!(error = %e, "file stream aborted");
+                    let _ = tx.blocking_send(Err(std::io::Error::other(e)));
+                    break;
+                }
+            }
+            chunk = reader.next_chunk();
+        }
+    });
+    let stream = futures_util::stream::poll_fn(move |cx| rx.poll_recv(cx));
+    let mut resp = Response::new(Body::from_stream(stream));
+    let h = resp.headers_mut();
+    h.insert(
+        header::CONTENT_TYPE,
+        header::HeaderValue::from_static("application/octet-stream"),
+    );
+    h.insert(
+        header::ACCEPT_RANGES,
+        header::HeaderValue::from_static("bytes"),
+    );
+    match from.filter(|n| *n > 0) {
+        Some(n) => {
+            h.insert(header::CONTENT_LENGTH, (len - n).into());
+            if let Ok(v) = header::HeaderValue::from_str(&format!("bytes {n}-{}/{len}", len - 1)) {
+                h.insert(header::CONTENT_RANGE, v);
+            }
+        }
+        None => {
+            h.insert(header::CONTENT_LENGTH, len.into());
+        }
+    }
+    if from.is_some_and(|n| n > 0) {
+        *resp.status_mut() = StatusCode::PARTIAL_CONTENT;
+    }
+    let h = resp.headers_mut();
+    if let Some(sha) = sha {
+        if let Ok(v) = header::HeaderValue::from_str(&sha) {
+            h.insert("x-sha256", v.clone());
+        }
+        if let Ok(v) = header::HeaderValue::from_str(&format!("\"{sha}\"")) {
+            h.insert(header::ETAG, v);
+        }
+    }
+    Ok(resp)
+}
+
+/// The start of a `Range: bytes=N-` request (the one form `beed pull` sends); `None` without a
+/// range header. Other forms are refused with 416 rather than answered wrongly.
+fn range_start(headers: &axum::http::HeaderMap) -> Result<Option<u64>, ApiError> {
+    let Some(v) = headers.get(header::RANGE) else {
+        return Ok(None);
+    };
+    let bad = || {
+        ApiError::new(
+            StatusCode::RANGE_NOT_SATISFIABLE,
+            format!("unsupported Range {v:?}: only 'bytes=N-' is served"),
+        )
+    };
+    let s = v.to_str().map_err(|_| bad())?;
+    let n = s
+        .strip_prefix("bytes=")
+        .and_then(|r| r.strip_suffix('-'))
+        .and_then(|n| n.parse::<u64>().ok())
+        .ok_or_else(bad)?;
+    Ok(Some(n))
+}
+
+/// Sends what `tar::Builder` writes to the response body in 64 KiB chunks.
+struct ChannelWriter {
+    tx: tokio::sync::mpsc::Sender<Result<Bytes, std::io::Error>>,
+    buf: Vec<u8>,
+}
+
+impl std::io::Write for ChannelWriter {
+    fn write(&mut self, data: &[u8]) -> std::io::Result<usize> {
+        self.buf.extend_from_slice(data);
+        if self.buf.len() >= 64 << 10 {
+            self.flush()?;
+        }
+        Ok(data.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        if self.buf.is_empty() {
+            return Ok(());
+        }
+        let chunk = Bytes::from(std::mem::take(&mut self.buf));
+        self.tx
+            .blocking_send(Ok(chunk))
+            .map_err(|_| std::io::Error::new(std::io::ErrorKind::BrokenPipe, "client went away"))
+    }
+}
+
+/// Streams version `v` of dataset `name` as a tar (`GET …/{v}.tar`).
+pub async fn tar(st: AppState, name: String, v: String) -> Result<Response, ApiError> {
+    let downloads = st.downloads.clone();
+    let (id, m, guard) = {
+        let name = name.clone();
+        let st = st.clone();
+        blocking(move || {
+            let id = parse_version(&v)?;
+            let guard = downloads.hold(&name, id);
+            let (m, _) = version_manifest(&st, &name, id)?;
+            Ok((id, m, guard))
+        })
+        .await?
+    };
+    let store = st.manager.store().clone();
+    let vprefix = format!("{}/versions/{id}", schema::Dataset::prefix(&name));
+    let (tx, mut rx) = tokio::sync::mpsc::channel::<Result<Bytes, std::io::Error>>(8);
+    tokio::task::spawn_blocking(move || {
+        let _held = guard;
+        let mut b = tar::Builder::new(ChannelWriter {
+            tx: tx.clone(),
+            buf: Vec::new(),
+        });
+        let res = (|| -> Result<(), String> {
+            for rel in version_files(&m) {
+                check_local_file(store.as_ref(), &vprefix, &rel).map_err(|e| e.error)?;
+                let key = format!("{vprefix}/{rel}");
+                let size = store
+                    .head(&key)
+                    .map_err(|e| e.to_string())?
+                    .ok_or_else(|| format!("{rel}: missing"))?
+                    .size;
+                let mut h = tar::Header::new_gnu();
+                h.set_size(size);
+                h.set_mode(0o644);
+                h.set_mtime(m.created_unix_ms / 1000);
+                let reader = StoreReader {
+                    store: store.clone(),
+                    key,
+                    at: 0,
+                    end: size,
+                    buf: Bytes::new(),
+                };
+                b.append_data(&mut h, format!("{id}/{rel}"), reader)
+                    .map_err(|e| format!("{rel}: {e}"))?;
+            }
+            b.into_inner()
+                .and_then(|mut w| std::io::Write::flush(&mut w))
+                .map_err(|e| e.to_string())
+        })();
+        if let Err(e) = res {
+            tracing::warn!(error = %e, "tar stream aborted");
+            let _ = tx.blocking_send(Err(std::io::Error::other(e)));
+        }
+    });
+    let stream = futures_util::stream::poll_fn(move |cx| rx.poll_recv(cx));
+    let mut resp = Response::new(Body::from_stream(stream));
+    let h = resp.headers_mut();
+    h.insert(
+        header::CONTENT_TYPE,
+        header::HeaderValue::from_static("application/x-tar"),
+    );
+    if let Ok(v) =
+        header::HeaderValue::from_str(&format!("attachment; filename=\"{name}-{id}.tar\""))
+    {
+        h.insert(header::CONTENT_DISPOSITION, v);
+    }
+    Ok(resp)
+}
