@@ -573,7 +573,7 @@ fn collect_cmd(a: CollectArgs) -> Result<()> {
     })?;
     bar.finish();
     println!(
-        "run {}: {:?}, {} of {} episodes, dataset '{}' version {}\n  metrics: {}\n  plot:    {}",
+        "run {}: {:?}, {} of {} episodes, dataset '{}' version {}\n  metrics: {}\n  plots:   {} {}",
         state.run_id,
         state.status,
         state.episodes_done,
@@ -581,7 +581,8 @@ fn collect_cmd(a: CollectArgs) -> Result<()> {
         state.dataset,
         state.last_version.as_deref().unwrap_or("-"),
         run.metrics_csv().display(),
-        run.plot().display()
+        run.plot().display(),
+        run.losses_plot().display()
     );
     if state.status == runs::RunStatus::Paused {
         anyhow::bail!(

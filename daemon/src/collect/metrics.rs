@@ -295,4 +295,23 @@ mod tests {
         learning.last_mut().unwrap().reward_loss = Some(0.45);
         assert!(!discriminators_at_chance(&learning));
     }
+
+    /// The committed blocks/bee-s0 run steps its horizon 2 → 4 → 8 → 10: its loss chart marks
+    /// each step and goes on a log scale (the VAE loss is in the hundreds, dynamics ~1e-3).
+    #[test]
+    fn the_loss_chart_marks_the_horizon_curriculum_on_a_log_scale() {
+        let rows = committed("bee-s0");
+        let m = horizon_markers(&rows);
+        let labels: Vec<&str> = m.iter().map(|(_, l)| l.as_str()).collect();
+        assert_eq!(labels, ["horizon 4", "horizon 8", "horizon 10"]);
+        assert_eq!(m[0].0, 49.5);
+        let svg = draw_chart(RunChart::Losses, "bee (blocks)", &rows, None)
+            .unwrap()
+            .unwrap();
+        assert!(svg.contains("loss (log scale)"));
+        assert!(svg.contains("horizon 10"));
+        if let Ok(p) = std::env::var("BEED_KEEP_CHART") {
+            draw_chart(RunChart::Losses, "bee (blocks)", &rows, Some(Path::new(&p))).unwrap();
+        }
+    }
 }
