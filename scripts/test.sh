@@ -4,19 +4,23 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
+# Each phase says how long the one before it took, so the CI budget can be tracked.
+last=$SECONDS; phase_name="setup"
+phase() { echo "    ($phase_name took $((SECONDS - last)) s)"; last=$SECONDS; phase_name=$1; phase "$1"; }
+trap 'echo "    ($phase_name took $((SECONDS - last)) s; total $SECONDS s)"' EXIT
 bash scripts/setup.sh --test "$@"
 . scripts/env.sh
-echo "==> pytest robot/bridge (the Panda bridge against its fake robot)"
+phase "pytest robot/bridge (the Panda bridge against its fake robot)"
 "$BEED_CACHE/venv-test/bin/python" -m pytest -q robot/bridge/tests
-echo "==> cargo fmt --check"
+phase "cargo fmt --check"
 cargo fmt --all --check
-echo "==> cargo clippy (warnings are errors)"
+phase "cargo clippy (warnings are errors)"
 cargo clippy --release --locked --workspace --all-targets -- -D warnings
-echo "==> cargo build (the end-to-end tests drive the real binaries)"
+phase "cargo build (the end-to-end tests drive the real binaries)"
 cargo build --release --locked --workspace --bins
-echo "==> cargo test"
+phase "cargo test"
 cargo test --release --locked --workspace
-echo "==> pytest scripts/tests (the Ray launcher, on the release beed)"
+phase "pytest scripts/tests (the Ray launcher, on the release beed)"
 BEED_BIN="${CARGO_TARGET_DIR:-$root/target}/release/beed" "$BEED_CACHE/venv-test/bin/python" -m pytest -q scripts/tests
-echo "==> pytest tests/browser (the dashboard in headless Chromium, on the release beed)"
+phase "pytest tests/browser (the dashboard in headless Chromium, on the release beed)"
 BEED_BIN="${CARGO_TARGET_DIR:-$root/target}/release/beed" "$BEED_CACHE/venv-test/bin/python" -m pytest -q tests/browser
