@@ -6,7 +6,7 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 # Each phase says how long the one before it took, so the CI budget can be tracked.
 last=$SECONDS; phase_name="setup"
-phase() { echo "    ($phase_name took $((SECONDS - last)) s)"; last=$SECONDS; phase_name=$1; phase "$1"; }
+phase() { echo "    ($phase_name took $((SECONDS - last)) s)"; last=$SECONDS; phase_name=$1; echo "==> $1"; }
 trap 'echo "    ($phase_name took $((SECONDS - last)) s; total $SECONDS s)"' EXIT
 bash scripts/setup.sh --test "$@"
 . scripts/env.sh
