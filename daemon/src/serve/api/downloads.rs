@@ -103,7 +103,7 @@ pub async fn file(
             end: len,
             buf: Bytes::new(),
         };
-        // The first chunk before any header, so that a refused file is a clean error.
+        // The first chunk before any header, so that a store error is a clean error response.
         let first = reader.next_chunk()?;
         Ok((
             reader,
