@@ -82,17 +82,15 @@ impl<S: Store + ?Sized> Source for S {
     ) -> Result<u64> {
         let key = version_key(name, v, rel);
         let path = self.display_path(&key);
-        let missing = || Error::Missing { path: path.clone() };
-        let size = self.head(&key)?.ok_or_else(missing)?.size;
+        let size = self
+            .head(&key)?
+            .ok_or_else(|| Error::Missing { path: path.clone() })?
+            .size;
         let from = if offset <= size { offset } else { 0 };
-        // In ranges, so that a large file never sits whole in memory.
-        let mut at = from;
-        while at < size {
-            let end = size.min(at + FETCH_CHUNK);
-            let bytes = self.get_range(&key, at..end)?.ok_or_else(missing)?;
+        let mut ranges = crate::store::Ranges::new(self, key, from, size, FETCH_CHUNK);
+        while let Some(bytes) = ranges.next_range()? {
             out.write_all(&bytes)
                 .map_err(|e| Error::io(&path, "copying", e))?;
-            at = end;
         }
         Ok(from)
     }

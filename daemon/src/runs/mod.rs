@@ -80,6 +80,14 @@ impl RunDir {
         r
     }
 
+    /// The run id: the folder's name.
+    pub fn id(&self) -> String {
+        self.path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    }
+
     /// Whether the run exists (its config is stored, in the bucket when remote).
     pub fn exists(&self) -> Result<bool> {
         match &self.remote {
@@ -292,19 +300,16 @@ impl RunDir {
     }
 }
 
-/// Every run under `data_dir`, sorted by id.
-pub fn list(data_dir: &Path) -> Result<Vec<RunDir>> {
-    let root = data_dir.join("runs");
+/// Every run in `data` (its local folder, or the working copies of a bucket), sorted by id.
+pub fn list(data: &DataDir) -> Result<Vec<RunDir>> {
+    let root = data.local_root().join("runs");
     let mut out = Vec::new();
     match fs::read_dir(&root) {
         Ok(rd) => {
             for e in rd {
                 let e = e?;
                 if e.path().join("config.toml").exists() {
-                    out.push(RunDir {
-                        path: e.path(),
-                        remote: None,
-                    });
+                    out.push(RunDir::in_data(data, &e.file_name().to_string_lossy()));
                 }
             }
         }

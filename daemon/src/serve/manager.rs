@@ -144,14 +144,7 @@ impl RunManager {
             }
         }
         let remote = data.remote().is_some();
-        for run in runs::list(data.local_root())? {
-            let id = run
-                .path
-                .file_name()
-                .unwrap_or_default()
-                .to_string_lossy()
-                .into_owned();
-            let run = RunDir::in_data(&data, &id);
+        for run in runs::list(&data)? {
             if let Ok(Some(mut st)) = run.state() {
                 let age = runs::now_unix().saturating_sub(st.updated_unix);
                 if st.status == RunStatus::Running && (!remote || age >= STALE_REMOTE_RUN_S) {
@@ -247,16 +240,10 @@ impl RunManager {
 
     /// Every run, sorted by id (blocking).
     pub fn list(&self) -> Result<Vec<RunView>, RunError> {
-        let dirs = runs::list(self.data_dir()).map_err(RunError::Internal)?;
+        let dirs = runs::list(&self.data).map_err(RunError::Internal)?;
         Ok(dirs
             .iter()
-            .filter_map(|d| {
-                d.path
-                    .file_name()
-                    .and_then(|n| n.to_str())
-                    .map(str::to_string)
-            })
-            .filter_map(|id| self.view(&id).ok())
+            .filter_map(|d| self.view(&d.id()).ok())
             .collect())
     }
 
@@ -364,12 +351,7 @@ impl RunManager {
         run: RunDir,
         control: Arc<RunControl>,
     ) -> Result<RunView, RunError> {
-        let id = run
-            .path
-            .file_name()
-            .and_then(|n| n.to_str())
-            .unwrap_or_default()
-            .to_string();
+        let id = run.id();
         let reserve = self.cfg.reserve_bytes();
         let dir = self.data_dir().to_path_buf();
         control.set_preflight(move || storage::check_reserve(&dir, reserve));

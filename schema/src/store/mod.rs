@@ -155,6 +155,52 @@ pub trait Store: Send + Sync + std::fmt::Debug {
     }
 }
 
+/// One stored object read from `at` to `end` in ranges of at most `chunk` bytes, so that a
+/// large file never sits whole in memory (what `beed pull` and `beed serve` stream with).
+pub struct Ranges<T> {
+    store: T,
+    key: String,
+    at: u64,
+    end: u64,
+    chunk: u64,
+}
+
+impl<T> Ranges<T>
+where
+    T: std::ops::Deref,
+    T::Target: Store,
+{
+    /// Bytes `from..end` of `key` in `store`, `chunk` at a time.
+    pub fn new(store: T, key: String, from: u64, end: u64, chunk: u64) -> Self {
+        Self {
+            store,
+            key,
+            at: from,
+            end,
+            chunk: chunk.max(1),
+        }
+    }
+
+    /// The next range of bytes; `None` once `end` is reached. An object that vanished, or is
+    /// shorter than `end`, is an error naming it.
+    pub fn next_range(&mut self) -> Result<Option<Vec<u8>>> {
+        if self.at >= self.end {
+            return Ok(None);
+        }
+        let to = self.end.min(self.at + self.chunk);
+        let path = || self.store.display_path(&self.key);
+        let b = self
+            .store
+            .get_range(&self.key, self.at..to)?
+            .ok_or_else(|| Error::Missing { path: path() })?;
+        if b.is_empty() {
+            return Err(Error::corrupt(path(), "shorter than its listed size"));
+        }
+        self.at += b.len() as u64;
+        Ok(Some(b))
+    }
+}
+
 pub(crate) fn check_key(key: &str) -> Result<()> {
     if key.is_empty()
         || key.starts_with('/')

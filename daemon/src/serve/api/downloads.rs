@@ -18,43 +18,24 @@ use std::sync::Arc;
 /// Bytes per read from the store while streaming (and per chunk sent).
 const CHUNK: u64 = 1 << 20;
 
-/// Reads one stored object in ranges of [`CHUNK`], from `at` to `end`.
-struct StoreReader {
-    store: Arc<dyn Store>,
-    key: String,
-    at: u64,
-    end: u64,
-    buf: Bytes,
+/// A stored object from `at` to `end`, in ranges of [`CHUNK`].
+type StoreRanges = schema::store::Ranges<Arc<dyn Store>>;
+
+/// The next range as a body chunk (empty at the end).
+fn next_chunk(r: &mut StoreRanges) -> Result<Bytes, schema::Error> {
+    Ok(r.next_range()?.map(Bytes::from).unwrap_or_default())
 }
 
-impl StoreReader {
-    /// The next chunk (empty at the end).
-    fn next_chunk(&mut self) -> Result<Bytes, schema::Error> {
-        if self.at >= self.end {
-            return Ok(Bytes::new());
-        }
-        let to = self.end.min(self.at + CHUNK);
-        let b = self
-            .store
-            .get_range(&self.key, self.at..to)?
-            .ok_or_else(|| schema::Error::Missing {
-                path: self.store.display_path(&self.key),
-            })?;
-        if b.is_empty() {
-            return Err(schema::Error::corrupt(
-                self.store.display_path(&self.key),
-                "shorter than its listed size",
-            ));
-        }
-        self.at += b.len() as u64;
-        Ok(Bytes::from(b))
-    }
+/// [`StoreRanges`] as a `Read`, for the tar builder.
+struct StoreReader {
+    ranges: StoreRanges,
+    buf: Bytes,
 }
 
 impl std::io::Read for StoreReader {
     fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
         if self.buf.is_empty() {
-            self.buf = self.next_chunk().map_err(std::io::Error::other)?;
+            self.buf = next_chunk(&mut self.ranges).map_err(std::io::Error::other)?;
         }
         let n = out.len().min(self.buf.len());
         out[..n].copy_from_slice(&self.buf.split_to(n));
@@ -96,15 +77,9 @@ pub async fn file(
                 format!("'{rel}' has {len} bytes; the range starts at {n}"),
             ));
         }
-        let mut reader = StoreReader {
-            store,
-            key,
-            at: from.unwrap_or(0),
-            end: len,
-            buf: Bytes::new(),
-        };
+        let mut reader = StoreRanges::new(store, key, from.unwrap_or(0), len, CHUNK);
         // The first chunk before any header, so that a store error is a clean error response.
-        let first = reader.next_chunk()?;
+        let first = next_chunk(&mut reader)?;
         Ok((
             reader,
             first,
@@ -132,7 +107,7 @@ pub async fn file(
                     break;
                 }
             }
-            chunk = reader.next_chunk();
+            chunk = next_chunk(&mut reader);
         }
     });
     let stream = futures_util::stream::poll_fn(move |cx| rx.poll_recv(cx));
@@ -256,10 +231,7 @@ pub async fn tar(st: AppState, name: String, v: String) -> Result<Response, ApiE
                 h.set_mode(0o644);
                 h.set_mtime(m.created_unix_ms / 1000);
                 let reader = StoreReader {
-                    store: store.clone(),
-                    key,
-                    at: 0,
-                    end: size,
+                    ranges: StoreRanges::new(store.clone(), key, 0, size, CHUNK),
                     buf: Bytes::new(),
                 };
                 b.append_data(&mut h, format!("{id}/{rel}"), reader)

@@ -38,7 +38,7 @@ pub async fn metrics(State(st): State<AppState>) -> Result<impl IntoResponse, Ap
             by_status.insert(status_name(s), 0u64);
         }
         let mut episodes = 0u64;
-        for r in runs::list(data).map_err(ApiError::internal)? {
+        for r in runs::list(reg.data()).map_err(ApiError::internal)? {
             let st = r.state().ok().flatten();
             let s = st.as_ref().map_or(RunStatus::Pending, |s| s.status);
             *by_status.entry(status_name(s)).or_default() += 1;
