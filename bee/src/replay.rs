@@ -66,6 +66,11 @@ impl Replay {
         self.total += 1;
     }
 
+    /// The episode pushed last.
+    pub fn last(&self) -> Option<&EpisodeData> {
+        self.episodes.back()
+    }
+
     /// Episodes held now.
     pub fn len(&self) -> usize {
         self.episodes.len()

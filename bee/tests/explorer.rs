@@ -31,7 +31,10 @@ fn every_method_plans_trains_and_checkpoints() {
         let stats = ex.train(&replay, 3);
         if method == Method::Random {
             assert!(stats.vae_loss.is_none(), "random trains nothing");
+            assert!(stats.encoder.is_none());
         } else {
+            let h = stats.encoder.expect("the encoder's health after training");
+            assert!(h.min_relu_active > 0.02 && h.latent_spread > 0.0, "{h:?}");
             assert!(stats.vae_loss.unwrap().is_finite());
             assert!(stats.dynamics_loss.unwrap().is_finite());
         }

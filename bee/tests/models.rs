@@ -216,6 +216,39 @@ fn vae_has_the_papers_shapes_and_its_loss_falls() {
     assert!(last < first * 0.5, "reconstruction error {first} -> {last}");
 }
 
+/// The health probe sees a live encoder as live, and a layer killed by a large negative bias
+/// (what Adam does to one, slowly) as dead: nothing after it depends on the frame.
+#[test]
+fn relu_activity_tells_a_dead_encoder_layer_from_a_live_one() {
+    tch::manual_seed(7);
+    let vs = VarStore::new(Device::Cpu);
+    let vae = Vae::new(vs.root(), 256);
+    let x = Tensor::rand([6, 3, 64, 64], (Kind::Float, Device::Cpu));
+    let live = vae.encoder().relu_activity(&x);
+    assert_eq!(live.len(), 9, "eight convolutions and enc_fc1");
+    assert!(live.iter().all(|a| (0.05..0.95).contains(a)), "{live:?}");
+    let spread = |vae: &Vae| {
+        f(&vae
+            .embed(&x)
+            .std_dim([0i64].as_slice(), false, false)
+            .mean(Kind::Float))
+    };
+    assert!(spread(&vae) > 0.0);
+    let bias = vs.variables()["enc1.bias"].shallow_clone();
+    tch::no_grad(|| {
+        let _ = bias.shallow_clone().fill_(-1e3);
+    });
+    let dead = vae.encoder().relu_activity(&x);
+    assert_eq!(dead[1], 0.0, "{dead:?}");
+    // Identical inputs to every later layer: the same mean for every frame, up to kernel
+    // rounding across batch rows.
+    let dead_spread = spread(&vae);
+    assert!(
+        dead_spread < 1e-5,
+        "every frame gets the same posterior mean: {dead_spread}"
+    );
+}
+
 /// The plan's batched rollout (one `baddbmm` per layer over the ensemble, the LSTM cell's
 /// pointwise half fused in C++) predicts what each model's own eager rollout predicts.
 #[test]

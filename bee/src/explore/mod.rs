@@ -113,6 +113,19 @@ pub struct TrainStats {
     /// With the two-thread schedule: seconds the dynamics thread worked while the main thread
     /// ran (the overlap the pipeline bought).
     pub pipeline_overlap_s: Option<f64>,
+    /// The encoder's health on the last episode's frames, after the updates.
+    pub encoder: Option<EncoderHealth>,
+}
+
+/// Whether the image encoder still depends on its input. Adam can drive a ReLU layer's
+/// pre-activations negative for every input; the layer is then dead, the posterior mean is the
+/// same for every frame, and every latent-space reward is constant (docs/results/README.md).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct EncoderHealth {
+    /// The lowest fraction of positive outputs over the encoder's ReLU layers.
+    pub min_relu_active: f64,
+    /// The mean over latent dimensions of the posterior mean's standard deviation over the frames.
+    pub latent_spread: f64,
 }
 
 /// Errors of building or restoring an explorer.
@@ -320,7 +333,7 @@ impl Explorer {
         self.reseed(episodes as u64, 1);
         let h = self.cfg.horizon_at(episodes);
         self.plan_models = None;
-        schedule::Round {
+        let mut stats = schedule::Round {
             cfg: &self.cfg,
             world: &mut self.world,
             reward: self.reward.as_mut(),
@@ -328,7 +341,30 @@ impl Explorer {
             rng: &mut self.rng,
             frame_len: self.frame_len,
         }
-        .run(replay, h, self.cfg.pipeline)
+        .run(replay, h, self.cfg.pipeline);
+        if self.cfg.method != Method::Random {
+            stats.encoder = replay.last().map(|e| self.encoder_health(&e.frames));
+        }
+        stats
+    }
+
+    /// The encoder's [`EncoderHealth`] on u8 `frames` (at least two). Draws nothing random.
+    pub fn encoder_health(&self, frames: &[u8]) -> EncoderHealth {
+        let image = &self.world.image;
+        let n = frames.len() / self.frame_len;
+        let active = tch::no_grad(|| {
+            image
+                .vae
+                .net
+                .encoder()
+                .relu_activity(&image.frames(frames, n))
+        });
+        let z = image.embed(frames, n);
+        let spread = z.std_dim([0i64].as_slice(), false, false).mean(Kind::Float);
+        EncoderHealth {
+            min_relu_active: active.into_iter().fold(f64::INFINITY, f64::min),
+            latent_spread: f64::try_from(spread).unwrap_or(f64::NAN),
+        }
     }
 
     /// Writes every model's variables and optimizer state into `dir` (created if needed).

@@ -77,6 +77,30 @@ impl Encoder {
         self.forward(x).0
     }
 
+    /// For each ReLU layer (the eight convolutions, then `enc_fc1`), the fraction of its
+    /// outputs that are positive on `[N,3,64,64]` frames `x`: a layer near 0 is dead, and the
+    /// latent no longer depends on the image.
+    pub fn relu_activity(&self, x: &Tensor) -> Vec<f64> {
+        tch::no_grad(|| {
+            let frac = |h: &Tensor| {
+                f64::try_from(h.gt(0.0).to_kind(Kind::Float).mean(Kind::Float)).unwrap_or(f64::NAN)
+            };
+            let mut out = Vec::new();
+            let mut h = cast(x, self.kind);
+            for ((w, b), (_, _, s)) in self.convs.iter().zip(ENCODER) {
+                let pad = if s == 1 { 1 } else { 0 };
+                h = h.conv2d(w, Some(b), [s, s], [pad, pad], [1, 1], 1).relu_();
+                out.push(frac(&h));
+            }
+            let h = h
+                .flatten(1, -1)
+                .linear(&self.fc1.0, Some(&self.fc1.1))
+                .relu_();
+            out.push(frac(&h));
+            out
+        })
+    }
+
     /// The posterior mean, or a reparameterised sample `μ + σ·ε` of the posterior (libtorch's
     /// generator draws ε), `[N, L]` fp32.
     pub fn latent(&self, x: &Tensor, input: LatentInput) -> Tensor {
@@ -167,6 +191,36 @@ impl Vae {
             deconvs,
             latent,
             kind,
+        }
+    }
+
+    /// Re-initialises every layer as PyTorch does by default, which is what the released code
+    /// ran: weights and biases uniform in ±1/√fan_in. tch's defaults differ (He-uniform weights,
+    /// √6 times wider, and zero convolution biases).
+    pub fn reset_torch_default(&mut self) {
+        fn reset(ws: &mut Tensor, bs: &mut Option<Tensor>, fan_in: i64) {
+            let b = 1.0 / (fan_in as f64).sqrt();
+            tch::no_grad(|| {
+                let _ = ws.uniform_(-b, b);
+                if let Some(bs) = bs {
+                    let _ = bs.uniform_(-b, b);
+                }
+            });
+        }
+        // fan_in as torch.nn.init computes it: size(1) × receptive field, for convs and
+        // transposed convs alike.
+        let fan = |w: &Tensor| w.size()[1..].iter().product::<i64>();
+        for l in &mut self.convs {
+            let f = fan(&l.ws);
+            reset(&mut l.ws, &mut l.bs, f);
+        }
+        for l in self.dec_fc.iter_mut().chain([&mut self.fc1, &mut self.fc2]) {
+            let f = fan(&l.ws);
+            reset(&mut l.ws, &mut l.bs, f);
+        }
+        for l in &mut self.deconvs {
+            let f = fan(&l.ws);
+            reset(&mut l.ws, &mut l.bs, f);
         }
     }
 

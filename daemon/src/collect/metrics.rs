@@ -36,9 +36,17 @@ pub struct EpisodeRow {
     pub checkpoint_s: f64,
     /// Interaction rate over the last 100 episodes, this one included.
     pub interaction_rate_100: f64,
+    /// The lowest fraction of positive outputs over the encoder's ReLU layers, on this
+    /// episode's frames after training (empty for Random, and in files of older builds).
+    #[serde(default)]
+    pub encoder_active: Option<f64>,
+    /// The posterior mean's standard deviation over this episode's frames, averaged over the
+    /// latent dimensions.
+    #[serde(default)]
+    pub latent_spread: Option<f64>,
 }
 
-const HEADER: &str = "episode,interaction,progress_m,mean_reward,vae_loss,dynamics_loss,reward_loss,horizon,plan_s,step_s,train_s,commit_s,checkpoint_s,interaction_rate_100";
+const HEADER: &str = "episode,interaction,progress_m,mean_reward,vae_loss,dynamics_loss,reward_loss,horizon,plan_s,step_s,train_s,commit_s,checkpoint_s,interaction_rate_100,encoder_active,latent_spread";
 
 /// Reads the rows with `episode < keep` and rewrites the file with only those (a crash between
 /// appending a row and checkpointing leaves rows the resumed run will write again).
@@ -118,6 +126,23 @@ pub fn discriminators_at_chance(rows: &[EpisodeRow]) -> bool {
             .is_some_and(|l| (l - std::f64::consts::LN_2).abs() < 0.01)
             && (r.mean_reward as f64 - 0.5).abs() < 0.08
     })
+}
+
+/// What a run's state and log say when [`encoder_dead`] holds.
+pub const ENCODER_DEAD: &str = "the image encoder has stopped depending on its input: for the \
+     last 10 episodes a ReLU layer was positive on under 2% of its outputs \
+     (metrics.csv, encoder_active), so every frame maps to about the same latent and the \
+     exploration reward is the same everywhere. The run will not recover; see \
+     docs/results/README.md (\"The encoder dies\")";
+
+/// Whether the last 10 rows all have a ReLU layer of the encoder positive on under 2% of its
+/// outputs. A dead layer measured 0.4–0.7% in the runs where it happened, a live one 8% or more.
+pub fn encoder_dead(rows: &[EpisodeRow]) -> bool {
+    const WINDOW: usize = 10;
+    rows.len() >= WINDOW
+        && rows[rows.len() - WINDOW..]
+            .iter()
+            .all(|r| r.encoder_active.is_some_and(|a| a < 0.02))
 }
 
 /// The rolling interaction rate of a run over its last 100 episodes, as a plot series.
@@ -294,6 +319,33 @@ mod tests {
         let mut learning = bee.clone();
         learning.last_mut().unwrap().reward_loss = Some(0.45);
         assert!(!discriminators_at_chance(&learning));
+    }
+
+    /// Files written before the encoder columns existed still load, with the columns empty;
+    /// the dead-encoder check needs 10 rows in a row under 2%.
+    #[test]
+    fn old_files_load_and_the_dead_encoder_check_needs_ten_dead_rows() {
+        let old = committed("bee-s0");
+        assert_eq!(old.len(), 400);
+        assert!(old.iter().all(|r| r.encoder_active.is_none()));
+        assert!(!encoder_dead(&old));
+        let mut rows = old[..20].to_vec();
+        for (i, r) in rows.iter_mut().enumerate() {
+            r.encoder_active = Some(if i < 11 { 0.12 } else { 0.005 });
+        }
+        assert!(!encoder_dead(&rows[..20]), "9 dead rows");
+        rows.push(EpisodeRow {
+            encoder_active: Some(0.004),
+            ..Default::default()
+        });
+        assert!(encoder_dead(&rows));
+        // And the columns round-trip through the file.
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("metrics.csv");
+        std::fs::write(&p, format!("{HEADER}\n")).unwrap();
+        append(&p, &rows[20]).unwrap();
+        let back = load_and_truncate(&p, 100).unwrap();
+        assert_eq!(back[0].encoder_active, Some(0.004));
     }
 
     /// The committed blocks/bee-s0 run steps its horizon 2 → 4 → 8 → 10: its loss chart marks

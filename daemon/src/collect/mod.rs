@@ -326,6 +326,8 @@ fn run_inner(
             commit_s: 0.0,
             checkpoint_s: 0.0,
             interaction_rate_100: 0.0,
+            encoder_active: stats.encoder.map(|e| e.min_relu_active),
+            latent_spread: stats.encoder.map(|e| e.latent_spread),
         };
         rows.push(row.clone());
         metrics::append(&run.metrics_csv(), &row)?;
@@ -436,6 +438,8 @@ fn run_inner(
             commit_s,
             checkpoint_s,
             interaction_rate_100: 0.0,
+            encoder_active: stats.encoder.map(|e| e.min_relu_active),
+            latent_spread: stats.encoder.map(|e| e.latent_spread),
         };
         rows.push(row.clone());
         row.interaction_rate_100 = metrics::rate_100(&rows);
@@ -456,6 +460,15 @@ fn run_inner(
         {
             tracing::warn!(run = %cfg.run_id, episode = i, "{}", metrics::DISCRIMINATORS_AT_CHANCE);
             state.add_warning(metrics::DISCRIMINATORS_AT_CHANCE);
+        }
+        if metrics::encoder_dead(&rows)
+            && !state
+                .warning
+                .as_deref()
+                .is_some_and(|w| w.contains(metrics::ENCODER_DEAD))
+        {
+            tracing::warn!(run = %cfg.run_id, episode = i, "{}", metrics::ENCODER_DEAD);
+            state.add_warning(metrics::ENCODER_DEAD);
         }
         if (i + 1) % 10 == 0 {
             metrics::write_charts(run, &chart_label(cfg), &rows, !is_robot)?;
