@@ -148,6 +148,9 @@ pub struct BeeConfig {
     pub vae_beta: f64,
     /// Adam learning rate (one optimizer per model).
     pub lr: f64,
+    /// The image VAE's own learning rate; unset: `lr`. At the paper's 1e-3 the encoder's second
+    /// convolution dies on the door (docs/results/README.md, "The encoder dies").
+    pub vae_lr: Option<f64>,
     /// Dynamics architecture.
     pub dynamics: DynamicsKind,
     /// Hidden width of dynamics networks.
@@ -221,6 +224,7 @@ impl BeeConfig {
             latent: 256,
             vae_beta: 1e-3,
             lr: 1e-3,
+            vae_lr: None,
             dynamics: DynamicsKind::Lstm,
             dynamics_hidden: 128,
             discriminators: 3,
@@ -292,6 +296,7 @@ impl BeeConfig {
         let pos = [
             ("latent", self.latent as f64),
             ("lr", self.lr),
+            ("vae_lr", self.vae_lr.unwrap_or(self.lr)),
             ("batch_size", self.batch_size as f64),
             ("discriminators", self.discriminators as f64),
             ("disagreement_models", self.disagreement_models as f64),

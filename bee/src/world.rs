@@ -198,7 +198,9 @@ impl WorldModel {
         action_dim: usize,
         n_dynamics: usize,
     ) -> Self {
-        let vae = Trained::new(device, cfg.lr, |p| Vae::with_kind(p, cfg.latent, kind));
+        let vae = Trained::new(device, cfg.vae_lr.unwrap_or(cfg.lr), |p| {
+            Vae::with_kind(p, cfg.latent, kind)
+        });
         let dynamics = (0..n_dynamics)
             .map(|_| {
                 Trained::new(device, cfg.lr, |p| {
@@ -230,5 +232,28 @@ impl WorldModel {
     /// Latent size.
     pub fn latent(&self) -> i64 {
         self.image.vae.net.latent
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `vae_lr` sets the VAE's optimizer alone; unset, every model runs at `lr`.
+    #[test]
+    fn vae_lr_sets_the_vae_optimizer_alone() {
+        let world = |vae_lr| {
+            let cfg = BeeConfig {
+                vae_lr,
+                ..BeeConfig::preset(crate::Preset::Tiny)
+            };
+            let w = WorldModel::new(&cfg, Device::Cpu, Kind::Float, (64, 64), 5, 2);
+            (
+                w.image.vae.opt.lr,
+                w.dynamics.iter().map(|d| d.opt.lr).collect::<Vec<_>>(),
+            )
+        };
+        assert_eq!(world(None), (1e-3, vec![1e-3, 1e-3]));
+        assert_eq!(world(Some(3e-4)), (3e-4, vec![1e-3, 1e-3]));
     }
 }

@@ -2,7 +2,7 @@
 # Issue 14's interaction runs, one after another: scripts/interaction/run.sh DATA_DIR RUN...
 # where each RUN is DOMAIN/NAME-sSEED (e.g. blocks/bee-s0, door/smm-released-s1). NAME is one of
 # bee, smm, smm-released, disagreement, random, bee-released-examples, bee-released-disc,
-# bee-every-update. The binary is $BEED (default: target/release/beed); a run that already has a
+# bee-every-update (and bee-vae-lr, the encoder test). The binary is $BEED (default: target/release/beed); a run that already has a
 # folder is resumed with the binary that started it (recorded in DATA_DIR/bin-of/<run-id>), so an
 # interrupted queue is restarted with the same command. When a run finishes, its metrics.csv and
 # config.toml are copied to docs/results/interaction/DOMAIN/NAME-sSEED/ (commit them).
@@ -22,6 +22,7 @@ for item in "$@"; do
     bee-released-examples) method=bee; extra=(--example-style released) ;;
     bee-released-disc) method=bee; bee='discriminator_loss = "released"' ;;
     bee-every-update) method=bee; bee='discriminator_schedule = "every_update"' ;;
+    bee-vae-lr) method=bee; bee='vae_lr = 3e-4' ;;   # not in issue 14's list: the dead-encoder test
     *) echo "unknown run name '$name' in '$item'" >&2; exit 2 ;;
   esac
   if [ -d "$D/runs/$id" ]; then

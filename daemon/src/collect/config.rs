@@ -228,6 +228,9 @@ mod tests {
         // Settings whose default is "unset" are known keys too.
         assert_eq!(bee("mixup_weight = 0.1").unwrap().mixup_weight, Some(0.1));
         assert_eq!(bee("smm_example_weight = 5.0").unwrap().smm_weight(), 5.0);
+        assert_eq!(bee("vae_lr = 3e-4").unwrap().vae_lr, Some(3e-4));
+        let e = bee("vae_lr = 0.0").unwrap_err();
+        assert!(format!("{e:#}").contains("vae_lr must be > 0"), "{e:#}");
         let e = bee("mixup_weight = 0.1\ndiscriminator_loss = \"released\"").unwrap_err();
         assert!(format!("{e:#}").contains("mixup_weight"), "{e:#}");
         let e = bee("smm_variant = \"released\"\nsmm_example_weight = 1.0").unwrap_err();
