@@ -2,8 +2,9 @@
 # Issue 14's interaction runs, one after another: scripts/interaction/run.sh DATA_DIR RUN...
 # where each RUN is DOMAIN/NAME-sSEED (e.g. blocks/bee-s0, door/smm-released-s1). NAME is one of
 # bee, smm, smm-released, disagreement, random, bee-released-examples, bee-released-disc,
-# bee-every-update (and bee-vae-lr, the encoder test). The binary is $BEED (default: target/release/beed); a run that already has a
-# folder is resumed with the binary that started it (recorded in DATA_DIR/bin-of/<run-id>), so an
+# bee-every-update, and bee-vae-lr (vae_lr = 3e-4: the dead-encoder test, not in the issue's
+# list). The binary is $BEED (default: target/release/beed); a run that already has a folder is
+# resumed with the binary that started it (recorded in DATA_DIR/bin-of/<run-id>), so an
 # interrupted queue is restarted with the same command. When a run finishes, its metrics.csv and
 # config.toml are copied to docs/results/interaction/DOMAIN/NAME-sSEED/ (commit them).
 set -eu

@@ -451,24 +451,19 @@ fn run_inner(
         run.push("metrics.csv")?;
         fault("BEED_FAULT_ABORT_BEFORE_CHECKPOINT", i);
         publish_checkpoint(run, i + 1)?;
-        if cfg.method == bee::Method::Bee
-            && metrics::discriminators_at_chance(&rows)
-            && !state
-                .warning
-                .as_deref()
-                .is_some_and(|w| w.contains(metrics::DISCRIMINATORS_AT_CHANCE))
-        {
-            tracing::warn!(run = %cfg.run_id, episode = i, "{}", metrics::DISCRIMINATORS_AT_CHANCE);
-            state.add_warning(metrics::DISCRIMINATORS_AT_CHANCE);
-        }
-        if metrics::encoder_dead(&rows)
-            && !state
-                .warning
-                .as_deref()
-                .is_some_and(|w| w.contains(metrics::ENCODER_DEAD))
-        {
-            tracing::warn!(run = %cfg.run_id, episode = i, "{}", metrics::ENCODER_DEAD);
-            state.add_warning(metrics::ENCODER_DEAD);
+        // Each warning goes to the log once, when it first holds, and stays in state.json.
+        let health = [
+            (
+                cfg.method == bee::Method::Bee && metrics::discriminators_at_chance(&rows),
+                metrics::DISCRIMINATORS_AT_CHANCE,
+            ),
+            (metrics::encoder_dead(&rows), metrics::ENCODER_DEAD),
+        ];
+        for (holds, msg) in health {
+            if holds && !state.warning.as_deref().is_some_and(|w| w.contains(msg)) {
+                tracing::warn!(run = %cfg.run_id, episode = i, "{msg}");
+                state.add_warning(msg);
+            }
         }
         if (i + 1) % 10 == 0 {
             metrics::write_charts(run, &chart_label(cfg), &rows, !is_robot)?;
