@@ -155,7 +155,7 @@ const COLLECT_AFTER_HELP: &str = r#"The authors' released code differs from the 
   [bee] vae_loss = "released"            per-pixel mean error + β·per-dimension mean KL,
                                          reconstructing the uncropped frame
   [bee] smm_example_weight = W           weight of log p* (paper 1; released variant 1000)
-  [bee] vae_lr = R                      the VAE's own Adam rate (not a released variant: at the
+  [bee] vae_lr = R                       the VAE's own Adam rate (not a released variant: at the
                                          paper's lr = 1e-3 the encoder died on the door)
   example_style = "released"             or --example-style released: the sim's examples as the
                                          released generator makes them (blocks moved in ±0.2 m,
