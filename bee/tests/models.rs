@@ -224,7 +224,8 @@ fn relu_activity_tells_a_dead_encoder_layer_from_a_live_one() {
     let vs = VarStore::new(Device::Cpu);
     let vae = Vae::new(vs.root(), 256);
     let x = Tensor::rand([6, 3, 64, 64], (Kind::Float, Device::Cpu));
-    let live = vae.encoder().relu_activity(&x);
+    let (live, mean) = vae.encoder().relu_activity(&x);
+    assert_eq!(mean.size(), [6, 256]);
     assert_eq!(live.len(), 9, "eight convolutions and enc_fc1");
     assert!(live.iter().all(|a| (0.05..0.95).contains(a)), "{live:?}");
     let spread = |vae: &Vae| {
@@ -238,7 +239,7 @@ fn relu_activity_tells_a_dead_encoder_layer_from_a_live_one() {
     tch::no_grad(|| {
         let _ = bias.shallow_clone().fill_(-1e3);
     });
-    let dead = vae.encoder().relu_activity(&x);
+    let (dead, _) = vae.encoder().relu_activity(&x);
     assert_eq!(dead[1], 0.0, "{dead:?}");
     // Identical inputs to every later layer: the same mean for every frame, up to kernel
     // rounding across batch rows.

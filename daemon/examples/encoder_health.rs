@@ -104,8 +104,7 @@ fn main() {
         if k % 5 == 4 || k < 5 {
             let enc = tch::no_grad(|| world.image.vae.net.encoder());
             let xf = world.image.frames(&probe_frames, n_pf);
-            let act = enc.relu_activity(&xf);
-            let zf = world.image.embed(&probe_frames, n_pf);
+            let (act, zf) = enc.relu_activity(&xf);
             let zx = world.image.embed(probe_ex, probe_ex.len() / fl);
             let gap = f64::try_from(
                 (zx.mean_dim([0i64].as_slice(), false, Kind::Float)

@@ -352,14 +352,14 @@ impl Explorer {
     pub fn encoder_health(&self, frames: &[u8]) -> EncoderHealth {
         let image = &self.world.image;
         let n = frames.len() / self.frame_len;
-        let active = tch::no_grad(|| {
+        // One pass gives both: the layers' activity and the posterior means.
+        let (active, z) = tch::no_grad(|| {
             image
                 .vae
                 .net
                 .encoder()
                 .relu_activity(&image.frames(frames, n))
         });
-        let z = image.embed(frames, n);
         let spread = z.std_dim([0i64].as_slice(), false, false).mean(Kind::Float);
         EncoderHealth {
             min_relu_active: active.into_iter().fold(f64::INFINITY, f64::min),

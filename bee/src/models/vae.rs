@@ -57,14 +57,32 @@ pub struct Encoder {
 impl Encoder {
     /// `(mean, logvar)`, each `[N, L]` fp32, of `[N,3,64,64]` frames in [0,1].
     pub fn forward(&self, x: &Tensor) -> (Tensor, Tensor) {
+        self.forward_recording(x, None)
+    }
+
+    /// [`Encoder::forward`], pushing each ReLU layer's fraction of positive outputs onto
+    /// `activity` when given (the eight convolutions, then `enc_fc1`).
+    fn forward_recording(
+        &self,
+        x: &Tensor,
+        mut activity: Option<&mut Vec<f64>>,
+    ) -> (Tensor, Tensor) {
+        let mut record = |h: &Tensor| {
+            if let Some(a) = activity.as_deref_mut() {
+                let frac = h.gt(0.0).to_kind(Kind::Float).mean(Kind::Float);
+                a.push(f64::try_from(frac).unwrap_or(f64::NAN));
+            }
+        };
         let mut h = cast(x, self.kind);
         for ((w, b), (_, _, s)) in self.convs.iter().zip(ENCODER) {
             let pad = if s == 1 { 1 } else { 0 };
             h = h.conv2d(w, Some(b), [s, s], [pad, pad], [1, 1], 1).relu_();
+            record(&h);
         }
         // flatten follows the logical NCHW order (copying out of NHWC), as the released code.
         let h = h.flatten(1, -1);
         let h = h.linear(&self.fc1.0, Some(&self.fc1.1)).relu_();
+        record(&h);
         let out = h
             .to_kind(Kind::Float)
             .linear(&self.fc2.0, Some(&self.fc2.1));
@@ -78,27 +96,12 @@ impl Encoder {
     }
 
     /// For each ReLU layer (the eight convolutions, then `enc_fc1`), the fraction of its
-    /// outputs that are positive on `[N,3,64,64]` frames `x`: a layer near 0 is dead, and the
-    /// latent no longer depends on the image.
-    pub fn relu_activity(&self, x: &Tensor) -> Vec<f64> {
-        tch::no_grad(|| {
-            let frac = |h: &Tensor| {
-                f64::try_from(h.gt(0.0).to_kind(Kind::Float).mean(Kind::Float)).unwrap_or(f64::NAN)
-            };
-            let mut out = Vec::new();
-            let mut h = cast(x, self.kind);
-            for ((w, b), (_, _, s)) in self.convs.iter().zip(ENCODER) {
-                let pad = if s == 1 { 1 } else { 0 };
-                h = h.conv2d(w, Some(b), [s, s], [pad, pad], [1, 1], 1).relu_();
-                out.push(frac(&h));
-            }
-            let h = h
-                .flatten(1, -1)
-                .linear(&self.fc1.0, Some(&self.fc1.1))
-                .relu_();
-            out.push(frac(&h));
-            out
-        })
+    /// outputs that are positive on `[N,3,64,64]` frames `x` (a layer near 0 is dead, and the
+    /// latent no longer depends on the image), with the posterior mean `[N, L]` of that pass.
+    pub fn relu_activity(&self, x: &Tensor) -> (Vec<f64>, Tensor) {
+        let mut activity = Vec::with_capacity(ENCODER.len() + 1);
+        let (mean, _) = tch::no_grad(|| self.forward_recording(x, Some(&mut activity)));
+        (activity, mean)
     }
 
     /// The posterior mean, or a reparameterised sample `μ + σ·ε` of the posterior (libtorch's
