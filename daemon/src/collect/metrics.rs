@@ -46,6 +46,24 @@ pub struct EpisodeRow {
     pub latent_spread: Option<f64>,
 }
 
+impl EpisodeRow {
+    /// The row of episode `episode` with its training figures; the collection fields (interaction,
+    /// timings, the rolling rate) are left for the caller, since a resumed episode has none.
+    pub fn trained(episode: usize, mean_reward: f32, stats: &bee::TrainStats) -> Self {
+        EpisodeRow {
+            episode,
+            mean_reward,
+            vae_loss: stats.vae_loss,
+            dynamics_loss: stats.dynamics_loss,
+            reward_loss: stats.reward_loss,
+            horizon: stats.horizon,
+            encoder_active: stats.encoder.map(|e| e.min_relu_active),
+            latent_spread: stats.encoder.map(|e| e.latent_spread),
+            ..EpisodeRow::default()
+        }
+    }
+}
+
 const HEADER: &str = "episode,interaction,progress_m,mean_reward,vae_loss,dynamics_loss,reward_loss,horizon,plan_s,step_s,train_s,commit_s,checkpoint_s,interaction_rate_100,encoder_active,latent_spread";
 
 /// Reads the rows with `episode < keep` and rewrites the file with only those (a crash between

@@ -310,25 +310,8 @@ fn run_inner(
         replay.push(e);
         let stats = explorer.train(&replay, j + 1);
         prepare_checkpoint(run, &explorer, j + 1)?;
-        let row = EpisodeRow {
-            episode: j,
-            // Nothing measures interaction on a robot; the timings were lost with the crash.
-            interaction: None,
-            progress_m: 0.0,
-            mean_reward,
-            vae_loss: stats.vae_loss,
-            dynamics_loss: stats.dynamics_loss,
-            reward_loss: stats.reward_loss,
-            horizon: stats.horizon,
-            plan_s: 0.0,
-            step_s: 0.0,
-            train_s: 0.0,
-            commit_s: 0.0,
-            checkpoint_s: 0.0,
-            interaction_rate_100: 0.0,
-            encoder_active: stats.encoder.map(|e| e.min_relu_active),
-            latent_spread: stats.encoder.map(|e| e.latent_spread),
-        };
+        // Nothing measures interaction on a robot; the timings were lost with the crash.
+        let row = EpisodeRow::trained(j, mean_reward, &stats);
         rows.push(row.clone());
         metrics::append(&run.metrics_csv(), &row)?;
         run.push("metrics.csv")?;
@@ -424,22 +407,14 @@ fn run_inner(
         prepare_checkpoint(run, &explorer, i + 1)?;
         let checkpoint_s = tk.elapsed().as_secs_f64();
         let mut row = EpisodeRow {
-            episode: i,
             interaction: c.interaction.map(u8::from),
             progress_m: c.progress_m,
-            mean_reward,
-            vae_loss: stats.vae_loss,
-            dynamics_loss: stats.dynamics_loss,
-            reward_loss: stats.reward_loss,
-            horizon: stats.horizon,
             plan_s: c.plan_s,
             step_s: c.step_s,
             train_s,
             commit_s,
             checkpoint_s,
-            interaction_rate_100: 0.0,
-            encoder_active: stats.encoder.map(|e| e.min_relu_active),
-            latent_spread: stats.encoder.map(|e| e.latent_spread),
+            ..EpisodeRow::trained(i, mean_reward, &stats)
         };
         rows.push(row.clone());
         row.interaction_rate_100 = metrics::rate_100(&rows);
