@@ -6,7 +6,8 @@
 #   scripts/interaction/downstream.sh DATA_DIR [TRIALS]
 # Checkpoints go to DATA_DIR/downstream/; the tables (foresight.md, foresight.csv, trials.csv,
 # and each model's model.json, validation.json and loss.png) to docs/results/downstream/<task>/.
-# Finished steps are skipped, so after an interruption run the same command again.
+# Finished steps are skipped, so after an interruption run the same command again; a dataset
+# whose run has not finished yet is skipped (run the command again once it has).
 set -eu
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd); repo=$(cd "$here/../.." && pwd)
 D=${1:?usage: scripts/interaction/downstream.sh DATA_DIR [TRIALS]}; TRIALS=${2:-50}
@@ -15,6 +16,10 @@ for pair in drawer:open-drawer door:door-5; do
   domain=${pair%%:*}; task=${pair#*:}; res="$repo/docs/results/downstream/$task"; mkdir -p "$res"
   for m in bee smm disagreement random; do
     ds="$domain-$m-s0"; ck="$D/downstream/sv2p-$ds"
+    # A dataset whose run has not finished is left for a later call: the table marks it pending.
+    if ! grep -q '"status": *"finished"' "$D/runs/$ds/state.json" 2>/dev/null; then
+      echo "$(date -u +%FT%TZ) $ds: its run has not finished in $D, so $task/$m stays pending"; continue
+    fi
     if [ ! -f "$ck/model.safetensors" ]; then
       echo "$(date -u +%FT%TZ) training SV2P on $ds"
       "$OFF" train sv2p --data-dir "$D" --dataset "$ds" --preset cpu --out "$ck" --force --quiet --seed 0
@@ -43,6 +48,10 @@ out = ["| task | data (400 episodes, seed 0) | dataset@version | trials | succes
 for task, data, r in rows:
     out.append(f"| {task} | {data} | {r['dataset']} | {r['trials']} | {r['successes']} | {float(r['rate']):.3f} | "
                f"[{float(r['ci_low']):.3f}, {float(r['ci_high']):.3f}] | {float(r['seconds_per_trial']):.1f} |")
+for task in ("open-drawer", "door-5"):
+    for m in ("bee", "smm", "disagreement", "random"):
+        if not os.path.exists(f"{root}/{task}/{m}/foresight.csv"):
+            out.append(f"| {task} | {m} | pending: its 400-episode run has not finished | | | | | |")
 open(f"{root}/table.md", "w").write("\n".join(out) + "\n")
 print("\n".join(out))
 PY
