@@ -2,8 +2,9 @@
 # Issue 14's interaction runs, one after another: scripts/interaction/run.sh DATA_DIR RUN...
 # where each RUN is DOMAIN/NAME-sSEED (e.g. blocks/bee-s0, door/smm-released-s1). NAME is one of
 # bee, smm, smm-released, disagreement, random, bee-released-examples, bee-released-disc,
-# bee-every-update, and bee-vae-lr (vae_lr = 3e-4: the dead-encoder test, not in the issue's
-# list). The binary is $BEED (default: target/release/beed); a run that already has a folder is
+# bee-every-update; any of these with the suffix -vae-lr (e.g. bee-vae-lr, smm-vae-lr) adds
+# vae_lr = 3e-4, the live-encoder condition of docs/results/README.md that is not in the issue's
+# list. The binary is $BEED (default: target/release/beed); a run that already has a folder is
 # resumed with the binary that started it (recorded in DATA_DIR/bin-of/<run-id>), so an
 # interrupted queue is restarted with the same command. When a run finishes, its metrics.csv and
 # config.toml are copied to docs/results/interaction/DOMAIN/NAME-sSEED/ (commit them).
@@ -16,14 +17,15 @@ for item in "$@"; do
   domain=${item%%/*}; rest=${item#*/}; name=${rest%-s*}; seed=${rest##*-s}
   id="$domain-$name-s$seed"; out="$repo/docs/results/interaction/$domain/$name-s$seed"
   if [ -f "$out/metrics.csv" ]; then echo "$id: already in $out"; continue; fi
-  method=$name; extra=(); bee=""
-  case $name in
+  method=$name; extra=(); bee=""; base=$name; vae=""
+  # The paper's lr kills our VAE's encoder on the door (docs/results/README.md, "The encoder dies").
+  if [ "${name%-vae-lr}" != "$name" ]; then base=${name%-vae-lr}; method=$base; vae='vae_lr = 3e-4'; fi
+  case $base in
     bee|smm|disagreement|random) ;;
     smm-released) method=smm; bee='smm_variant = "released"' ;;
     bee-released-examples) method=bee; extra=(--example-style released) ;;
     bee-released-disc) method=bee; bee='discriminator_loss = "released"' ;;
     bee-every-update) method=bee; bee='discriminator_schedule = "every_update"' ;;
-    bee-vae-lr) method=bee; bee='vae_lr = 3e-4' ;;   # not in issue 14's list: the dead-encoder test
     *) echo "unknown run name '$name' in '$item'" >&2; exit 2 ;;
   esac
   if [ -d "$D/runs/$id" ]; then
@@ -33,7 +35,7 @@ for item in "$@"; do
   else
     rev=$("$BEED" doctor 2>/dev/null | sed -n 's/.*(git \([0-9a-f]*\)).*/\1/p' | head -1)
     bin="$D/bin/beed-$rev"; [ -x "$bin" ] || cp "$BEED" "$bin"; echo "$bin" > "$D/bin-of/$id"
-    cp "$here/$domain.toml" "$D/configs/$id.toml"; if [ -n "$bee" ]; then echo "$bee" >> "$D/configs/$id.toml"; fi
+    cp "$here/$domain.toml" "$D/configs/$id.toml"; for line in "$bee" "$vae"; do if [ -n "$line" ]; then echo "$line" >> "$D/configs/$id.toml"; fi; done
     echo "$(date -u +%FT%TZ) $id: starting with $bin"
     "$bin" collect --data-dir "$D" --config "$D/configs/$id.toml" --method "$method" --seed "$seed" \
       --dataset "$id" --run-id "$id" "${extra[@]}" >>"$D/logs/$id.log" 2>&1
