@@ -3,18 +3,21 @@
 # 1500 iterations) on the seed-0 dataset of bee, smm, disagreement and random (all 400 episodes,
 # warm-up included, the CURRENT version), then run visual foresight on door-5 / open-drawer with the
 # paper's planner and TRIALS trials per model (default 50), plus a random-actions row.
-#   scripts/interaction/downstream.sh DATA_DIR [TRIALS]
+#   scripts/interaction/downstream.sh DATA_DIR [TRIALS] [NAME...]
+# NAMEs are run names as in run.sh (default: bee smm disagreement random); e.g. bee-vae-lr adds
+# the live-encoder BEE's data (docs/results/README.md).
 # Checkpoints go to DATA_DIR/downstream/; the tables (foresight.md, foresight.csv, trials.csv,
 # and each model's model.json, validation.json and loss.png) to docs/results/downstream/<task>/.
 # Finished steps are skipped, so after an interruption run the same command again; a dataset
 # whose run has not finished yet is skipped (run the command again once it has).
 set -eu
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd); repo=$(cd "$here/../.." && pwd)
-D=${1:?usage: scripts/interaction/downstream.sh DATA_DIR [TRIALS]}; TRIALS=${2:-50}
+D=${1:?usage: scripts/interaction/downstream.sh DATA_DIR [TRIALS] [NAME...]}; TRIALS=${2:-50}
+shift $(( $# < 2 ? $# : 2 )); NAMES=("$@"); [ ${#NAMES[@]} -gt 0 ] || NAMES=(bee smm disagreement random)
 OFF=${BEE_OFFLINE:-$repo/target/release/bee-offline}
 for pair in drawer:open-drawer door:door-5; do
   domain=${pair%%:*}; task=${pair#*:}; res="$repo/docs/results/downstream/$task"; mkdir -p "$res"
-  for m in bee smm disagreement random; do
+  for m in "${NAMES[@]}"; do
     ds="$domain-$m-s0"; ck="$D/downstream/sv2p-$ds"
     # A dataset whose run has not finished is left for a later call: the table marks it pending.
     if ! grep -q '"status": *"finished"' "$D/runs/$ds/state.json" 2>/dev/null; then
