@@ -20,9 +20,7 @@ import torch.nn.functional as F
 from PIL import Image
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from encoder_probe import load_safetensors  # noqa: E402
-
-ENCODER = [(4, 2), (3, 1), (4, 2), (3, 1), (4, 2), (3, 1), (4, 2), (3, 1)]  # bee/src/models/vae.rs
+from encoder_probe import ENCODER, load_safetensors  # noqa: E402
 
 
 def encode(W, x):

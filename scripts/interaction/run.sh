@@ -17,9 +17,9 @@ for item in "$@"; do
   domain=${item%%/*}; rest=${item#*/}; name=${rest%-s*}; seed=${rest##*-s}
   id="$domain-$name-s$seed"; out="$repo/docs/results/interaction/$domain/$name-s$seed"
   if [ -f "$out/metrics.csv" ]; then echo "$id: already in $out"; continue; fi
-  method=$name; extra=(); bee=""; base=$name; vae=""
   # The paper's lr kills our VAE's encoder on the door (docs/results/README.md, "The encoder dies").
-  if [ "${name%-vae-lr}" != "$name" ]; then base=${name%-vae-lr}; method=$base; vae='vae_lr = 3e-4'; fi
+  base=${name%-vae-lr}; vae=""; [ "$base" = "$name" ] || vae='vae_lr = 3e-4'
+  method=$base; extra=(); bee=""
   case $base in
     bee|smm|disagreement|random) ;;
     smm-released) method=smm; bee='smm_variant = "released"' ;;
