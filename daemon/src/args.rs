@@ -1,0 +1,287 @@
+//! The `beed` binary's command-line definitions (clap); `main.rs` runs them.
+
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+/// beed: collect robot exploration data with BEE (Batch Exploration with Examples) into
+/// versioned LeRobot-compatible datasets.
+#[derive(Parser)]
+#[command(version, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Serve the HTTP API: start, watch and stop runs; pull datasets (see the README).
+    ///
+    /// Prints `beed serve: listening on http://ADDR` once bound. SIGTERM or Ctrl-C stops every
+    /// run after its episode in flight (a second one abandons it), then exits.
+    Serve(ServeArgs),
+    /// Run one collection run in the foreground, with a progress bar.
+    ///
+    /// Episodes are committed to DATA_DIR/datasets/<dataset>/ as they finish (a version is cut
+    /// every `version_every` episodes and at the end); models, metrics.csv and interaction.png go
+    /// to DATA_DIR/runs/<run-id>/. Ctrl-C stops after the episode in flight; `--resume <run-id>`
+    /// continues a stopped or interrupted run.
+    #[command(after_help = COLLECT_AFTER_HELP)]
+    Collect(Box<CollectArgs>),
+    /// Check the installation: libtorch (and CUDA), headless MuJoCo rendering, versions, paths.
+    ///
+    /// Every failed check prints how to fix it; the exit code is non-zero if any check failed.
+    Doctor {
+        /// Folder for the rendered check frame (doctor-frame.png).
+        #[arg(long, default_value = "data/doctor")]
+        out: PathBuf,
+        /// Also check this robot config's bridge and camera (commands nothing).
+        #[arg(long, value_name = "PANDA_TOML")]
+        robot: Option<PathBuf>,
+    },
+    /// Compare runs: per domain, the paper's interaction figure and the loss curves, plus a table
+    /// of final rates.
+    ///
+    /// RUN is a run id in --data-dir or a run folder by path (any folder with metrics.csv and
+    /// config.toml, e.g. docs/results/interaction/blocks/bee-s0). Writes OUT/<domain>.png (each
+    /// group's interaction rate over the last 100 episodes; the mean over seeds with a
+    /// standard-error band) and OUT/<domain>-losses.png, and prints each run's final rate with
+    /// its 95% Wilson interval and each group's mean ± standard error over seeds.
+    Compare {
+        /// Data folder holding the runs named by id.
+        #[arg(long, default_value = "data", value_parser = daemon::location::parse_data_dir)]
+        data_dir: PathBuf,
+        /// Folder for the PNGs.
+        #[arg(long, default_value = "comparison")]
+        out: PathBuf,
+        /// `name`: runs whose names differ only by a -s<seed> suffix form one group (mean over
+        /// seeds); `run` (default): every run alone.
+        #[arg(long, default_value = "run")]
+        group_by: daemon::tools::compare::GroupBy,
+        /// Runs to compare (ids or folders).
+        #[arg(required = true)]
+        runs: Vec<String>,
+    },
+    /// Download one dataset version into DIR, checked file by file against its manifest.
+    ///
+    /// SOURCE is a daemon's base URL (http://HOST:PORT, as `beed serve` prints it), a local
+    /// data folder, or s3://bucket/prefix (endpoint and credentials from AWS_ENDPOINT_URL,
+    /// AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY, AWS_REGION, AWS_ALLOW_HTTP). DIR becomes a LeRobot root with the version's manifest.json (give it to
+    /// `LeRobotDataset(root=DIR)` or `bee-offline train --version-dir DIR`). An interrupted pull
+    /// resumes; files with wrong bytes are fetched again; files the manifest does not list are
+    /// left alone and reported.
+    Pull {
+        /// http://HOST:PORT of a `beed serve`, a data folder, or s3://bucket/prefix.
+        source: String,
+        /// NAME (its CURRENT version) or NAME@vN.
+        dataset: String,
+        /// Destination folder.
+        dir: PathBuf,
+        /// File holding the daemon's bearer token (needed with token_protects_reads).
+        #[arg(long)]
+        token_file: Option<PathBuf>,
+        /// Hide the progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Publish everything committed to a dataset (by any writer) as a new version, and print it.
+    ///
+    /// For launchers that run many `beed collect --worker` processes: after they end, one cut
+    /// makes sure the last version holds every committed episode.
+    Cut {
+        /// Data location (datasets/ lives under it): a folder or s3://bucket/prefix.
+        #[arg(value_parser = daemon::location::parse_location)]
+        data_dir: schema::store::Location,
+        /// Dataset name.
+        dataset: String,
+    },
+    /// Check a dataset's versions against their manifests: every file's size and sha256.
+    ///
+    /// Names every bad file; the exit code is non-zero if any version fails.
+    Verify {
+        /// Data location (datasets/ lives under it): a folder or s3://bucket/prefix.
+        #[arg(value_parser = daemon::location::parse_location)]
+        data_dir: schema::store::Location,
+        /// NAME (every version) or NAME@vN (that one).
+        dataset: String,
+    },
+    /// Benchmarks that print their figures (never run in CI).
+    Bench {
+        #[command(subcommand)]
+        what: BenchCommand,
+    },
+    /// A fake Panda bridge: speaks the real bridge protocol, backed by the MuJoCo drawer scene.
+    ///
+    /// For trying `beed collect --robot` without an arm, and for tests. It runs simulated time
+    /// (one control period per command) and can inject faults. Prints
+    /// `fake bridge: listening on ADDR` once it accepts connections.
+    FakeBridge(FakeBridgeArgs),
+}
+
+#[derive(Args)]
+pub struct FakeBridgeArgs {
+    /// Address to listen on (port 0 picks a free port).
+    #[arg(long, default_value = "127.0.0.1:50051")]
+    pub listen: std::net::SocketAddr,
+    /// Control rate in Hz (must match the robot config's control_hz).
+    #[arg(long, default_value_t = 10)]
+    pub hz: u32,
+    /// Faults, name=value: latency_ms=30, drop_every=7, reflex_at=20,45, user_stop_at=150,
+    /// gripper_stall_at=12, gripper_stall_steps=3, freeze_camera_at=40, exit_at=120. Counts are
+    /// applied Step commands, from 1.
+    #[arg(long = "fault", value_name = "NAME=VALUE")]
+    pub faults: Vec<String>,
+    /// Write this many example photos (renders of the scene's example states, at the camera's
+    /// capture size) into --examples-out and exit.
+    #[arg(long, default_value_t = 0)]
+    pub examples: usize,
+    /// Folder for --examples.
+    #[arg(long, default_value = "data/fake-robot-examples")]
+    pub examples_out: PathBuf,
+}
+
+/// `beed collect --help`'s closing text: the released code's variants, set in run.toml.
+pub const COLLECT_AFTER_HELP: &str = r#"The authors' released code differs from the paper's text in places; each difference is an option
+(defaults: the paper's). Set them in the run.toml given with --config (README, "run.toml"):
+  [bee] smm_variant = "released"         SMM as released: density VAEs never train (swapped
+                                         optimizers), reward 1000·SE_goal − SE_density
+  [bee] discriminator_loss = "released"  clean BCE + 0.1 × output-consistency mixup, summed
+                                         over the ensemble (refused together with mixup_weight)
+  [bee] latent_input = "sample"          reward models train on and score posterior samples
+                                         (planning still starts from the posterior mean)
+  [bee] vae_loss = "released"            per-pixel mean error + β·per-dimension mean KL,
+                                         reconstructing the uncropped frame
+  [bee] smm_example_weight = W           weight of log p* (paper 1; released variant 1000)
+  [bee] vae_lr = R                       the VAE's own Adam rate (not a released variant: at the
+                                         paper's lr = 1e-3 the encoder died on the door)
+  example_style = "released"             or --example-style released: the sim's examples as the
+                                         released generator makes them (blocks moved in ±0.2 m,
+                                         drawer open 5–14 cm); no effect with --examples-dir
+  [bee] discriminator_schedule = "every_update"
+                                         discriminators step in each of the U updates
+  [bee] dynamics = "mlp"                 the released BEE's MLP dynamics"#;
+
+#[derive(Args, Clone)]
+pub struct CollectArgs {
+    /// Data location (datasets/ and runs/ live under it): a folder, or s3://bucket/prefix
+    /// (endpoint and credentials from AWS_ENDPOINT_URL, AWS_ACCESS_KEY_ID,
+    /// AWS_SECRET_ACCESS_KEY, AWS_REGION, AWS_ALLOW_HTTP; run folders are then mirrored to the
+    /// bucket from a working copy under ~/.cache/beed/s3/).
+    #[arg(long, default_value = "data", value_parser = daemon::location::parse_dir_or_bucket)]
+    pub data_dir: daemon::location::DataDir,
+    /// A run.toml with any of the fields below (flags given here override it).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Continue the run with this id from its last checkpoint (other flags are ignored).
+    #[arg(long, value_name = "RUN_ID")]
+    pub resume: Option<String>,
+    /// Domain: blocks, door or drawer.
+    #[arg(long)]
+    pub domain: Option<String>,
+    /// Target block(s) of the blocks domain: pink, green, blue, or two comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    pub target: Option<Vec<String>>,
+    /// Exploration method: bee, disagreement, smm or random.
+    #[arg(long)]
+    pub method: Option<String>,
+    /// Preset of model sizes and schedule: paper (default) or tiny (tests and demos).
+    #[arg(long)]
+    pub preset: Option<String>,
+    /// Episodes to collect (paper: 300+ in sim for the interaction figure).
+    #[arg(long)]
+    pub episodes: Option<usize>,
+    /// Seed of everything that can be seeded.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Dataset name under DATA_DIR/datasets/ (default <domain>-<method>).
+    #[arg(long)]
+    pub dataset: Option<String>,
+    /// Number of generated example images (paper: 100).
+    #[arg(long)]
+    pub examples: Option<usize>,
+    /// Use the PNG files in this folder as examples instead of generating them.
+    #[arg(long)]
+    pub examples_dir: Option<PathBuf>,
+    /// Generator of the sim's examples: paper (default, the appendix) or released (the authors'
+    /// code: the target block moved anywhere in ±0.2 m, the drawer open 5–14 cm).
+    #[arg(long)]
+    pub example_style: Option<sim::examples::ExampleStyle>,
+    /// Model updates after each episode (paper: 20).
+    #[arg(long)]
+    pub updates: Option<usize>,
+    /// Control steps per episode (paper: 50 in sim, 100 on the real robot).
+    #[arg(long)]
+    pub episode_length: Option<usize>,
+    /// Collect on a real robot: a TOML file with the robot settings (a bare table or a
+    /// [robot] section: bridge address, limits, workspace box, camera). Needs --examples-dir.
+    #[arg(long, value_name = "PANDA_TOML")]
+    pub robot: Option<PathBuf>,
+    /// Run id (default: <unix time>-<domain>-<method>-s<seed>).
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// Worker N of a job (a Ray task, a Kubernetes Indexed Job, a Slurm array): the run id is
+    /// <run-id>-w<N>, the seed is --seed + N, --episodes is per worker, and started again with
+    /// the same arguments it resumes that run instead of refusing it. `auto` reads
+    /// JOB_COMPLETION_INDEX or SLURM_ARRAY_TASK_ID. Needs --run-id (the job's name).
+    #[arg(long, value_name = "N|auto")]
+    pub worker: Option<String>,
+}
+
+#[derive(Args)]
+pub struct ServeArgs {
+    /// Data location: a folder (datasets/, runs/ and example-sets/ live under it), or
+    /// s3://bucket/prefix (datasets and run folders in the bucket; run working copies and
+    /// example sets under ~/.cache/beed/s3/; endpoint and credentials from AWS_*).
+    #[arg(long, default_value = "data", value_parser = daemon::location::parse_dir_or_bucket)]
+    pub data_dir: daemon::location::DataDir,
+    /// Address to listen on (loopback by default; port 0 picks a free port).
+    #[arg(long, default_value = "127.0.0.1:7878")]
+    pub listen: std::net::SocketAddr,
+    /// File holding a bearer token; when given, mutating routes require it.
+    #[arg(long)]
+    pub token_file: Option<PathBuf>,
+    /// daemon.toml with the daemon's settings (defaults: README, "HTTP API").
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+#[derive(Subcommand)]
+pub enum BenchCommand {
+    /// One control step's round trip over the bridge protocol (Step + GetState with the frame):
+    /// p50/p95/p99/max. Sends zero-velocity commands (the arm does not move). Without --bridge
+    /// it measures the built-in fake bridge on loopback.
+    Bridge {
+        /// Bridge address host:port (default: an in-process fake bridge).
+        #[arg(long)]
+        bridge: Option<String>,
+        /// Control steps to time.
+        #[arg(long, default_value_t = 500)]
+        steps: usize,
+        /// Pace of a real-time bridge, Hz.
+        #[arg(long, default_value_t = 10)]
+        hz: u32,
+    },
+    /// One episode's learning compute (5 plans of 1000×10 + 20 updates), paper models, random
+    /// data. The last line is `episode_compute_ms N`.
+    Episode {
+        /// libtorch threads (0 = every core; match it when comparing with PyTorch). With 2 or
+        /// more, the updates run as the two-thread pipeline.
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Measured episodes after one warm-up; the medians are printed.
+        #[arg(long, default_value_t = 5)]
+        episodes: usize,
+        /// What the networks compute in: auto, bf16 or fp32.
+        #[arg(long, default_value = "auto")]
+        precision: bee::Precision,
+        /// Exploration method: bee, disagreement or smm.
+        #[arg(long, default_value = "bee")]
+        method: bee::Method,
+        /// Run the updates sequentially on all threads instead of as the two-thread pipeline.
+        #[arg(long)]
+        sequential: bool,
+        /// Also run the eager PyTorch twin (bench/torch_episode.py, BEE only) in fp32 and under
+        /// bf16 autocast, in the venv of `scripts/setup.sh --bench`, and print the ratios.
+        #[arg(long)]
+        compare: bool,
+    },
+}
