@@ -1,6 +1,6 @@
 //! The API is safe to leave on 127.0.0.1 next to a browser: a hostile page can neither reach
 //! it through DNS rebinding (wrong `Host`), nor make it start or delete anything (foreign
-//! `Origin`, or a JSON body sent as a form type), and every response carries a strict
+//! `Origin` on a POST or a DELETE, or a JSON body sent as a form type), and every response carries a strict
 //! Content-Security-Policy and `nosniff`.
 
 use e2e::{tiny_run, Daemon};
@@ -25,7 +25,8 @@ fn foreign_hosts_origins_and_form_bodies_are_refused_and_nothing_happens() {
     let d = Daemon::start(&tmp.path().join("data"), &[]);
     let host = format!("Host: {}", d.addr);
     let json = "Content-Type: application/json".to_string();
-    let run = tiny_run("csrf", "csrf", 1).to_string();
+    let run_v = tiny_run("csrf", "csrf", 1);
+    let run = run_v.to_string();
 
     // DNS rebinding: a name that is not this daemon's, even on the right port.
     let port = d.addr.rsplit(':').next().unwrap();
@@ -73,6 +74,16 @@ fn foreign_hosts_origins_and_form_bodies_are_refused_and_nothing_happens() {
     let own = [host.clone(), format!("Origin: http://{}", d.addr)];
     let (s, t) = head(&d, "POST", "/v1/datasets/none/versions", &own, "");
     assert_eq!(s, 404, "{t}");
+
+    // A cross-site DELETE of a run and of a dataset that exist: refused, and both stay.
+    assert_eq!(d.post_json("/v1/runs", &run_v).status, 201);
+    d.wait_run("csrf", 120, |v| v["status"] == "finished");
+    for path in ["/v1/runs/csrf", "/v1/datasets/csrf"] {
+        let hs = [host.clone(), "Origin: https://evil.example".to_string()];
+        let (s, t) = head(&d, "DELETE", path, &hs, "");
+        assert_eq!(s, 403, "{path}: {t}");
+        assert_eq!(d.get(path).status, 200, "{path} was removed");
+    }
 
     // Every response, errors included, carries the security headers.
     for path in ["/healthz", "/v1/runs", "/v1/nothing-here"] {
