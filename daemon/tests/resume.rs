@@ -160,91 +160,109 @@ fn assert_same(label: &str, want: &(Vec<String>, Vec<String>), got: &(Vec<String
     }
 }
 
+// One test per method, so that the harness runs them side by side.
 #[test]
-fn every_method_resumes_bit_identically_after_ctrl_c_and_kill_9() {
+fn bee_resumes_bit_identically_after_ctrl_c_and_kill_9() {
+    resumes_bit_identically("bee", 0.55);
+}
+
+#[test]
+fn disagreement_resumes_bit_identically_after_ctrl_c_and_kill_9() {
+    resumes_bit_identically("disagreement", 0.35);
+}
+
+#[test]
+fn smm_resumes_bit_identically_after_ctrl_c_and_kill_9() {
+    resumes_bit_identically("smm", 0.75);
+}
+
+#[test]
+fn random_resumes_bit_identically_after_ctrl_c_and_kill_9() {
+    resumes_bit_identically("random", 0.45);
+}
+
+/// Runs `method` straight through, then stopped four ways and resumed, and compares. `moment`
+/// is when the random kill lands, as a fraction of the straight run's wall time: fixed, so a
+/// failure repeats, and different per method, so together they spread over the run.
+fn resumes_bit_identically(method: &str, moment: f64) {
     let tmp = tempfile::tempdir().unwrap();
-    // Moments of the random kills, as fractions of the uninterrupted run's wall time: fixed, so
-    // a failure repeats, and spread over the run.
-    let moments = [0.55, 0.35, 0.75, 0.45];
-    for (m, method) in ["bee", "disagreement", "smm", "random"].iter().enumerate() {
-        let cfg = config(tmp.path(), method);
-        let root = tmp.path().join(method);
-        let reference = root.join("straight");
-        let t0 = Instant::now();
-        finish(start(&reference, &cfg, None));
-        let took = t0.elapsed();
-        let want = outcome(&reference, method);
+    let cfg = config(tmp.path(), method);
+    let root = tmp.path().join(method);
+    let reference = root.join("straight");
+    let t0 = Instant::now();
+    finish(start(&reference, &cfg, None));
+    let took = t0.elapsed();
+    let want = outcome(&reference, method);
 
-        // Ctrl-C (SIGINT) once two episodes are done: it stops after the episode in flight.
-        let data = root.join("ctrl-c");
-        let mut child = start(&data, &cfg, None);
-        wait_for(&data, &mut child, 2);
-        let pid = child.id().to_string();
-        assert!(Command::new("kill")
-            .args(["-INT", &pid])
-            .status()
-            .unwrap()
-            .success());
-        finish(child);
-        assert!(
-            episodes_done(&data) < EPISODES,
-            "{method}: stopped too late"
-        );
-        resume(&data);
-        assert_same(
-            &format!("{method} after Ctrl-C"),
-            &want,
-            &outcome(&data, method),
-        );
+    // Ctrl-C (SIGINT) once two episodes are done: it stops after the episode in flight.
+    let data = root.join("ctrl-c");
+    let mut child = start(&data, &cfg, None);
+    wait_for(&data, &mut child, 2);
+    let pid = child.id().to_string();
+    assert!(Command::new("kill")
+        .args(["-INT", &pid])
+        .status()
+        .unwrap()
+        .success());
+    finish(child);
+    assert!(
+        episodes_done(&data) < EPISODES,
+        "{method}: stopped too late"
+    );
+    resume(&data);
+    assert_same(
+        &format!("{method} after Ctrl-C"),
+        &want,
+        &outcome(&data, method),
+    );
 
-        // kill -9 right after episode 3's commit, before its training and checkpoint.
-        let data = root.join("after-commit");
-        let out = start(&data, &cfg, Some(3)).wait_with_output().unwrap();
-        assert!(!out.status.success(), "{method}: the fault did not fire");
-        assert_eq!(
-            episodes_done(&data),
-            3,
-            "{method}: checkpointed past the fault"
-        );
-        resume(&data);
-        assert_same(
-            &format!("{method} after kill -9 at commit"),
-            &want,
-            &outcome(&data, method),
-        );
+    // kill -9 right after episode 3's commit, before its training and checkpoint.
+    let data = root.join("after-commit");
+    let out = start(&data, &cfg, Some(3)).wait_with_output().unwrap();
+    assert!(!out.status.success(), "{method}: the fault did not fire");
+    assert_eq!(
+        episodes_done(&data),
+        3,
+        "{method}: checkpointed past the fault"
+    );
+    resume(&data);
+    assert_same(
+        &format!("{method} after kill -9 at commit"),
+        &want,
+        &outcome(&data, method),
+    );
 
-        // kill -9 after episode 3's metrics row is written, before the checkpoint counts it:
-        // the resume drops the row and collects episode 3 again.
-        let data = root.join("before-checkpoint");
-        let out = start_with(
-            &data,
-            &cfg,
-            None,
-            &[("BEED_FAULT_ABORT_BEFORE_CHECKPOINT", "3")],
-        )
-        .wait_with_output()
-        .unwrap();
-        assert!(!out.status.success(), "{method}: the fault did not fire");
-        resume(&data);
-        assert_same(
-            &format!("{method} after kill -9 between metrics and checkpoint"),
-            &want,
-            &outcome(&data, method),
-        );
+    // kill -9 after episode 3's metrics row is written, before the checkpoint counts it:
+    // the resume drops the row and collects episode 3 again.
+    let data = root.join("before-checkpoint");
+    let out = start_with(
+        &data,
+        &cfg,
+        None,
+        &[("BEED_FAULT_ABORT_BEFORE_CHECKPOINT", "3")],
+    )
+    .wait_with_output()
+    .unwrap();
+    assert!(!out.status.success(), "{method}: the fault did not fire");
+    resume(&data);
+    assert_same(
+        &format!("{method} after kill -9 between metrics and checkpoint"),
+        &want,
+        &outcome(&data, method),
+    );
 
-        // kill -9 at a moment inside the run.
-        let data = root.join("random");
-        let mut child = start(&data, &cfg, None);
-        std::thread::sleep(took.mul_f64(moments[m]));
-        let _ = child.kill();
-        let _ = child.wait();
-        resume(&data);
-        assert_same(
-            &format!("{method} after kill -9 at {:.0}%", moments[m] * 100.0),
-            &want,
-            &outcome(&data, method),
-        );
-    }
+    // kill -9 at a moment inside the run.
+    let data = root.join("random");
+    let mut child = start(&data, &cfg, None);
+    std::thread::sleep(took.mul_f64(moment));
+    let _ = child.kill();
+    let _ = child.wait();
+    resume(&data);
+    assert_same(
+        &format!("{method} after kill -9 at {:.0}%", moment * 100.0),
+        &want,
+        &outcome(&data, method),
+    );
 }
 
 /// A dataset written before final observations were stored (simulated with a test-only switch
