@@ -7,6 +7,25 @@ use common::{episode, spec, writer};
 use schema::{Dataset, DatasetReader, Error, Provenance, VersionSel};
 use std::os::unix::fs::MetadataExt;
 
+/// Every file under `dir` with its size and modification time, in order.
+fn tree(dir: &std::path::Path) -> Vec<(std::path::PathBuf, u64, i64, i64)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            let m = std::fs::symlink_metadata(&p).unwrap();
+            if m.is_dir() {
+                stack.push(p);
+            } else {
+                out.push((p, m.len(), m.mtime(), m.mtime_nsec()));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
 fn prov(reason: &str) -> Provenance {
     Provenance {
         reason: reason.into(),
@@ -135,6 +154,7 @@ fn writers_share_a_dataset_and_specs_must_match() {
     other.action_names.pop();
     other.action_low.pop();
     other.action_high.pop();
+    let before = tree(root.path());
     let err = Dataset::create_or_open(root.path(), "d", &other, writer())
         .err()
         .unwrap();
@@ -144,6 +164,23 @@ fn writers_share_a_dataset_and_specs_must_match() {
         msg.contains("fps 10 vs 20") && msg.contains("action space"),
         "{msg}"
     );
+    // A refused writer writes nothing: not a file is added, removed or changed.
+    assert_eq!(tree(root.path()), before, "a refused writer wrote");
+
+    // A dataset of another schema major (a newer build's) refuses the writer, which writes
+    // nothing either.
+    let ds_json = Dataset::dir(root.path(), "d").join("dataset.json");
+    let text = std::fs::read_to_string(&ds_json).unwrap();
+    let major = format!("\"{}\"", schema::SCHEMA_VERSION);
+    assert!(text.contains(&major), "{text}");
+    std::fs::write(&ds_json, text.replace(&major, "\"9.0.0\"")).unwrap();
+    let before = tree(root.path());
+    let err = Dataset::create_or_open(root.path(), "d", &s, writer())
+        .err()
+        .unwrap();
+    assert!(matches!(err, Error::UnsupportedSchema { .. }), "{err}");
+    assert_eq!(tree(root.path()), before, "a refused writer wrote");
+    std::fs::write(&ds_json, text).unwrap();
     // Another domain with the same spaces may append.
     let mut same = s.clone();
     same.domain = "door".into();
