@@ -2,7 +2,8 @@
 //! --worker` processes, each with its own working folder as if on its own machine, write one
 //! dataset; one is killed with `kill -9` mid-run and started again on a fresh machine (a new
 //! working folder), where it resumes from the run folder mirrored in the bucket. The final
-//! version holds exactly the episodes asked for, each once.
+//! version holds exactly the episodes asked for, each once. `beed pull` and `beed verify` read
+//! it from the bucket, and `beed verify` names a file damaged there.
 
 use e2e::workspace_bin;
 use s3test::Weed;
@@ -74,8 +75,18 @@ fn four_collectors_write_one_bucket_dataset_and_a_killed_one_resumes_elsewhere()
     for i in 0..4 {
         assert_eq!(episodes_done(&store, &format!("job-w{i}")), EPISODES);
     }
+    // Pulled from the bucket by the command line, as a training machine would.
     let dir = tmp.path().join("pulled");
-    schema::pull::pull(&store, "shared", None, &dir, &mut ()).unwrap();
+    let out = beed(
+        &weed,
+        &[
+            "pull",
+            "s3://beed-test/lab",
+            "shared",
+            dir.to_str().unwrap(),
+        ],
+    );
+    assert!(out.contains("pulled shared@v"), "{out}");
     let r = schema::DatasetReader::open_version_dir(&dir).unwrap();
     r.verify().unwrap();
     let mut got: Vec<(String, u64)> = r
@@ -96,4 +107,36 @@ fn four_collectors_write_one_bucket_dataset_and_a_killed_one_resumes_elsewhere()
         let c = schema::verify::check_version(&store, "shared", v);
         assert!(c.problems.is_empty(), "{v}: {:?}", c.problems);
     }
+    let out = beed(&weed, &["verify", "s3://beed-test/lab", "shared"]);
+    assert!(out.contains(": ok (") && !out.contains("bad file"), "{out}");
+
+    // `beed verify` on the bucket names a damaged file and fails.
+    let current = r.version().to_string();
+    let key = format!("datasets/shared/versions/{current}/meta/info.json");
+    let (mut bytes, _) = store.get(&key).unwrap().unwrap();
+    bytes[0] ^= 1;
+    store.put(&key, &bytes).unwrap();
+    let o = Command::new(workspace_bin("beed"))
+        .args(["verify", "s3://beed-test/lab", "shared"])
+        .envs(weed.env())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "a damaged version passed: {text}");
+    assert!(
+        text.contains("meta/info.json") && text.contains(&current),
+        "{text}"
+    );
+}
+
+/// Runs `beed ARGS` against the bucket; panics with its output unless it succeeds.
+fn beed(weed: &Weed, args: &[&str]) -> String {
+    let o = Command::new(workspace_bin("beed"))
+        .args(args)
+        .envs(weed.env())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "beed {args:?}: {text}");
+    text
 }
