@@ -204,7 +204,10 @@ fn draw<DB: DrawingBackend>(
                     format!("{x}")
                 }
             };
+            // Labels sized to stay legible when a page shows the chart at half its width.
             ctx.configure_mesh()
+                .label_style(("sans-serif", 15))
+                .axis_desc_style(("sans-serif", 16))
                 .x_desc(chart.x_label)
                 .y_desc(chart.y_label)
                 .x_labels(x_labels)
@@ -266,6 +269,7 @@ fn draw<DB: DrawingBackend>(
             }
             ctx.configure_series_labels()
                 .background_style(WHITE.mix(0.8))
+                .label_font(("sans-serif", 15))
                 .border_style(BLACK)
                 .draw()
                 .map_err(|e| err(&e))?;
@@ -275,8 +279,8 @@ fn draw<DB: DrawingBackend>(
     builder
         .caption(chart.title, ("sans-serif", 24))
         .margin(16)
-        .x_label_area_size(44)
-        .y_label_area_size(64);
+        .x_label_area_size(52)
+        .y_label_area_size(76);
     if chart.log_y {
         let (lo, hi) = (y0.max(1e-12), y1.max(y0 * 10.0));
         let ctx = builder
