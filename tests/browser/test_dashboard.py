@@ -103,10 +103,14 @@ def test_start_watch_stop_find_and_delete_a_run(tmp_path, browser, shots):
         wait(d, lambda d: d.current_url.endswith("#/run/ui"))
 
         # Progress arrives without a reload.
-        def progressed(d):
-            m = re.search(r"(\d+)/200 episodes", text_of(d, "#run-summary"))
-            return m and int(m.group(1)) >= 2 and m
-        wait(d, progressed, 180)
+        def progressed(n):
+            def done(d):
+                m = re.search(r"(\d+)/200 episodes", text_of(d, "#run-summary"))
+                return m and int(m.group(1)) >= n and m
+            return done
+        wait(d, progressed(2), 180)
+        # A dozen episodes, so that the screenshot's charts show curves, not single points.
+        wait(d, progressed(12), 240)
         assert d.execute_script("return window.__sameLoad") == "yes", "the page reloaded"
         assert "null" not in text_of(d, "#run-summary"), text_of(d, "#run-summary")
         assert "undefined" not in text_of(d, "main")
