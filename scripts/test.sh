@@ -19,7 +19,10 @@ cargo clippy --release --locked --workspace --all-targets -- -D warnings
 phase "cargo build (the end-to-end tests drive the real binaries)"
 cargo build --release --locked --workspace --bins
 phase "cargo test"
-cargo test --release --locked --workspace
+# Unit and integration tests only: the examples are benchmarks and diagnostics (clippy above
+# type-checks them), and there are no doc tests, so linking eight more release binaries and
+# running ten empty rustdoc passes would only cost CI time.
+cargo test --release --locked --workspace --lib --bins --tests
 phase "pytest scripts/tests (the Ray launcher, on the release beed)"
 BEED_BIN="${CARGO_TARGET_DIR:-$root/target}/release/beed" "$BEED_CACHE/venv-test/bin/python" -m pytest -q scripts/tests
 phase "pytest tests/browser (the dashboard in headless Chromium, on the release beed)"
