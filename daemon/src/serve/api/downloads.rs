@@ -194,6 +194,16 @@ impl std::io::Write for ChannelWriter {
     }
 }
 
+/// Test-only: `BEED_FAULT_TAR_FILE_DELAY_MS=<ms>` pauses a tar stream before each file, so that
+/// a test can act while a download is in flight (zero when unset).
+fn tar_file_delay() -> std::time::Duration {
+    let ms = std::env::var("BEED_FAULT_TAR_FILE_DELAY_MS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    std::time::Duration::from_millis(ms)
+}
+
 /// Streams version `v` of dataset `name` as a tar (`GET …/{v}.tar`).
 pub async fn tar(st: AppState, name: String, v: String) -> Result<Response, ApiError> {
     let downloads = st.downloads.clone();
@@ -217,8 +227,10 @@ pub async fn tar(st: AppState, name: String, v: String) -> Result<Response, ApiE
             tx: tx.clone(),
             buf: Vec::new(),
         });
+        let delay = tar_file_delay();
         let res = (|| -> Result<(), String> {
             for rel in version_files(&m) {
+                std::thread::sleep(delay);
                 check_local_file(store.as_ref(), &vprefix, &rel).map_err(|e| e.error)?;
                 let key = format!("{vprefix}/{rel}");
                 let size = store
