@@ -116,27 +116,28 @@ fn four_collectors_write_one_bucket_dataset_and_a_killed_one_resumes_elsewhere()
     let (mut bytes, _) = store.get(&key).unwrap().unwrap();
     bytes[0] ^= 1;
     store.put(&key, &bytes).unwrap();
-    let o = Command::new(workspace_bin("beed"))
-        .args(["verify", "s3://beed-test/lab", "shared"])
-        .envs(weed.env())
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success(), "a damaged version passed: {text}");
+    let (ok, text) = run_beed(&weed, &["verify", "s3://beed-test/lab", "shared"]);
+    assert!(!ok, "a damaged version passed: {text}");
     assert!(
         text.contains("meta/info.json") && text.contains(&current),
         "{text}"
     );
 }
 
-/// Runs `beed ARGS` against the bucket; panics with its output unless it succeeds.
-fn beed(weed: &Weed, args: &[&str]) -> String {
+/// Runs `beed ARGS` against the bucket: whether it succeeded, and its output.
+fn run_beed(weed: &Weed, args: &[&str]) -> (bool, String) {
     let o = Command::new(workspace_bin("beed"))
         .args(args)
         .envs(weed.env())
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "beed {args:?}: {text}");
+    (o.status.success(), text)
+}
+
+/// Runs `beed ARGS` against the bucket; panics with its output unless it succeeds.
+fn beed(weed: &Weed, args: &[&str]) -> String {
+    let (ok, text) = run_beed(weed, args);
+    assert!(ok, "beed {args:?}: {text}");
     text
 }
