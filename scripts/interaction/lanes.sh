@@ -38,7 +38,10 @@ lane() {
     done
     [ -z "$picked" ] && { echo "lane $1: nothing left"; return 0; }
     local id="${picked%%/*}-${picked#*/}"
-    if ! "$here/run.sh" "$D" "$picked"; then
+    local rc=0; "$here/run.sh" "$D" "$picked" || rc=$?
+    # 3: no binary (a setup error): stop the lane, and mark nothing failed.
+    [ "$rc" = 3 ] && { rm -rf "$D/claims/$id"; return 3; }
+    if [ "$rc" != 0 ]; then
       st=$(python3 -c "import json,sys;print(json.load(open(sys.argv[1]))['status'])" "$D/runs/$id/state.json" 2>/dev/null || echo none)
       # A run stopped by a signal is resumed next time; one that failed waits for a person.
       if [ "$st" = failed ] || [ "$st" = none ]; then touch "$D/failed/$id"; echo "lane $1: $id failed (see $D/logs/$id.log)"; fi
