@@ -126,9 +126,10 @@ pub fn rate_100(rows: &[EpisodeRow]) -> f64 {
 /// What a run's state and log say when [`discriminators_at_chance`] holds.
 pub const DISCRIMINATORS_AT_CHANCE: &str = "BEE's discriminators have been at chance for the last \
      25 episodes (loss within 0.01 of ln 2, exploration reward within 0.08 of 0.5): the reward \
-     carries no signal, so planning explores about as Random does. The encoder may be fine; see \
-     docs/results/README.md (\"BEE's discriminators end at chance\") for the diagnosis and the \
-     variants that test it";
+     carries no signal, so planning explores about as Random does. If encoder_active in \
+     metrics.csv stays above 2%, the encoder is live and it is the discriminators that stopped \
+     learning; see docs/results/README.md (\"BEE's discriminators end at chance\") for the \
+     diagnosis and the variants that test it";
 
 /// Whether a BEE run's discriminators have stopped telling examples from agent data: after
 /// 100 episodes, the last 25 all have a reward-model loss within 0.01 of ln 2 and a mean
