@@ -4,19 +4,20 @@
 # bee, smm, smm-released, disagreement, random, bee-released-examples, bee-released-disc,
 # bee-every-update; any of these with the suffix -vae-lr (e.g. bee-vae-lr, smm-vae-lr) adds
 # vae_lr = 3e-4, the live-encoder condition of docs/results/README.md that is not in the issue's
-# list. The binary is $BEED (default: $CARGO_TARGET_DIR/release/beed, else target/release/beed); a run that already has a folder is
-# resumed with the binary that started it (recorded in DATA_DIR/bin-of/<run-id>), so an
-# interrupted queue is restarted with the same command. When a run finishes, its metrics.csv and
+# list. The binary is $BEED (default: $CARGO_TARGET_DIR/release/beed, else target/release/beed);
+# a run that already has a folder is resumed with the binary that started it (recorded in
+# DATA_DIR/bin-of/<run-id>), so an interrupted queue is restarted with the same command. When a run finishes, its metrics.csv and
 # config.toml are copied to docs/results/interaction/DOMAIN/NAME-sSEED/ (commit them).
 set -eu
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd); repo=$(cd "$here/../.." && pwd)
 D=${1:?usage: scripts/interaction/run.sh DATA_DIR DOMAIN/NAME-sSEED...}; shift
 BEED=${BEED:-${CARGO_TARGET_DIR:-$repo/target}/release/beed}
-# Exit 3, not 1, for a setup error, so that lanes.sh does not mark the run failed.
-if [ ! -x "$BEED" ]; then
-  echo "run.sh: no beed binary at $BEED: build it (cargo build --release -p daemon) or set BEED to its path" >&2
+# A missing binary is a setup error: exit 3, not 1, so that lanes.sh does not mark the run failed.
+need_bin() {
+  [ -x "$1" ] && return 0
+  echo "run.sh: no beed binary at $1: build it (cargo build --release -p daemon) or set BEED to its path" >&2
   exit 3
-fi
+}
 mkdir -p "$D/configs" "$D/bin-of" "$D/bin" "$D/logs"
 for item in "$@"; do
   domain=${item%%/*}; rest=${item#*/}; name=${rest%-s*}; seed=${rest##*-s}
@@ -34,11 +35,11 @@ for item in "$@"; do
     *) echo "unknown run name '$name' in '$item'" >&2; exit 2 ;;
   esac
   if [ -d "$D/runs/$id" ]; then
-    bin=$(cat "$D/bin-of/$id")
+    bin=$(cat "$D/bin-of/$id"); need_bin "$bin"
     echo "$(date -u +%FT%TZ) $id: resuming with $bin"
     "$bin" collect --data-dir "$D" --resume "$id" >>"$D/logs/$id.log" 2>&1
   else
-    rev=$("$BEED" doctor 2>/dev/null | sed -n 's/.*(git \([0-9a-f]*\)).*/\1/p' | head -1)
+    need_bin "$BEED"; rev=$("$BEED" doctor 2>/dev/null | sed -n 's/.*(git \([0-9a-f]*\)).*/\1/p' | head -1)
     bin="$D/bin/beed-$rev"; [ -x "$bin" ] || cp "$BEED" "$bin"; echo "$bin" > "$D/bin-of/$id"
     cp "$here/$domain.toml" "$D/configs/$id.toml"; for line in "$bee" "$vae"; do if [ -n "$line" ]; then echo "$line" >> "$D/configs/$id.toml"; fi; done
     echo "$(date -u +%FT%TZ) $id: starting with $bin"
