@@ -14,7 +14,11 @@ set -eu
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd); repo=$(cd "$here/../.." && pwd)
 D=${1:?usage: scripts/interaction/downstream.sh DATA_DIR [TRIALS] [NAME...]}; TRIALS=${2:-50}
 shift $(( $# < 2 ? $# : 2 )); NAMES=("$@"); [ ${#NAMES[@]} -gt 0 ] || NAMES=(bee smm disagreement random)
-OFF=${BEE_OFFLINE:-$repo/target/release/bee-offline}
+OFF=${BEE_OFFLINE:-${CARGO_TARGET_DIR:-$repo/target}/release/bee-offline}
+if [ ! -x "$OFF" ]; then
+  echo "downstream.sh: no bee-offline binary at $OFF: build it (cargo build --release -p offline) or set BEE_OFFLINE to its path" >&2
+  exit 3
+fi
 for pair in drawer:open-drawer door:door-5; do
   domain=${pair%%:*}; task=${pair#*:}; res="$repo/docs/results/downstream/$task"; mkdir -p "$res"
   for m in "${NAMES[@]}"; do

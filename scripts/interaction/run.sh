@@ -6,8 +6,9 @@
 # vae_lr = 3e-4, the live-encoder condition of docs/results/README.md that is not in the issue's
 # list. The binary is $BEED (default: $CARGO_TARGET_DIR/release/beed, else target/release/beed);
 # a run that already has a folder is resumed with the binary that started it (recorded in
-# DATA_DIR/bin-of/<run-id>), so an interrupted queue is restarted with the same command. When a run finishes, its metrics.csv and
-# config.toml are copied to docs/results/interaction/DOMAIN/NAME-sSEED/ (commit them).
+# DATA_DIR/bin-of/<run-id>), so an interrupted queue is restarted with the same command. When a
+# run finishes, its metrics.csv and config.toml are copied to
+# docs/results/interaction/DOMAIN/NAME-sSEED/ (commit them).
 set -eu
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd); repo=$(cd "$here/../.." && pwd)
 D=${1:?usage: scripts/interaction/run.sh DATA_DIR DOMAIN/NAME-sSEED...}; shift
