@@ -24,7 +24,7 @@ for pair in drawer:open-drawer door:door-5; do
   for m in "${NAMES[@]}"; do
     ds="$domain-$m-s0"; ck="$D/downstream/sv2p-$ds"
     # A dataset whose run has not finished is left for a later call: the table marks it pending.
-    status=$(python3 -c "import json,sys;print(json.load(open(sys.argv[1]))['status'])" "$D/runs/$ds/state.json" 2>/dev/null || true)
+    status=$("$here/status.sh" "$D" "$ds")
     if [ "$status" != finished ]; then
       echo "$(date -u +%FT%TZ) $ds: its run has not finished in $D, so $task/$m stays pending"; continue
     fi

@@ -42,7 +42,7 @@ lane() {
     # 3: no binary (a setup error): stop the lane, and mark nothing failed.
     [ "$rc" = 3 ] && { rm -rf "$D/claims/$id"; return 3; }
     if [ "$rc" != 0 ]; then
-      st=$(python3 -c "import json,sys;print(json.load(open(sys.argv[1]))['status'])" "$D/runs/$id/state.json" 2>/dev/null || echo none)
+      st=$("$here/status.sh" "$D" "$id")
       # A run stopped by a signal is resumed next time; one that failed waits for a person.
       if [ "$st" = failed ] || [ "$st" = none ]; then touch "$D/failed/$id"; echo "lane $1: $id failed (see $D/logs/$id.log)"; fi
       [ "$st" = stopped ] && { rm -rf "$D/claims/$id"; return 1; }

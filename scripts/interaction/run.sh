@@ -47,7 +47,7 @@ for item in "$@"; do
     "$bin" collect --data-dir "$D" --config "$D/configs/$id.toml" --method "$method" --seed "$seed" \
       --dataset "$id" --run-id "$id" "${extra[@]}" >>"$D/logs/$id.log" 2>&1
   fi
-  status=$(python3 -c "import json,sys;print(json.load(open(sys.argv[1]))['status'])" "$D/runs/$id/state.json")
+  status=$("$here/status.sh" "$D" "$id")
   if [ "$status" != finished ]; then echo "$id: ended '$status' (see $D/logs/$id.log)" >&2; exit 1; fi
   mkdir -p "$out"; cp "$D/runs/$id/metrics.csv" "$D/runs/$id/config.toml" "$out/"
   echo "$(date -u +%FT%TZ) $id: finished, copied to $out"
