@@ -1,0 +1,48 @@
+"""The issue-14 queue scripts under scripts/interaction/: how they read a run's status and how
+they fail. A setup error (no binary) must not mark a run failed, because lanes.sh skips failed
+runs until a person looks at them; an unknown run name must be refused before anything starts."""
+import json
+import os
+import subprocess
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+HERE = os.path.join(ROOT, "scripts", "interaction")
+
+
+def sh(*args, env=None):
+    return subprocess.run(["bash", *args], capture_output=True, text=True, timeout=60,
+                          env={**os.environ, **(env or {})})
+
+
+def test_status_reads_state_json_and_says_none_without_one(tmp_path):
+    run = tmp_path / "runs" / "door-bee-s0"
+    run.mkdir(parents=True)
+    (run / "state.json").write_text(json.dumps({"status": "stopped", "episodes_done": 7}))
+    assert sh(f"{HERE}/status.sh", str(tmp_path), "door-bee-s0").stdout.strip() == "stopped"
+    assert sh(f"{HERE}/status.sh", str(tmp_path), "door-smm-s0").stdout.strip() == "none"
+    (run / "state.json").write_text("{truncated")
+    assert sh(f"{HERE}/status.sh", str(tmp_path), "door-bee-s0").stdout.strip() == "none"
+
+
+def test_run_refuses_an_unknown_name_before_starting(tmp_path):
+    r = sh(f"{HERE}/run.sh", str(tmp_path), "door/bee-typo-s3")
+    assert r.returncode == 2
+    assert "unknown run name 'bee-typo'" in r.stderr
+    assert not (tmp_path / "runs").exists()
+
+
+def test_a_missing_binary_is_a_setup_error_not_a_failed_run(tmp_path):
+    missing = str(tmp_path / "no-beed")
+    r = sh(f"{HERE}/run.sh", str(tmp_path), "door/bee-s7", env={"BEED": missing})
+    assert r.returncode == 3
+    assert f"no beed binary at {missing}" in r.stderr and "cargo build" in r.stderr
+    # The lane stops on it, leaves no claim behind and marks nothing failed, so that the same
+    # lanes.sh command resumes the queue once the binary is built.
+    r = sh(f"{HERE}/lanes.sh", str(tmp_path), "1", env={"BEED": missing})
+    if "nothing left" in r.stdout:
+        pytest.skip("every run of the queue is committed, so no lane starts one")
+    assert f"no beed binary at {missing}" in r.stderr
+    assert os.listdir(tmp_path / "failed") == []
+    assert os.listdir(tmp_path / "claims") == []
