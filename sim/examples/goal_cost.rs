@@ -30,9 +30,10 @@ fn mse(a: &[u8], b: &[u8]) -> f64 {
 fn barely_done(task: &DownstreamTask, start: &sim::TaskState, at: [f64; 3]) -> ScenePose {
     let (mut joints, mut objects) = (Vec::new(), Vec::new());
     match task.success {
-        Success::JointGain { joint, min } => {
-            joints.push((joint.into(), (start.joint(joint).unwrap_or(0.0) + min * 1.05) as f64))
-        }
+        Success::JointGain { joint, min } => joints.push((
+            joint.into(),
+            (start.joint(joint).unwrap_or(0.0) + min * 1.05) as f64,
+        )),
         Success::JointAtLeast { joint, min } => joints.push((joint.into(), (min * 1.05) as f64)),
         Success::ObjectShift {
             object,
@@ -67,7 +68,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut cfg = SimConfig::default();
     cfg.image.width = size;
     cfg.image.height = size;
-    println!("pixel goal cost (mean squared distance to the goal image, {size}x{size}, [0,1] scale)");
+    println!(
+        "pixel goal cost (mean squared distance to the goal image, {size}x{size}, [0,1] scale)"
+    );
     println!("| task | initial frame | task done, arm at start | task barely done, arm at start | arm at goal, task not done |");
     println!("|---|---:|---:|---:|---:|");
     for task in DownstreamTask::all() {
