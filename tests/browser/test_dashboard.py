@@ -13,7 +13,7 @@ import time
 
 import pytest
 from selenium import webdriver
-from selenium.common.exceptions import NoAlertPresentException
+from selenium.common.exceptions import NoAlertPresentException, StaleElementReferenceException
 from selenium.webdriver.chrome.service import Service
 from selenium.webdriver.common.by import By
 from selenium.webdriver.support import expected_conditions as EC
@@ -60,7 +60,23 @@ def shots(tmp_path):
 
 
 def wait(d, cond, secs=60):
-    return WebDriverWait(d, secs, poll_frequency=0.2).until(cond)
+    # The live lists re-render their rows on each progress event, so an element found a moment
+    # ago can be stale by the time it is read: such a condition is tried again, not failed.
+    return WebDriverWait(d, secs, poll_frequency=0.2,
+                         ignored_exceptions=(StaleElementReferenceException,)).until(cond)
+
+
+def row_text(d, css, secs=60):
+    """The text of a row of a live list, read from a freshly found element."""
+    return wait(d, lambda d: d.find_element(By.CSS_SELECTOR, css).text, secs)
+
+
+def click_link_in_row(d, css, link, secs=60):
+    """Clicks a link in a row of a live list, finding the row again if it was re-rendered."""
+    def click(d):
+        d.find_element(By.CSS_SELECTOR, css).find_element(By.LINK_TEXT, link).click()
+        return True
+    wait(d, click, secs)
 
 
 def text_of(d, css):
@@ -119,10 +135,10 @@ def test_start_watch_stop_find_and_delete_a_run(tmp_path, browser, shots):
 
         # The list shows it too, live (a hash change, not a load).
         d.find_element(By.LINK_TEXT, "Runs").click()
-        row = wait(d, EC.presence_of_element_located((By.CSS_SELECTOR, 'tr[data-run="ui"]')))
-        assert "running" in row.text and "/200" in row.text, row.text
+        text = row_text(d, 'tr[data-run="ui"]')
+        assert "running" in text and "/200" in text, text
         shots(d, "runs")
-        row.find_element(By.LINK_TEXT, "ui").click()
+        click_link_in_row(d, 'tr[data-run="ui"]', "ui")
         wait(d, lambda d: "/200 episodes" in text_of(d, "#run-summary"))
 
         # Stop it (finish the episode in flight), confirmed.
@@ -133,9 +149,9 @@ def test_start_watch_stop_find_and_delete_a_run(tmp_path, browser, shots):
 
         # Its dataset and its new version are listed.
         d.find_element(By.LINK_TEXT, "Datasets").click()
-        row = wait(d, EC.presence_of_element_located((By.CSS_SELECTOR, 'tr[data-dataset="ui-ds"]')))
-        assert re.search(r"v0000\d\d", row.text), row.text
-        row.find_element(By.LINK_TEXT, "ui-ds").click()
+        text = row_text(d, 'tr[data-dataset="ui-ds"]')
+        assert re.search(r"v0000\d\d", text), text
+        click_link_in_row(d, 'tr[data-dataset="ui-ds"]', "ui-ds")
         wait(d, EC.presence_of_element_located((By.CSS_SELECTOR, "#versions tbody tr")))
         assert "(CURRENT)" in text_of(d, "#versions")
         shots(d, "dataset")
@@ -177,8 +193,8 @@ def test_a_run_from_uploaded_example_photos(tmp_path, browser, shots):
         d.find_element(By.ID, "start").click()
         wait(d, lambda d: d.current_url.endswith("#/run/photos"))
         wait(d, lambda d: "finished" in text_of(d, "#run-summary"), 120)
+        wait(d, lambda d: d.find_element(By.CSS_SELECTOR, ".examples img").get_attribute("src").startswith("blob:"))
         img = d.find_element(By.CSS_SELECTOR, ".examples img")
-        wait(d, lambda d: img.get_attribute("src").startswith("blob:"))
         # The contact sheet of the 3 uploaded photos, fitted to the 64x64 camera: 2 columns.
         w = d.execute_script("return arguments[0].naturalWidth", img)
         assert w == 2 * (64 + 2), w
