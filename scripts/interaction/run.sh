@@ -9,6 +9,9 @@
 # DATA_DIR/bin-of/<run-id>), so an interrupted queue is restarted with the same command. When a
 # run finishes, its metrics.csv and config.toml are copied to
 # docs/results/interaction/DOMAIN/NAME-sSEED/ (commit them).
+# RECOLLECT=1 collects a committed run again (e.g. to rebuild a dataset that a lost machine held,
+# for downstream.sh): its outputs go to .../NAME-sSEED/recollected/, and same_metrics.py says
+# whether they match the committed metrics.csv.
 set -eu
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd); repo=$(cd "$here/../.." && pwd)
 D=${1:?usage: scripts/interaction/run.sh DATA_DIR DOMAIN/NAME-sSEED...}; shift
@@ -23,6 +26,11 @@ mkdir -p "$D/configs" "$D/bin-of" "$D/bin" "$D/logs"
 for item in "$@"; do
   domain=${item%%/*}; rest=${item#*/}; name=${rest%-s*}; seed=${rest##*-s}
   id="$domain-$name-s$seed"; out="$repo/docs/results/interaction/$domain/$name-s$seed"
+  committed="$out"
+  if [ "${RECOLLECT:-0}" = 1 ]; then
+    [ -f "$out/metrics.csv" ] || { echo "RECOLLECT=1: $id has no committed metrics.csv in $out to check against" >&2; exit 2; }
+    out="$out/recollected"
+  fi
   if [ -f "$out/metrics.csv" ]; then echo "$id: already in $out"; continue; fi
   # The paper's lr kills our VAE's encoder on the door (docs/results/README.md, "The encoder dies").
   base=${name%-vae-lr}; vae=""; [ "$base" = "$name" ] || vae='vae_lr = 3e-4'
@@ -51,4 +59,7 @@ for item in "$@"; do
   if [ "$status" != finished ]; then echo "$id: ended '$status' (see $D/logs/$id.log)" >&2; exit 1; fi
   mkdir -p "$out"; cp "$D/runs/$id/metrics.csv" "$D/runs/$id/config.toml" "$out/"
   echo "$(date -u +%FT%TZ) $id: finished, copied to $out"
+  if [ "$out" != "$committed" ]; then
+    echo "$(date -u +%FT%TZ) $id: against the committed run: $("$here/same_metrics.py" "$committed/metrics.csv" "$out/metrics.csv" || true)"
+  fi
 done

@@ -46,3 +46,33 @@ def test_a_missing_binary_is_a_setup_error_not_a_failed_run(tmp_path):
     assert f"no beed binary at {missing}" in r.stderr
     assert os.listdir(tmp_path / "failed") == []
     assert os.listdir(tmp_path / "claims") == []
+
+
+def write_metrics(path, rows, cols=("episode", "interaction", "reward_loss", "plan_s")):
+    path.write_text(",".join(cols) + "\n" + "".join(",".join(str(v) for v in r) + "\n" for r in rows))
+    return str(path)
+
+
+def test_same_metrics_ignores_timings_and_names_the_first_difference(tmp_path):
+    a = write_metrics(tmp_path / "a.csv", [(0, 1, 0.69, 3.1), (1, 0, 0.52, 2.9)])
+    b = write_metrics(tmp_path / "b.csv", [(0, 1, 0.69, 7.4), (1, 0, 0.52, 8.0)])
+    r = subprocess.run(["python3", f"{HERE}/same_metrics.py", a, b], capture_output=True, text=True)
+    assert r.returncode == 0 and "identical over 2 episodes" in r.stdout, r.stdout
+    c = write_metrics(tmp_path / "c.csv", [(0, 1, 0.69, 3.1), (1, 1, 0.52, 2.9)])
+    r = subprocess.run(["python3", f"{HERE}/same_metrics.py", a, c], capture_output=True, text=True)
+    assert r.returncode == 1 and "episode 1, interaction: 0 vs 1" in r.stdout, r.stdout
+    # A newer binary's extra column is named, not compared; a shorter (unfinished) run fails.
+    cols = ("episode", "interaction", "reward_loss", "plan_s", "encoder_active")
+    d = write_metrics(tmp_path / "d.csv", [(0, 1, 0.69, 1.0, 0.07), (1, 0, 0.52, 1.0, 0.06)], cols)
+    r = subprocess.run(["python3", f"{HERE}/same_metrics.py", a, d], capture_output=True, text=True)
+    assert r.returncode == 0 and "not compared: encoder_active" in r.stdout, r.stdout
+    e = write_metrics(tmp_path / "e.csv", [(0, 1, 0.69, 1.0, 0.07)], cols)
+    r = subprocess.run(["python3", f"{HERE}/same_metrics.py", a, e], capture_output=True, text=True)
+    assert r.returncode == 1 and "first 1 episodes, but 2 vs 1" in r.stdout, r.stdout
+
+
+def test_recollect_needs_a_committed_run_to_check_against(tmp_path):
+    r = sh(f"{HERE}/run.sh", str(tmp_path), "door/bee-s7", env={"RECOLLECT": "1"})
+    assert r.returncode == 2
+    assert "no committed metrics.csv" in r.stderr
+    assert not (tmp_path / "runs").exists()
