@@ -29,19 +29,24 @@ def beed_pids(run_id, worker):
                 args = f.read().split(b"\0")
         except OSError:
             continue
-        if b"collect" in args and run_id.encode() in args and args[args.index(b"--worker") + 1] == str(worker).encode():
-            out.append(int(pid))
+        # A process that merely mentions the job (no --worker) is skipped, not an error that
+        # would abort the whole scan.
+        if b"collect" in args and run_id.encode() in args and b"--worker" in args[:-1]:
+            if args[args.index(b"--worker") + 1] == str(worker).encode():
+                out.append(int(pid))
     return out
 
 
 def test_a_killed_worker_is_retried_and_the_dataset_is_exact(tmp_path):
     data = tmp_path / "data"
     killed = []
+    launcher_done = threading.Event()
 
     def killer():
         state = data / "runs" / "rayjob-w0" / "state.json"
         t0 = time.time()
-        while time.time() - t0 < 600:
+        # Gives up when the launcher returns: the assert on `killed` then says what went wrong.
+        while time.time() - t0 < 600 and not launcher_done.is_set():
             try:
                 if json.loads(state.read_text()).get("episodes_done", 0) >= 1:
                     pids = beed_pids("rayjob", 0)
@@ -56,15 +61,19 @@ def test_a_killed_worker_is_retried_and_the_dataset_is_exact(tmp_path):
 
     t = threading.Thread(target=killer)
     t.start()
-    rc = ray_collect.main([
-        "--workers", "2", "--data-dir", str(data), "--dataset", "ray-ds", "--run-id", "rayjob",
-        "--episodes", str(EPISODES), "--beed", BEED, "--",
-        "--domain", "drawer", "--preset", "tiny", "--method", "random", "--episode-length", "8",
-        "--examples", "4",
-    ])
-    t.join()
+    try:
+        rc = ray_collect.main([
+            "--workers", "2", "--data-dir", str(data), "--dataset", "ray-ds", "--run-id", "rayjob",
+            "--episodes", str(EPISODES), "--beed", BEED, "--",
+            "--domain", "drawer", "--preset", "tiny", "--method", "random", "--episode-length", "8",
+            "--examples", "4",
+        ])
+    finally:
+        launcher_done.set()
+        t.join()
     assert rc == 0
-    assert killed, "the test should have killed worker 0's beed mid-run"
+    assert killed, ("the test should have killed worker 0's beed mid-run, but it never saw one "
+                    "running after its first episode (did worker 0 finish between two polls?)")
     ds = data / "datasets" / "ray-ds"
     current = (ds / "CURRENT").read_text().strip()
     eps = pq.read_table(ds / "versions" / current / "meta/episodes/chunk-000/file-000.parquet").to_pylist()
