@@ -12,9 +12,11 @@ def rows(path):
         with open(path, newline="") as f:
             r = list(csv.DictReader(f))
     except OSError as e:
-        sys.exit(f"same_metrics: cannot read {path}: {e.strerror}")
+        r, why = None, f"cannot read it: {e.strerror}"
+    else:
+        why = "it has no episodes"
     if not r:
-        print(f"same_metrics: {path} has no episodes", file=sys.stderr)
+        print(f"same_metrics: {path}: {why}", file=sys.stderr)
         sys.exit(2)
     return r
 

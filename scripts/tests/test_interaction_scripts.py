@@ -53,22 +53,29 @@ def write_metrics(path, rows, cols=("episode", "interaction", "reward_loss", "pl
     return str(path)
 
 
+def same_metrics(*paths):
+    return subprocess.run(["python3", f"{HERE}/same_metrics.py", *paths], capture_output=True, text=True)
+
+
 def test_same_metrics_ignores_timings_and_names_the_first_difference(tmp_path):
     a = write_metrics(tmp_path / "a.csv", [(0, 1, 0.69, 3.1), (1, 0, 0.52, 2.9)])
     b = write_metrics(tmp_path / "b.csv", [(0, 1, 0.69, 7.4), (1, 0, 0.52, 8.0)])
-    r = subprocess.run(["python3", f"{HERE}/same_metrics.py", a, b], capture_output=True, text=True)
+    r = same_metrics(a, b)
     assert r.returncode == 0 and "identical over 2 episodes" in r.stdout, r.stdout
     c = write_metrics(tmp_path / "c.csv", [(0, 1, 0.69, 3.1), (1, 1, 0.52, 2.9)])
-    r = subprocess.run(["python3", f"{HERE}/same_metrics.py", a, c], capture_output=True, text=True)
+    r = same_metrics(a, c)
     assert r.returncode == 1 and "episode 1, interaction: 0 vs 1" in r.stdout, r.stdout
     # A newer binary's extra column is named, not compared; a shorter (unfinished) run fails.
     cols = ("episode", "interaction", "reward_loss", "plan_s", "encoder_active")
     d = write_metrics(tmp_path / "d.csv", [(0, 1, 0.69, 1.0, 0.07), (1, 0, 0.52, 1.0, 0.06)], cols)
-    r = subprocess.run(["python3", f"{HERE}/same_metrics.py", a, d], capture_output=True, text=True)
+    r = same_metrics(a, d)
     assert r.returncode == 0 and "not compared: encoder_active" in r.stdout, r.stdout
     e = write_metrics(tmp_path / "e.csv", [(0, 1, 0.69, 1.0, 0.07)], cols)
-    r = subprocess.run(["python3", f"{HERE}/same_metrics.py", a, e], capture_output=True, text=True)
+    r = same_metrics(a, e)
     assert r.returncode == 1 and "first 1 episodes, but 2 vs 1" in r.stdout, r.stdout
+    # A missing file is a usage error (2), not a difference (1).
+    r = same_metrics(a, str(tmp_path / "missing.csv"))
+    assert r.returncode == 2 and "cannot read it" in r.stderr, r.stderr
 
 
 def test_recollect_needs_a_committed_run_to_check_against(tmp_path):
