@@ -6,13 +6,14 @@
 #   scripts/interaction/downstream.sh DATA_DIR [TRIALS] [NAME...]
 # NAMEs are run names as in run.sh (default: bee smm disagreement random); e.g. bee-vae-lr adds
 # the live-encoder BEE's data (docs/results/README.md).
+# THREADS (default 1, as every committed row ran) sets libtorch's threads for training and foresight.
 # Checkpoints go to DATA_DIR/downstream/; the tables (foresight.md, foresight.csv, trials.csv,
 # and each model's model.json, validation.json and loss.png) to docs/results/downstream/<task>/.
 # Finished steps are skipped, so after an interruption run the same command again; a dataset
 # whose run has not finished yet is skipped (run the command again once it has).
 set -eu
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd); repo=$(cd "$here/../.." && pwd)
-D=${1:?usage: scripts/interaction/downstream.sh DATA_DIR [TRIALS] [NAME...]}; TRIALS=${2:-50}
+D=${1:?usage: scripts/interaction/downstream.sh DATA_DIR [TRIALS] [NAME...]}; TRIALS=${2:-50}; THREADS=${THREADS:-1}
 shift $(( $# < 2 ? $# : 2 )); NAMES=("$@"); [ ${#NAMES[@]} -gt 0 ] || NAMES=(bee smm disagreement random)
 OFF=${BEE_OFFLINE:-${CARGO_TARGET_DIR:-$repo/target}/release/bee-offline}
 if [ ! -x "$OFF" ]; then
@@ -30,14 +31,14 @@ for pair in drawer:open-drawer door:door-5; do
     fi
     if [ ! -f "$ck/model.safetensors" ]; then
       echo "$(date -u +%FT%TZ) training SV2P on $ds"
-      "$OFF" train sv2p --data-dir "$D" --dataset "$ds" --preset cpu --out "$ck" --force --quiet --seed 0
+      "$OFF" train sv2p --data-dir "$D" --dataset "$ds" --preset cpu --out "$ck" --force --quiet --seed 0 --threads "$THREADS"
     fi
     mkdir -p "$res/$m"; cp "$ck"/model.json "$ck"/validation.json "$ck"/loss.png "$res/$m/" 2>/dev/null || true
     if [ ! -f "$res/$m/foresight.csv" ]; then
       echo "$(date -u +%FT%TZ) foresight $task with $ds ($TRIALS trials)"
       # The random-actions row rides with the Random dataset's model (same trials, same seeds).
       extra=(); [ "$m" = random ] && extra=(--random-baseline)
-      "$OFF" eval foresight --model "$ck" --task "$task" --trials "$TRIALS" --out "$res/$m" "${extra[@]}"
+      "$OFF" eval foresight --model "$ck" --task "$task" --trials "$TRIALS" --out "$res/$m" --threads "$THREADS" "${extra[@]}"
     fi
   done
 done
