@@ -70,7 +70,7 @@ fn main() {
     time("VAE step, 32 + 32 frames", 10, || {
         world
             .image
-            .step(&agent, Some(&ex), 4, 1e-3, Default::default());
+            .step(&agent, Some(&ex), bee::BeeConfig::default().vae_step());
     });
     let seq = noise(352 * FL);
     let enc = world.image.vae.net.snapshot();

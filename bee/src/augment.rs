@@ -35,32 +35,64 @@ pub fn random_crop_bytes(frames: &[u8], n: usize, h: usize, w: usize, pad: i64) 
     if pad == 0 || n == 0 {
         return frames.to_vec();
     }
-    let draw = || {
-        Vec::<i64>::try_from(Tensor::randint(
-            2 * pad + 1,
-            [n as i64],
-            (Kind::Int64, tch::Device::Cpu),
-        ))
-        .expect("int64 offsets")
-    };
-    let (oy, ox) = (draw(), draw());
+    let (oy, ox) = (draw_offsets(2 * pad + 1, n), draw_offsets(2 * pad + 1, n));
+    crop_bytes_at(frames, n, h, w, pad, |i| (oy[i], ox[i]))
+}
+
+/// The released code's crop (`utils/utils.py::pix_augment`): one offset for all `n` frames,
+/// each axis uniform in 0..2·pad (its `randint(0, 72 − 64)`), drawn by libtorch's generator.
+pub fn random_crop_bytes_per_batch(
+    frames: &[u8],
+    n: usize,
+    h: usize,
+    w: usize,
+    pad: i64,
+) -> Vec<u8> {
+    assert_eq!(frames.len(), n * h * w * 3, "frames are not {n}×{h}×{w}×3");
+    if pad == 0 || n == 0 {
+        return frames.to_vec();
+    }
+    let o = draw_offsets(2 * pad, 2);
+    crop_bytes_at(frames, n, h, w, pad, |_| (o[0], o[1]))
+}
+
+/// `n` offsets uniform in 0..`high` from libtorch's generator.
+fn draw_offsets(high: i64, n: usize) -> Vec<i64> {
+    Vec::<i64>::try_from(Tensor::randint(
+        high,
+        [n as i64],
+        (Kind::Int64, tch::Device::Cpu),
+    ))
+    .expect("int64 offsets")
+}
+
+/// Crops frame `i` of `n` at offset `offset(i)` = (row, column) into the edge-padded frame.
+fn crop_bytes_at(
+    frames: &[u8],
+    n: usize,
+    h: usize,
+    w: usize,
+    pad: i64,
+    offset: impl Fn(usize) -> (i64, i64),
+) -> Vec<u8> {
     let shift =
         |v: usize, off: i64, len: usize| (v as i64 + off - pad).clamp(0, len as i64 - 1) as usize;
     let fl = h * w * 3;
     let mut out = vec![0u8; frames.len()];
     for i in 0..n {
+        let (oy, ox) = offset(i);
         let (src, dst) = (
             &frames[i * fl..(i + 1) * fl],
             &mut out[i * fl..(i + 1) * fl],
         );
         for y in 0..h {
-            let sy = shift(y, oy[i], h);
+            let sy = shift(y, oy, h);
             let (srow, drow) = (
                 &src[sy * w * 3..(sy + 1) * w * 3],
                 &mut dst[y * w * 3..(y + 1) * w * 3],
             );
             for x in 0..w {
-                let sx = shift(x, ox[i], w);
+                let sx = shift(x, ox, w);
                 drow[x * 3..x * 3 + 3].copy_from_slice(&srow[sx * 3..sx * 3 + 3]);
             }
         }

@@ -5,6 +5,8 @@
 use crate::device::{DeviceKind, Precision};
 use crate::models::discriminator::EnsembleReward;
 use crate::models::dynamics::DynamicsKind;
+use crate::models::posterior::PosteriorHead;
+use crate::models::vae::{VaeInit, VaeRecipe};
 use crate::planner::cem::CemConfig;
 use serde::{Deserialize, Serialize};
 
@@ -99,7 +101,7 @@ pub enum LatentInput {
 
 /// The image VAE's loss.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "snake_case")]
 pub enum VaeLossKind {
     /// Summed squared pixel error + β · summed KL per image, reconstructing the cropped input.
     #[default]
@@ -107,6 +109,34 @@ pub enum VaeLossKind {
     /// The released code's: per-pixel mean squared error + β · per-dimension mean KL for the agent
     /// and the example batch each (summed), reconstructing the uncropped frame from the cropped one.
     Released,
+    /// The paper's loss divided by the pixel values per image (3·64·64): the paper's balance of
+    /// reconstruction and KL at the released loss's gradient scale (isolates Adam's ε).
+    PaperPerPixel,
+}
+
+/// How the crop augmentation draws its offsets.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CropOffsets {
+    /// An offset per frame, each axis uniform in 0..=2·pad.
+    #[default]
+    PerFrame,
+    /// One offset per batch (the agent frames and the examples each), each axis uniform in
+    /// 0..2·pad, as the released code's `pix_augment` draws it.
+    PerBatch,
+}
+
+/// The settings of one image-VAE training step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VaeStep {
+    /// Crop padding in pixels.
+    pub pad: i64,
+    /// How crop offsets are drawn.
+    pub crop: CropOffsets,
+    /// KL weight.
+    pub beta: f64,
+    /// The loss.
+    pub loss: VaeLossKind,
 }
 
 /// What the released code weights log p*(z) by in SMM's reward.
@@ -172,6 +202,17 @@ pub struct BeeConfig {
     pub latent_input: LatentInput,
     /// The image VAE's loss.
     pub vae_loss: VaeLossKind,
+    /// How the VAE's posterior head parameterises σ: `log_var` (ours), `bounded_log_var`, or
+    /// `sigma` (clamped at 1e-5, the released code).
+    pub vae_posterior: PosteriorHead,
+    /// The VAE's initialisation: `tch` (He-uniform, zero conv biases) or `torch` (PyTorch's
+    /// defaults, the released code).
+    pub vae_init: VaeInit,
+    /// A ReLU after the decoder's third FC layer: the paper's text (`true`); the released
+    /// code has none.
+    pub vae_decoder_last_relu: bool,
+    /// Crop offsets per frame (ours) or per batch (the released code).
+    pub crop_offsets: CropOffsets,
     /// Dynamics models in the Disagreement ensemble.
     pub disagreement_models: usize,
     /// SMM latent-VAE code size.
@@ -235,6 +276,10 @@ impl BeeConfig {
             mixup_weight: None,
             latent_input: LatentInput::Mean,
             vae_loss: VaeLossKind::Paper,
+            vae_posterior: PosteriorHead::LogVar,
+            vae_init: VaeInit::Tch,
+            vae_decoder_last_relu: true,
+            crop_offsets: CropOffsets::PerFrame,
             disagreement_models: 5,
             smm_code: 100,
             smm_beta: 0.5,
@@ -281,6 +326,24 @@ impl BeeConfig {
             start += len;
         }
         self.final_horizon
+    }
+
+    /// The image VAE's head and decoder.
+    pub fn vae_recipe(&self) -> VaeRecipe {
+        VaeRecipe {
+            head: self.vae_posterior,
+            decoder_last_relu: self.vae_decoder_last_relu,
+        }
+    }
+
+    /// What one VAE training step needs of these settings.
+    pub fn vae_step(&self) -> VaeStep {
+        VaeStep {
+            pad: self.crop_pad,
+            crop: self.crop_offsets,
+            beta: self.vae_beta,
+            loss: self.vae_loss,
+        }
     }
 
     /// The weight of log p*(z) in SMM's reward: the explicit setting, else the variant's.

@@ -11,6 +11,7 @@ mod ffi;
 pub mod models;
 pub mod optim;
 pub mod planner;
+pub mod probe;
 pub mod replay;
 pub mod world;
 

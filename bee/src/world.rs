@@ -3,8 +3,8 @@
 //! Adam. The two halves are separate fields so that the dynamics half of an update can run on a
 //! second thread while the VAE takes its next step (see `explore::schedule`).
 
-use crate::augment::random_crop_bytes;
-use crate::config::{BeeConfig, LatentInput, VaeLossKind};
+use crate::augment::{random_crop_bytes, random_crop_bytes_per_batch};
+use crate::config::{BeeConfig, CropOffsets, LatentInput, VaeLossKind, VaeStep};
 use crate::models::dynamics::Dynamics;
 use crate::models::images_to_tensor;
 use crate::models::vae::{Encoder, Vae};
@@ -111,14 +111,7 @@ impl ImageModel {
     }
 
     /// One VAE step on a batch of agent frames, plus example frames when given (cropped).
-    pub fn step(
-        &mut self,
-        agent: &[u8],
-        examples: Option<&[u8]>,
-        pad: i64,
-        beta: f64,
-        kind: VaeLossKind,
-    ) -> f64 {
+    pub fn step(&mut self, agent: &[u8], examples: Option<&[u8]>, s: VaeStep) -> f64 {
         let fl = self.format.frame_len();
         let (h, w) = self.format.image;
         let mut bytes = agent.to_vec();
@@ -126,9 +119,21 @@ impl ImageModel {
             bytes.extend_from_slice(ex);
         }
         let n = bytes.len() / fl;
-        let x = self.frames(&random_crop_bytes(&bytes, n, h, w, pad), n);
-        let loss = match kind {
+        let cropped = match s.crop {
+            CropOffsets::PerFrame => random_crop_bytes(&bytes, n, h, w, s.pad),
+            CropOffsets::PerBatch => {
+                let mut c = random_crop_bytes_per_batch(agent, agent.len() / fl, h, w, s.pad);
+                if let Some(ex) = examples {
+                    c.extend(random_crop_bytes_per_batch(ex, ex.len() / fl, h, w, s.pad));
+                }
+                c
+            }
+        };
+        let x = self.frames(&cropped, n);
+        let beta = s.beta;
+        let loss = match s.loss {
             VaeLossKind::Paper => self.vae.net.loss(&x, beta),
+            VaeLossKind::PaperPerPixel => self.vae.net.per_pixel_loss(&x, beta),
             VaeLossKind::Released => {
                 let mut parts = vec![(agent.len() / fl) as i64];
                 parts.extend(examples.map(|e| (e.len() / fl) as i64));
@@ -199,7 +204,7 @@ impl WorldModel {
         n_dynamics: usize,
     ) -> Self {
         let vae = Trained::new(device, cfg.vae_lr.unwrap_or(cfg.lr), |p| {
-            Vae::with_kind(p, cfg.latent, kind)
+            Vae::build(p, cfg.latent, kind, cfg.vae_recipe(), cfg.vae_init)
         });
         let dynamics = (0..n_dynamics)
             .map(|_| {

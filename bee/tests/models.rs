@@ -202,10 +202,10 @@ fn vae_has_the_papers_shapes_and_its_loss_falls() {
             .narrow(2, 8 + 4 * i, 12)
             .fill_(0.9);
     }
-    let (mu, logvar) = vae.encode(&x);
-    assert_eq!(mu.size(), [8, 256]);
-    assert_eq!(logvar.size(), [8, 256]);
-    assert_eq!(vae.decode(&mu).size(), [8, 3, 64, 64]);
+    let post = vae.encode(&x);
+    assert_eq!(post.mean.size(), [8, 256]);
+    assert_eq!(post.std.size(), [8, 256]);
+    assert_eq!(vae.decode(&post.mean).size(), [8, 3, 64, 64]);
     let mut opt = Adam::new(&vs, 1e-3);
     let first = vae.loss(&x, 1e-3).recon;
     for _ in 0..40 {

@@ -176,7 +176,8 @@ fn sampled_latents_follow_the_posterior() {
     let vae = Vae::new(vs.root(), 32);
     let x = bee::models::images_to_tensor(&frame(10, 20), 1, 64, 64, Device::Cpu);
     let enc = tch::no_grad(|| vae.snapshot());
-    let (mu, logvar) = enc.forward(&x);
+    let post = enc.forward(&x);
+    let mu = post.mean.shallow_clone();
     assert_eq!(
         vals(&enc.latent(&x, LatentInput::Mean)),
         vals(&mu),
@@ -187,7 +188,7 @@ fn sampled_latents_follow_the_posterior() {
         vals(&draws.mean_dim([0i64].as_slice(), false, Kind::Float)),
         vals(&draws.std_dim([0i64].as_slice(), true, false)),
     );
-    let (mu, sd) = (vals(&mu), vals(&(logvar * 0.5).exp()));
+    let (mu, sd) = (vals(&mu), vals(&(&post.log_var * 0.5).exp()));
     for i in 0..32 {
         assert!(
             (m[i] - mu[i]).abs() < 0.1 * sd[i],
@@ -242,8 +243,8 @@ fn released_vae_loss_is_per_pixel_and_per_dimension_means_summed_over_parts() {
     let two = vae.released_loss(&x, &x, &[2, 2], beta);
     tch::manual_seed(9);
     let (recon_x, _) = {
-        let (mu, logvar) = vae.encode(&x);
-        let z = &mu + (&logvar * 0.5).exp() * mu.randn_like();
+        let post = vae.encode(&x);
+        let z = &post.mean + (&post.log_var * 0.5).exp() * post.mean.randn_like();
         (vae.decode(&z), ())
     };
     let se = (recon_x - &x).square();

@@ -1,88 +1,107 @@
-//! Diagnostic: replay a dataset's first episodes through the image VAE's online training (20
-//! steps per episode, 32 agent frames drawn from the episodes so far plus 32 examples, as a
-//! run's warm-up trains it) and print the encoder's health as it goes: the fraction of positive
-//! ReLU outputs in each layer, and how much the posterior mean varies over frames and examples.
-//! `cargo run --release -p daemon --example encoder_health -- DATA_DIR DATASET EXAMPLES_DIR EPISODES INIT LOSS [LR] [SEED]`
-//! with INIT `tch` (this crate's default initialisation) or `torch` (PyTorch's), LOSS `paper` or `released`.
+//! The encoder ablation's replay: a dataset's first episodes through the image VAE's online
+//! training alone (U = 20 steps per episode, 32 agent frames drawn from the episodes so far plus
+//! 32 examples, as a run's warm-up trains it), printing the encoder's health (`bee::probe`) on a
+//! fixed probe set every few episodes as CSV.
+//!
+//! ```text
+//! cargo run --release -p daemon --example encoder_health -- \
+//!     DATA DATASET EXAMPLES_DIR EPISODES ARM [--seed S] [--lr LR] [--bf16] [--every K]
+//! ```
+//!
+//! ARM is one of the ablation's arms (A0 … A6, see `arm`) or a TOML fragment of `[bee]`
+//! settings, e.g. `'vae_posterior = "sigma"'`. The probe set is the first 50 examples and every
+//! tenth frame of the first ten episodes, the same for every arm and seed.
+use anyhow::{bail, Context, Result};
+use bee::probe::{EncoderReport, ProbeSet};
 use rand::{Rng, SeedableRng};
 use schema::{DatasetReader, VersionSel};
-use tch::{Device, Kind, Tensor};
+use tch::{Device, Kind};
 
-fn main() {
-    let a: Vec<String> = std::env::args().collect();
-    let (data, ds, exdir) = (&a[1], &a[2], &a[3]);
-    let episodes: usize = a[4].parse().unwrap();
-    let init = a[5].as_str();
-    let loss: bee::config::VaeLossKind = match a[6].as_str() {
-        "paper" => bee::config::VaeLossKind::Paper,
-        _ => bee::config::VaeLossKind::Released,
-    };
-    let lr: f64 = a.get(7).map_or(1e-3, |s| s.parse().unwrap());
-    let seed: u64 = a.get(8).map_or(0, |s| s.parse().unwrap());
+/// The `[bee]` settings of each named arm (docs/results/encoder/README.md).
+fn arm(name: &str) -> &str {
+    match name {
+        "A0" => "",
+        "A1" => "vae_posterior = \"sigma\"\nvae_init = \"torch\"",
+        "A2" => "vae_posterior = \"sigma\"",
+        "A3" => "vae_posterior = \"bounded_log_var\"\nvae_init = \"torch\"",
+        "A4" => "vae_loss = \"released\"",
+        "A5" => "vae_loss = \"paper_per_pixel\"",
+        "A6" => {
+            "vae_posterior = \"sigma\"\nvae_init = \"torch\"\nvae_loss = \"released\"\n\
+             vae_decoder_last_relu = false\ncrop_offsets = \"per_batch\""
+        }
+        other => other,
+    }
+}
+
+fn main() -> Result<()> {
+    let a: Vec<String> = std::env::args().skip(1).collect();
+    if a.len() < 5 {
+        bail!("usage: encoder_health DATA DATASET EXAMPLES_DIR EPISODES ARM [--seed S] [--lr LR] [--bf16] [--every K]");
+    }
+    let (data, ds, exdir) = (&a[0], &a[1], &a[2]);
+    let episodes: usize = a[3].parse().context("EPISODES")?;
+    let flag = |name: &str| a.iter().position(|x| x == name).map(|i| a[i + 1].clone());
+    let seed: u64 = flag("--seed").map_or(Ok(0), |s| s.parse())?;
+    let every: usize = flag("--every").map_or(Ok(5), |s| s.parse())?;
+    let bf16 = a.iter().any(|x| x == "--bf16");
+    let mut cfg: bee::BeeConfig =
+        toml::from_str(arm(&a[4])).with_context(|| format!("arm {:?}", a[4]))?;
+    if let Some(lr) = flag("--lr") {
+        cfg.vae_lr = Some(lr.parse().context("--lr")?);
+    }
     tch::set_num_threads(1);
     tch::manual_seed(seed as i64);
     let fl = 64 * 64 * 3;
     let mut names: Vec<_> = std::fs::read_dir(exdir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .collect();
+        .with_context(|| format!("examples folder {exdir}"))?
+        .map(|e| e.map(|e| e.path()))
+        .collect::<Result<_, _>>()?;
     names.sort();
     let mut ex = Vec::new();
     for p in &names {
+        let png = std::fs::read(p)?;
         ex.extend(
-            schema::image::decode_any_png(&std::fs::read(p).unwrap())
-                .unwrap()
+            schema::image::decode_any_png(&png)
+                .map_err(anyhow::Error::msg)?
                 .0,
         );
     }
     let n_ex = ex.len() / fl;
-    let r = DatasetReader::open(std::path::Path::new(data), ds, VersionSel::Current).unwrap();
+    let r = DatasetReader::open(std::path::Path::new(data), ds, VersionSel::Current)?;
     let eps: Vec<Vec<u8>> = r
         .episodes()
         .iter()
         .take(episodes)
         .map(|e| {
-            r.episode_steps(e.episode_index)
-                .unwrap()
+            Ok(r.episode_steps(e.episode_index)?
                 .into_iter()
                 .flat_map(|s| s.image)
-                .collect()
+                .collect())
         })
-        .collect();
-    let cfg = bee::BeeConfig {
-        lr,
-        ..bee::BeeConfig::default()
-    };
-    let mut world = bee::world::WorldModel::new(&cfg, Device::Cpu, Kind::Float, (64, 64), 5, 1);
-    if init == "torch" {
-        world.image.vae.net.reset_torch_default();
+        .collect::<Result<_>>()?;
+    if eps.len() < episodes {
+        bail!("{ds} has {} episodes, {episodes} asked for", eps.len());
     }
-    // A fixed probe set: 50 examples and one frame in ten of the last episode's.
-    let probe_frames: Vec<u8> = eps
-        .last()
-        .unwrap()
-        .chunks(fl)
-        .step_by(5)
-        .flatten()
-        .copied()
-        .collect();
-    let n_pf = probe_frames.len() / fl;
-    let probe_ex = &ex[..50.min(n_ex) * fl];
+    let kind = if bf16 { Kind::BFloat16 } else { Kind::Float };
+    let mut world = bee::world::WorldModel::new(&cfg, Device::Cpu, kind, (64, 64), 5, 1);
+    let warmup: Vec<u8> = eps.iter().take(10).flatten().copied().collect();
+    let probe = ProbeSet::new(&ex, &warmup, fl, 50, 10, 200);
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    let std_over = |z: &Tensor| {
-        f64::try_from(z.std_dim([0i64].as_slice(), false, false).mean(Kind::Float)).unwrap()
-    };
+    let layers = (0..9).map(|i| match i {
+        8 => "fc1".to_string(),
+        _ => format!("enc{i}"),
+    });
+    let cols: Vec<String> = layers
+        .clone()
+        .map(|l| format!("ch_{l}"))
+        .chain(layers.map(|l| format!("el_{l}")))
+        .collect();
     println!(
-        "episode,vae_loss,{},frame_spread,example_spread,centroid_gap",
-        (0..9)
-            .map(|i| if i < 8 {
-                format!("enc{i}")
-            } else {
-                "fc1".into()
-            })
-            .collect::<Vec<_>>()
-            .join(",")
+        "episode,vae_loss,{},mean_sigma,example_spread,frame_spread,centroid_gap,alive",
+        cols.join(",")
     );
+    let step = cfg.vae_step();
     for k in 0..episodes {
         let mut losses = 0.0;
         for _ in 0..cfg.updates_per_episode {
@@ -97,32 +116,29 @@ fn main() {
                 let i = rng.gen_range(0..n_ex);
                 exb.extend_from_slice(&ex[i * fl..(i + 1) * fl]);
             }
-            losses += world
-                .image
-                .step(&agent, Some(&exb), cfg.crop_pad, cfg.vae_beta, loss);
+            losses += world.image.step(&agent, Some(&exb), step);
         }
-        if k % 5 == 4 || k < 5 {
+        if k % every == every - 1 || k < 5 {
             let enc = tch::no_grad(|| world.image.vae.net.encoder());
-            let xf = world.image.frames(&probe_frames, n_pf);
-            let (act, zf) = enc.relu_activity(&xf);
-            let zx = world.image.embed(probe_ex, probe_ex.len() / fl);
-            let gap = f64::try_from(
-                (zx.mean_dim([0i64].as_slice(), false, Kind::Float)
-                    - zf.mean_dim([0i64].as_slice(), false, Kind::Float))
-                .norm(),
-            )
-            .unwrap();
-            println!(
-                "{k},{:.1},{},{:.4},{:.4},{:.4}",
-                losses / cfg.updates_per_episode as f64,
-                act.iter()
-                    .map(|v| format!("{v:.3}"))
+            let rep = EncoderReport::measure(&enc, &world.image.format, &probe);
+            let f = |v: &[f64]| {
+                v.iter()
+                    .map(|x| format!("{x:.4}"))
                     .collect::<Vec<_>>()
-                    .join(","),
-                std_over(&zf),
-                std_over(&zx),
-                gap
+                    .join(",")
+            };
+            println!(
+                "{k},{:.4},{},{},{:.4},{:.4},{:.4},{:.4},{}",
+                losses / cfg.updates_per_episode as f64,
+                f(&rep.channel_fractions),
+                f(&rep.element_fractions),
+                rep.mean_sigma,
+                rep.example_spread,
+                rep.frame_spread,
+                rep.centroid_gap,
+                rep.alive() as u8
             );
         }
     }
+    Ok(())
 }

@@ -150,6 +150,13 @@ pub const COLLECT_AFTER_HELP: &str = r#"The authors' released code differs from 
                                          (planning still starts from the posterior mean)
   [bee] vae_loss = "released"            per-pixel mean error + β·per-dimension mean KL,
                                          reconstructing the uncropped frame
+  [bee] vae_posterior = "sigma"          the VAE head outputs σ itself, clamped at 1e-5
+                                         ("bounded_log_var": a log-variance in soft bounds)
+  [bee] vae_init = "torch"               PyTorch's default initialisation (±1/√fan_in)
+  [bee] vae_decoder_last_relu = false    no ReLU after the decoder's third FC layer
+  [bee] crop_offsets = "per_batch"       one crop offset per batch, in 0..2·pad
+  [bee] vae_loss = "paper_per_pixel"     the paper's loss divided by 3·64·64 (not a released
+                                         variant: it isolates Adam's ε in the encoder ablation)
   [bee] smm_example_weight = W           weight of log p* (paper 1; released variant 1000)
   [bee] vae_lr = R                       the VAE's own Adam rate (not a released variant: at the
                                          paper's lr = 1e-3 the encoder died on the door)

@@ -163,13 +163,8 @@ impl Main<'_> {
             let agent = self.replay.sample_frames(bs, self.rng);
             let ex = (cfg.vae_examples && !self.examples.is_empty())
                 .then(|| sample_examples(self.examples, self.frame_len, bs, self.rng));
-            self.vae.push(self.image.step(
-                &agent,
-                ex.as_deref(),
-                cfg.crop_pad,
-                cfg.vae_beta,
-                cfg.vae_loss,
-            ));
+            self.vae
+                .push(self.image.step(&agent, ex.as_deref(), cfg.vae_step()));
             if let Some(batch) = self.replay.sample_sequences(bs, self.horizon, self.rng) {
                 dynamics(&self.image.vae.net, batch);
             }

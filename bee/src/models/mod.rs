@@ -2,6 +2,7 @@
 
 pub mod discriminator;
 pub mod dynamics;
+pub mod posterior;
 pub mod smm;
 pub mod spectral;
 pub mod stack;

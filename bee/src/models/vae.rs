@@ -2,7 +2,7 @@
 //!
 //! Encoder: convs (32,4,2) (32,3,1) (64,4,2) (64,3,1) (128,4,2) (128,3,1) (256,4,2) (256,3,1),
 //! the stride-1 convs padded as in the released code so the last map is 2×2×256, then FC
-//! 1024→512→2L (mean, log-variance). Decoder: FC [128,128,128], then transposed convs
+//! 1024→512→2L (mean and a spread: log-variance or σ, see [`PosteriorHead`]). Decoder: FC [128,128,128], then transposed convs
 //! (128,5,2) (64,5,2) (32,6,2) (3,6,2) from a 1×1 map to 64×64, ReLU between, sigmoid at the end.
 //!
 //! Frames flow in channels_last (NHWC) memory order end to end, so oneDNN never reorders
@@ -12,8 +12,41 @@
 
 use crate::config::LatentInput;
 use crate::models::cast;
+use crate::models::posterior::{Posterior, PosteriorHead};
+use serde::{Deserialize, Serialize};
 use tch::nn;
 use tch::{Kind, Tensor};
+
+/// What the VAE's architecture leaves open: the posterior head and the decoder's last ReLU.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct VaeRecipe {
+    /// How the posterior's spread is parameterised.
+    pub head: PosteriorHead,
+    /// A ReLU after the decoder's third FC layer (`dec_fc2`): the paper's text; the released
+    /// code has none there.
+    pub decoder_last_relu: bool,
+}
+
+impl Default for VaeRecipe {
+    fn default() -> Self {
+        Self {
+            head: PosteriorHead::LogVar,
+            decoder_last_relu: true,
+        }
+    }
+}
+
+/// How the VAE's weights start.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum VaeInit {
+    /// tch's defaults: He-uniform weights (bound √(6/fan_in), √6 times PyTorch's), zero conv biases.
+    #[default]
+    Tch,
+    /// PyTorch's defaults (what the released code ran): weights and biases uniform in
+    /// ±1/√fan_in.
+    Torch,
+}
 
 /// Image side the architecture is built for.
 pub const IMAGE_SIZE: i64 = 64;
@@ -43,6 +76,7 @@ pub struct Vae {
     /// Latent size L.
     pub latent: i64,
     kind: Kind,
+    recipe: VaeRecipe,
 }
 
 /// The encoder's weights in the compute precision: differentiable casts of the master weights
@@ -52,25 +86,21 @@ pub struct Encoder {
     fc1: (Tensor, Tensor),
     fc2: (Tensor, Tensor),
     kind: Kind,
+    head: PosteriorHead,
 }
 
 impl Encoder {
-    /// `(mean, logvar)`, each `[N, L]` fp32, of `[N,3,64,64]` frames in [0,1].
-    pub fn forward(&self, x: &Tensor) -> (Tensor, Tensor) {
+    /// The posterior of `[N,3,64,64]` frames in [0,1], its parameters `[N, L]` fp32.
+    pub fn forward(&self, x: &Tensor) -> Posterior {
         self.forward_recording(x, None)
     }
 
     /// [`Encoder::forward`], pushing each ReLU layer's fraction of positive outputs onto
     /// `activity` when given (the eight convolutions, then `enc_fc1`).
-    fn forward_recording(
-        &self,
-        x: &Tensor,
-        mut activity: Option<&mut Vec<f64>>,
-    ) -> (Tensor, Tensor) {
+    fn forward_recording(&self, x: &Tensor, mut activity: Option<&mut Vec<Tensor>>) -> Posterior {
         let mut record = |h: &Tensor| {
             if let Some(a) = activity.as_deref_mut() {
-                let frac = h.gt(0.0).to_kind(Kind::Float).mean(Kind::Float);
-                a.push(f64::try_from(frac).unwrap_or(f64::NAN));
+                a.push(h.gt(0.0));
             }
         };
         let mut h = cast(x, self.kind);
@@ -86,22 +116,30 @@ impl Encoder {
         let out = h
             .to_kind(Kind::Float)
             .linear(&self.fc2.0, Some(&self.fc2.1));
-        let parts = out.chunk(2, 1);
-        (parts[0].shallow_clone(), parts[1].shallow_clone())
+        let mut parts = out.chunk(2, 1).into_iter();
+        let (mean, raw) = (parts.next().expect("mean"), parts.next().expect("spread"));
+        Posterior::new(mean, raw, self.head)
     }
 
     /// The posterior mean, `[N, L]` fp32.
     pub fn embed(&self, x: &Tensor) -> Tensor {
-        self.forward(x).0
+        self.forward(x).mean
     }
 
     /// For each ReLU layer (the eight convolutions, then `enc_fc1`), the fraction of its
     /// outputs that are positive on `[N,3,64,64]` frames `x` (a layer near 0 is dead, and the
     /// latent no longer depends on the image), with the posterior mean `[N, L]` of that pass.
     pub fn relu_activity(&self, x: &Tensor) -> (Vec<f64>, Tensor) {
-        let mut activity = Vec::with_capacity(ENCODER.len() + 1);
-        let (mean, _) = tch::no_grad(|| self.forward_recording(x, Some(&mut activity)));
-        (activity, mean)
+        let probe = self.probe(x);
+        (probe.element_fractions(), probe.posterior.mean)
+    }
+
+    /// One no-grad pass over `x` that keeps, for each ReLU layer, which outputs were positive,
+    /// with the posterior.
+    pub fn probe(&self, x: &Tensor) -> ReluProbe {
+        let mut fired = Vec::with_capacity(ENCODER.len() + 1);
+        let posterior = tch::no_grad(|| self.forward_recording(x, Some(&mut fired)));
+        ReluProbe { fired, posterior }
     }
 
     /// The posterior mean, or a reparameterised sample `μ + σ·ε` of the posterior (libtorch's
@@ -109,12 +147,43 @@ impl Encoder {
     pub fn latent(&self, x: &Tensor, input: LatentInput) -> Tensor {
         match input {
             LatentInput::Mean => self.embed(x),
-            LatentInput::Sample => {
-                let (mu, logvar) = self.forward(x);
-                let std = (logvar * 0.5).exp();
-                &mu + &std * std.randn_like()
-            }
+            LatentInput::Sample => self.forward(x).sample(),
         }
+    }
+}
+
+/// What one probe pass saw: per ReLU layer (the eight convolutions, then `enc_fc1`), a boolean
+/// `[N, C, H, W]` or `[N, C]` mask of the outputs that were positive, and the posterior.
+pub struct ReluProbe {
+    /// Positive-output masks, one per ReLU layer.
+    pub fired: Vec<Tensor>,
+    /// The posterior of the probe frames.
+    pub posterior: Posterior,
+}
+
+impl ReluProbe {
+    /// Per layer, the fraction of all its outputs that are positive.
+    pub fn element_fractions(&self) -> Vec<f64> {
+        self.fired
+            .iter()
+            .map(|m| f64::try_from(m.to_kind(Kind::Float).mean(Kind::Float)).unwrap_or(f64::NAN))
+            .collect()
+    }
+
+    /// Per layer, the fraction of its channels (FC units for `enc_fc1`) positive somewhere on
+    /// some probe frame. A channel at 0 is dead for this input set: it passes no gradient.
+    pub fn channel_fractions(&self) -> Vec<f64> {
+        self.fired
+            .iter()
+            .map(|m| {
+                // Reduce every axis but the channel one (1); the masks are logical NCHW.
+                let any = match m.dim() {
+                    4 => m.any_dims([0i64, 2, 3].as_slice(), false),
+                    _ => m.any_dims([0i64].as_slice(), false),
+                };
+                f64::try_from(any.to_kind(Kind::Float).mean(Kind::Float)).unwrap_or(f64::NAN)
+            })
+            .collect()
     }
 }
 
@@ -138,11 +207,6 @@ impl VaeLoss {
     }
 }
 
-/// KL of each posterior dimension to the unit Gaussian, `[N, L]`.
-fn kl_terms(mu: &Tensor, logvar: &Tensor) -> Tensor {
-    (mu.square() + logvar.exp() - logvar - 1.0) * 0.5
-}
-
 impl Vae {
     /// Builds the VAE under `p` with latent size `latent`, computing in fp32.
     pub fn new(p: nn::Path, latent: i64) -> Self {
@@ -151,6 +215,11 @@ impl Vae {
 
     /// Builds the VAE computing in `kind` (`Float` or `BFloat16`); weights are fp32 either way.
     pub fn with_kind(p: nn::Path, latent: i64, kind: Kind) -> Self {
+        Self::build(p, latent, kind, VaeRecipe::default(), VaeInit::Tch)
+    }
+
+    /// Builds the VAE computing in `kind` with `recipe`'s head and decoder, initialised by `init`.
+    pub fn build(p: nn::Path, latent: i64, kind: Kind, recipe: VaeRecipe, init: VaeInit) -> Self {
         let mut convs = Vec::new();
         let mut cin = 3;
         for (i, (cout, k, s)) in ENCODER.into_iter().enumerate() {
@@ -186,7 +255,7 @@ impl Vae {
             ));
             cin = cout;
         }
-        Self {
+        let mut vae = Self {
             convs,
             fc1,
             fc2,
@@ -194,7 +263,12 @@ impl Vae {
             deconvs,
             latent,
             kind,
+            recipe,
+        };
+        if init == VaeInit::Torch {
+            vae.reset_torch_default();
         }
+        vae
     }
 
     /// Re-initialises every layer as PyTorch does by default, which is what the released code
@@ -250,6 +324,7 @@ impl Vae {
                 bias(&self.fc2.bs).shallow_clone(),
             ),
             kind: self.kind,
+            head: self.recipe.head,
         }
     }
 
@@ -263,28 +338,36 @@ impl Vae {
                 fc1: (own(e.fc1.0), own(e.fc1.1)),
                 fc2: (own(e.fc2.0), own(e.fc2.1)),
                 kind: e.kind,
+                head: e.head,
             }
         })
     }
 
-    /// Encodes `[N,3,64,64]` frames in [0,1] into `(mean, logvar)`, each `[N, L]`.
-    pub fn encode(&self, x: &Tensor) -> (Tensor, Tensor) {
+    /// Encodes `[N,3,64,64]` frames in [0,1] into their posterior, parameters `[N, L]` each.
+    pub fn encode(&self, x: &Tensor) -> Posterior {
         self.encoder().forward(x)
     }
 
     /// The latent used for dynamics and planning: the posterior mean.
     pub fn embed(&self, x: &Tensor) -> Tensor {
-        self.encode(x).0
+        self.encode(x).mean
+    }
+
+    /// The head and decoder this VAE was built with.
+    pub fn recipe(&self) -> VaeRecipe {
+        self.recipe
     }
 
     /// Decodes `[N, L]` latents into `[N,3,64,64]` fp32 frames in [0,1] (channels_last).
     pub fn decode(&self, z: &Tensor) -> Tensor {
         let k = self.kind;
         let mut h = cast(z, k);
-        for l in &self.dec_fc {
-            h = h
-                .linear(&cast(&l.ws, k), l.bs.as_ref().map(|b| cast(b, k)))
-                .relu_();
+        let last_fc = self.dec_fc.len() - 1;
+        for (i, l) in self.dec_fc.iter().enumerate() {
+            h = h.linear(&cast(&l.ws, k), l.bs.as_ref().map(|b| cast(b, k)));
+            if i != last_fc || self.recipe.decoder_last_relu {
+                h = h.relu_();
+            }
         }
         // The first transposed conv sees a 1×1 map, so it is exactly a matmul: out[n, co, y, x]
         // = Σ_ci h[n, ci] · W[ci, co, y, x] + b[co]. As one (a fast GEMM, where oneDNN's
@@ -311,14 +394,27 @@ impl Vae {
 
     /// Reconstruction (sum of squared errors per image) + β·KL, with a reparameterised sample.
     pub fn loss(&self, x: &Tensor, beta: f64) -> VaeLoss {
-        let (recon_x, mu, logvar) = self.reconstruct(x);
+        let (recon_x, post) = self.reconstruct(x);
         let recon = (recon_x - x.to_kind(Kind::Float))
             .square()
             .sum_dim_intlist([1i64, 2, 3].as_slice(), false, Kind::Float)
             .mean(Kind::Float);
-        let kl = (kl_terms(&mu, &logvar).sum_dim_intlist([1i64].as_slice(), false, Kind::Float))
-            .mean(Kind::Float);
+        let kl = (post
+            .kl_terms()
+            .sum_dim_intlist([1i64].as_slice(), false, Kind::Float))
+        .mean(Kind::Float);
         VaeLoss::new(&recon + &kl * beta, recon, kl)
+    }
+
+    /// [`Vae::loss`] divided by the pixel values per image (3·64·64): the paper's balance of
+    /// reconstruction and KL at the released loss's gradient scale, which isolates what Adam's
+    /// ε does at each scale. `recon` and `kl` are reported unscaled.
+    pub fn per_pixel_loss(&self, x: &Tensor, beta: f64) -> VaeLoss {
+        let l = self.loss(x, beta);
+        VaeLoss {
+            total: l.total / (3 * IMAGE_SIZE * IMAGE_SIZE) as f64,
+            ..l
+        }
     }
 
     /// The released code's loss: for each part of the batch (`parts` sizes, e.g. the agent
@@ -326,9 +422,9 @@ impl Vae {
     /// of `x` and `target` plus β · the per-dimension mean KL; summed over the parts. `x` is the
     /// cropped input and `target` the uncropped frame.
     pub fn released_loss(&self, x: &Tensor, target: &Tensor, parts: &[i64], beta: f64) -> VaeLoss {
-        let (recon_x, mu, logvar) = self.reconstruct(x);
+        let (recon_x, post) = self.reconstruct(x);
         let se = (recon_x - target.to_kind(Kind::Float)).square();
-        let kl = kl_terms(&mu, &logvar);
+        let kl = post.kl_terms();
         let (mut start, mut rec_sum, mut kl_sum) = (0, Vec::new(), Vec::new());
         for &n in parts {
             rec_sum.push(se.narrow(0, start, n).mean(Kind::Float));
@@ -340,11 +436,10 @@ impl Vae {
         VaeLoss::new(&recon + &kl * beta, recon, kl)
     }
 
-    /// Decoding of a reparameterised posterior sample of `x`, with the posterior's parameters.
-    fn reconstruct(&self, x: &Tensor) -> (Tensor, Tensor, Tensor) {
-        let (mu, logvar) = self.encode(x);
-        let std = (&logvar * 0.5).exp();
-        let z = &mu + &std * std.randn_like();
-        (self.decode(&z), mu, logvar)
+    /// Decoding of a reparameterised posterior sample of `x`, with the posterior.
+    fn reconstruct(&self, x: &Tensor) -> (Tensor, Posterior) {
+        let post = self.encode(x);
+        let z = post.sample();
+        (self.decode(&z), post)
     }
 }
