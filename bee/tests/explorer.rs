@@ -35,6 +35,12 @@ fn every_method_plans_trains_and_checkpoints() {
         } else {
             let h = stats.encoder.expect("the encoder's health after training");
             assert!(h.min_relu_active > 0.02 && h.latent_spread > 0.0, "{h:?}");
+            // The probe set: the six examples, then every tenth frame of the last episode
+            // trained on while the replay held ≤ 10 episodes (13 frames: 0 and 10).
+            assert_eq!((ex.probe().n_examples, ex.probe().n_frames), (6, 2));
+            let p = stats.probe.expect("the probe's health after training");
+            assert!(p.channels.iter().all(|c| (0.0..=1.0).contains(c)), "{p:?}");
+            assert!(p.example_spread > 0.0 && p.mean_sigma > 0.0, "{p:?}");
             assert!(stats.vae_loss.unwrap().is_finite());
             assert!(stats.dynamics_loss.unwrap().is_finite());
         }
@@ -62,6 +68,11 @@ fn every_method_plans_trains_and_checkpoints() {
         ex.save(dir.path()).unwrap();
         let mut back = Explorer::new(cfg, (64, 64), 5, examples(), 7).unwrap();
         back.load(dir.path()).unwrap();
+        assert_eq!(
+            back.probe(),
+            ex.probe(),
+            "{method:?}: the probe set is checkpointed"
+        );
         ex.begin_episode(9);
         let original = ex.plan(&f0, 5);
         back.begin_episode(9);

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 const EPISODES: usize = 6;
 /// The metrics columns a resume must reproduce (the timings cannot be the same).
-const COLUMNS: [&str; 8] = [
+const COLUMNS: [&str; 13] = [
     "episode",
     "interaction",
     "progress_m",
@@ -21,6 +21,12 @@ const COLUMNS: [&str; 8] = [
     "dynamics_loss",
     "reward_loss",
     "horizon",
+    // The encoder probe: its set is rebuilt from the checkpoint, so it reads the same.
+    "ch_enc1",
+    "ch_fc1",
+    "example_spread",
+    "frame_spread",
+    "encoder_alive",
 ];
 
 fn config(dir: &Path, method: &str) -> PathBuf {
@@ -254,6 +260,17 @@ fn resumes_bit_identically(method: &str, moment: f64) {
     // kill -9 at a moment inside the run.
     let data = root.join("random");
     let mut child = start(&data, &cfg, None);
+    // From the moment the run exists: on a loaded machine the start alone can outlast the
+    // moment, and a kill before the run folder exists leaves nothing to resume.
+    let t0 = Instant::now();
+    while RunDir::new(&data, "same").state().ok().flatten().is_none() {
+        assert!(child.try_wait().unwrap().is_none(), "the run ended early");
+        assert!(
+            t0.elapsed() < Duration::from_secs(300),
+            "the run never started"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
     std::thread::sleep(took.mul_f64(moment));
     let _ = child.kill();
     let _ = child.wait();

@@ -14,6 +14,7 @@ use crate::models::dynamics::Dynamics;
 use crate::models::stack::DynamicsStack;
 use crate::models::vae::Encoder;
 use crate::planner::cem;
+use crate::probe::{EncoderReport, ProbeSet};
 use crate::replay::Replay;
 use crate::world::{ImageModel, WorldModel};
 use rand::rngs::StdRng;
@@ -115,7 +116,50 @@ pub struct TrainStats {
     pub pipeline_overlap_s: Option<f64>,
     /// The encoder's health on the last episode's frames, after the updates.
     pub encoder: Option<EncoderHealth>,
+    /// The encoder's health on the run's fixed probe set, after the updates.
+    pub probe: Option<ProbeHealth>,
 }
+
+/// [`EncoderReport`] on the run's probe set, flattened for `metrics.csv`.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct ProbeHealth {
+    /// Per ReLU layer (eight convolutions, then `enc_fc1`), the fraction of channels that fire
+    /// on some probe image.
+    pub channels: [f64; 9],
+    /// The lowest fraction of positive outputs over the layers, on the probe set.
+    pub min_element: f64,
+    /// The posterior's mean σ on the probe set.
+    pub mean_sigma: f64,
+    /// The posterior mean's spread over the probe examples.
+    pub example_spread: f64,
+    /// The same over the probe frames.
+    pub frame_spread: f64,
+    /// Whether the report passes `EncoderReport::alive`.
+    pub alive: bool,
+}
+
+impl From<&EncoderReport> for ProbeHealth {
+    fn from(r: &EncoderReport) -> Self {
+        let mut channels = [f64::NAN; 9];
+        for (c, v) in channels.iter_mut().zip(&r.channel_fractions) {
+            *c = *v;
+        }
+        Self {
+            channels,
+            min_element: r.min_element_fraction(),
+            mean_sigma: r.mean_sigma,
+            example_spread: r.example_spread,
+            frame_spread: r.frame_spread,
+            alive: r.alive(),
+        }
+    }
+}
+
+/// Probe examples: the first this many of the run's examples.
+const PROBE_EXAMPLES: usize = 50;
+/// Probe frames: every `PROBE_STRIDE`-th frame of each of the first `PROBE_EPISODES` episodes.
+const PROBE_EPISODES: usize = 10;
+const PROBE_STRIDE: usize = 10;
 
 /// Whether the image encoder still depends on its input. Adam can drive a ReLU layer's
 /// pre-activations negative for every input; the layer is then dead, the posterior mean is the
@@ -164,6 +208,9 @@ pub struct Explorer {
     world: WorldModel,
     reward: Box<dyn RewardModel>,
     examples: Vec<u8>,
+    /// The fixed probe set of the encoder's health: examples, then warm-up frames (added as the
+    /// first episodes are trained on, then fixed; saved with the checkpoint).
+    probe: ProbeSet,
     rng: StdRng,
     seed: u64,
 }
@@ -210,7 +257,9 @@ impl Explorer {
             Method::Smm => Box::new(smm::SmmReward::new(&cfg, device)),
             Method::Random => Box::new(random::RandomReward),
         };
+        let probe = ProbeSet::new(&examples, &[], frame_len, PROBE_EXAMPLES, 1, 0);
         Ok(Self {
+            probe,
             cfg,
             plan_models: None,
             precision_warning: resolved.warning,
@@ -344,8 +393,31 @@ impl Explorer {
         .run(replay, h, self.cfg.pipeline);
         if self.cfg.method != Method::Random {
             stats.encoder = replay.last().map(|e| self.encoder_health(&e.frames));
+            if let (Some(e), true) = (replay.last(), replay.total_pushed() <= PROBE_EPISODES) {
+                self.grow_probe(&e.frames);
+            }
+            stats.probe = (self.probe.n_examples + self.probe.n_frames >= 2).then(|| {
+                let enc = tch::no_grad(|| self.world.image.vae.net.encoder());
+                ProbeHealth::from(&EncoderReport::measure(
+                    &enc,
+                    &self.world.image.format,
+                    &self.probe,
+                ))
+            });
         }
         stats
+    }
+
+    /// Adds every `PROBE_STRIDE`-th frame of one of the first episodes to the probe set.
+    fn grow_probe(&mut self, frames: &[u8]) {
+        let more = ProbeSet::new(&[], frames, self.frame_len, 0, PROBE_STRIDE, usize::MAX);
+        self.probe.bytes.extend_from_slice(&more.bytes);
+        self.probe.n_frames += more.n_frames;
+    }
+
+    /// The run's probe set (examples, then warm-up frames).
+    pub fn probe(&self) -> &ProbeSet {
+        &self.probe
     }
 
     /// The encoder's [`EncoderHealth`] on u8 `frames` (at least two). Draws nothing random.
@@ -378,6 +450,12 @@ impl Explorer {
         for (i, d) in self.world.dynamics.iter().enumerate() {
             save_trained(d, &dir.join(format!("dynamics{i}"))).map_err(|e| ck(dir, e))?;
         }
+        let counts = [self.probe.n_examples as i64, self.probe.n_frames as i64];
+        let probe = [
+            ("bytes".to_string(), Tensor::from_slice(&self.probe.bytes)),
+            ("counts".to_string(), Tensor::from_slice(&counts)),
+        ];
+        Tensor::write_safetensors(&probe, dir.join("probe.safetensors")).map_err(|e| ck(dir, e))?;
         self.reward.save(dir).map_err(|e| ck(dir, e))
     }
 
@@ -391,6 +469,28 @@ impl Explorer {
         load_trained(&mut self.world.image.vae, &dir.join("vae")).map_err(ck)?;
         for (i, d) in self.world.dynamics.iter_mut().enumerate() {
             load_trained(d, &dir.join(format!("dynamics{i}"))).map_err(ck)?;
+        }
+        // Checkpoints of older builds have no probe set: the examples alone stay the probe.
+        let probe = dir.join("probe.safetensors");
+        if probe.exists() {
+            let t: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(&probe)
+                .map_err(ck)?
+                .into_iter()
+                .collect();
+            let get = |k: &str| {
+                t.get(k).ok_or_else(|| {
+                    ck(tch::TchError::FileFormat(format!(
+                        "{}: no '{k}'",
+                        probe.display()
+                    )))
+                })
+            };
+            let counts = Vec::<i64>::try_from(get("counts")?).map_err(ck)?;
+            self.probe = ProbeSet {
+                bytes: Vec::<u8>::try_from(get("bytes")?).map_err(ck)?,
+                n_examples: counts[0] as usize,
+                n_frames: counts[1] as usize,
+            };
         }
         self.reward.load(dir).map_err(ck)
     }

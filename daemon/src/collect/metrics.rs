@@ -44,6 +44,48 @@ pub struct EpisodeRow {
     /// latent dimensions.
     #[serde(default)]
     pub latent_spread: Option<f64>,
+    /// The fraction of `enc0`'s channels (units) that fire on some probe image.
+    #[serde(default)]
+    pub ch_enc0: Option<f64>,
+    /// The fraction of `enc1`'s channels (units) that fire on some probe image.
+    #[serde(default)]
+    pub ch_enc1: Option<f64>,
+    /// The fraction of `enc2`'s channels (units) that fire on some probe image.
+    #[serde(default)]
+    pub ch_enc2: Option<f64>,
+    /// The fraction of `enc3`'s channels (units) that fire on some probe image.
+    #[serde(default)]
+    pub ch_enc3: Option<f64>,
+    /// The fraction of `enc4`'s channels (units) that fire on some probe image.
+    #[serde(default)]
+    pub ch_enc4: Option<f64>,
+    /// The fraction of `enc5`'s channels (units) that fire on some probe image.
+    #[serde(default)]
+    pub ch_enc5: Option<f64>,
+    /// The fraction of `enc6`'s channels (units) that fire on some probe image.
+    #[serde(default)]
+    pub ch_enc6: Option<f64>,
+    /// The fraction of `enc7`'s channels (units) that fire on some probe image.
+    #[serde(default)]
+    pub ch_enc7: Option<f64>,
+    /// The fraction of `fc1`'s channels (units) that fire on some probe image.
+    #[serde(default)]
+    pub ch_fc1: Option<f64>,
+    /// The lowest fraction of positive outputs over the encoder's ReLU layers, on the probe set.
+    #[serde(default)]
+    pub probe_element_min: Option<f64>,
+    /// The posterior's mean σ on the probe set.
+    #[serde(default)]
+    pub posterior_sigma: Option<f64>,
+    /// The posterior mean's spread over the probe examples.
+    #[serde(default)]
+    pub example_spread: Option<f64>,
+    /// The posterior mean's spread over the probe frames.
+    #[serde(default)]
+    pub frame_spread: Option<f64>,
+    /// 1 when the probe passes the encoder criterion (`bee::probe::EncoderReport::alive`).
+    #[serde(default)]
+    pub encoder_alive: Option<u8>,
 }
 
 impl EpisodeRow {
@@ -61,10 +103,36 @@ impl EpisodeRow {
             latent_spread: stats.encoder.map(|e| e.latent_spread),
             ..EpisodeRow::default()
         }
+        .with_probe(stats.probe.as_ref())
+    }
+
+    /// This row with the probe's columns filled from `p`.
+    fn with_probe(mut self, p: Option<&bee::ProbeHealth>) -> Self {
+        let Some(p) = p else { return self };
+        let ch = [
+            &mut self.ch_enc0,
+            &mut self.ch_enc1,
+            &mut self.ch_enc2,
+            &mut self.ch_enc3,
+            &mut self.ch_enc4,
+            &mut self.ch_enc5,
+            &mut self.ch_enc6,
+            &mut self.ch_enc7,
+            &mut self.ch_fc1,
+        ];
+        for (c, v) in ch.into_iter().zip(p.channels) {
+            *c = Some(v);
+        }
+        self.probe_element_min = Some(p.min_element);
+        self.posterior_sigma = Some(p.mean_sigma);
+        self.example_spread = Some(p.example_spread);
+        self.frame_spread = Some(p.frame_spread);
+        self.encoder_alive = Some(p.alive as u8);
+        self
     }
 }
 
-const HEADER: &str = "episode,interaction,progress_m,mean_reward,vae_loss,dynamics_loss,reward_loss,horizon,plan_s,step_s,train_s,commit_s,checkpoint_s,interaction_rate_100,encoder_active,latent_spread";
+const HEADER: &str = "episode,interaction,progress_m,mean_reward,vae_loss,dynamics_loss,reward_loss,horizon,plan_s,step_s,train_s,commit_s,checkpoint_s,interaction_rate_100,encoder_active,latent_spread,ch_enc0,ch_enc1,ch_enc2,ch_enc3,ch_enc4,ch_enc5,ch_enc6,ch_enc7,ch_fc1,probe_element_min,posterior_sigma,example_spread,frame_spread,encoder_alive";
 
 /// Reads the rows with `episode < keep` and rewrites the file with only those (a crash between
 /// appending a row and checkpointing leaves rows the resumed run will write again).
@@ -148,18 +216,27 @@ pub fn discriminators_at_chance(rows: &[EpisodeRow]) -> bool {
 }
 
 /// What a run's state and log say when [`encoder_dead`] holds.
-pub const ENCODER_DEAD: &str = "the image encoder has stopped depending on its input: for the \
-     last 10 episodes a ReLU layer was positive on under 2% of its outputs \
-     (metrics.csv, encoder_active), so every frame maps to about the same latent and the \
-     exploration reward is the same everywhere. The run will not recover; see \
-     docs/results/README.md (\"The encoder dies\")";
+pub const ENCODER_DEAD: &str = "the image encoder has stopped coding the scene: for the last 25 \
+     episodes its probe failed the encoder criterion (metrics.csv, encoder_alive = 0: a \
+     convolution with under 25% of its channels firing on any probe image, enc_fc1 under 10% \
+     of its units, or the examples' latents spread under 0.05), so the exploration reward is \
+     about the same everywhere and planning explores as Random does. See \
+     docs/results/encoder/README.md for the recipes that keep it alive";
 
-/// Whether the last 10 rows all have a ReLU layer of the encoder positive on under 2% of its
-/// outputs. A dead layer measured 0.4–0.7% in the runs where it happened, a live one 8% or more.
+/// Whether the encoder is dead by the run's probe: after 50 episodes, the last 25 all failed
+/// the criterion (`encoder_alive` = 0). Rows of older builds, which have no probe columns, use
+/// the old gauge: the last 10 with a ReLU layer positive on under 2% of its outputs.
 pub fn encoder_dead(rows: &[EpisodeRow]) -> bool {
-    const WINDOW: usize = 10;
-    rows.len() >= WINDOW
-        && rows[rows.len() - WINDOW..]
+    if rows.last().is_some_and(|r| r.encoder_alive.is_some()) {
+        const WINDOW: usize = 25;
+        return rows.len() >= 50
+            && rows[rows.len() - WINDOW..]
+                .iter()
+                .all(|r| r.encoder_alive == Some(0));
+    }
+    const OLD_WINDOW: usize = 10;
+    rows.len() >= OLD_WINDOW
+        && rows[rows.len() - OLD_WINDOW..]
             .iter()
             .all(|r| r.encoder_active.is_some_and(|a| a < 0.02))
 }
@@ -365,6 +442,36 @@ mod tests {
         append(&p, &rows[20]).unwrap();
         let back = load_and_truncate(&p, 100).unwrap();
         assert_eq!(back[0].encoder_active, Some(0.004));
+    }
+
+    /// Rows with the probe's columns are judged by `encoder_alive`: 25 failed rows in a row
+    /// after episode 50, whatever `encoder_active` says; and the columns round-trip.
+    #[test]
+    fn the_probe_decides_when_it_is_there() {
+        let row = |alive: u8| EpisodeRow {
+            encoder_active: Some(0.5),
+            encoder_alive: Some(alive),
+            ch_enc1: Some(0.1),
+            example_spread: Some(0.01),
+            ..Default::default()
+        };
+        let mut rows: Vec<EpisodeRow> = (0..30).map(|_| row(1)).collect();
+        rows.extend((0..25).map(|_| row(0)));
+        assert!(encoder_dead(&rows));
+        assert!(!encoder_dead(&rows[..54]), "24 failed rows");
+        assert!(!encoder_dead(&rows[30..]), "fewer than 50 episodes");
+        // The old gauge alone no longer decides.
+        let mut low: Vec<EpisodeRow> = (0..60).map(|_| row(1)).collect();
+        for r in &mut low {
+            r.encoder_active = Some(0.001);
+        }
+        assert!(!encoder_dead(&low));
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("metrics.csv");
+        std::fs::write(&p, format!("{HEADER}\n")).unwrap();
+        append(&p, &rows[40]).unwrap();
+        let back = load_and_truncate(&p, 100).unwrap();
+        assert_eq!(back[0], rows[40]);
     }
 
     /// The committed blocks/bee-s0 run steps its horizon 2 → 4 → 8 → 10: its loss chart marks

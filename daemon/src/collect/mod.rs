@@ -36,7 +36,7 @@ pub enum RunEvent {
         total: usize,
     },
     /// An episode was committed and trained on.
-    Episode(EpisodeRow),
+    Episode(Box<EpisodeRow>),
     /// A dataset version was cut.
     Version {
         /// The version id.
@@ -447,7 +447,7 @@ fn run_inner(
         state.interaction_rate_100 = (!is_robot).then_some(row.interaction_rate_100);
         state.updated_unix = now_unix();
         run.save_state(state)?;
-        on_event(&RunEvent::Episode(row));
+        on_event(&RunEvent::Episode(Box::new(row)));
     }
     let reason = match (&paused, stop) {
         (Some(_), _) => "paused: the robot needs a person",

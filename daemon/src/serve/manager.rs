@@ -395,7 +395,7 @@ impl RunManager {
                     }
                     RunEvent::Episode(row) => {
                         if let Some(a) = self.active.lock().expect("run manager lock").get_mut(id) {
-                            a.last = Some(row.clone());
+                            a.last = Some((**row).clone());
                         }
                     }
                     RunEvent::Version { .. } => self.apply_retention(id),
