@@ -159,6 +159,40 @@ pub fn cpu_has_bf16() -> bool {
         .unwrap_or(false)
 }
 
+/// The CPU as a benchmark line names it: model, logical CPUs, and the bf16 features that decide
+/// whether bf16 is native (from `/proc/cpuinfo`).
+pub fn cpu_description() -> String {
+    let text = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    cpuinfo_description(&text)
+}
+
+/// The text behind [`cpu_description`], from the text of `/proc/cpuinfo`.
+pub fn cpuinfo_description(cpuinfo: &str) -> String {
+    let field = |k: &str| {
+        cpuinfo
+            .lines()
+            .find(|l| l.starts_with(k))
+            .and_then(|l| l.split_once(':'))
+            .map(|(_, v)| v.trim().to_string())
+    };
+    let cpus = cpuinfo
+        .lines()
+        .filter(|l| l.starts_with("processor"))
+        .count();
+    let flags = field("flags").unwrap_or_default();
+    let has = |f: &str| flags.split_whitespace().any(|x| x == f);
+    let yn = |b: bool| if b { "yes" } else { "no" };
+    format!(
+        "CPU: {} ({} logical CPUs; avx512_bf16 {}, amx_bf16 {}, avx2 {}; bf16 native: {})",
+        field("model name").unwrap_or_else(|| "unknown".into()),
+        cpus,
+        yn(has("avx512_bf16")),
+        yn(has("amx_bf16")),
+        yn(has("avx2")),
+        yn(cpuinfo_has_bf16(cpuinfo))
+    )
+}
+
 /// The test behind [`cpu_has_bf16`], on the text of `/proc/cpuinfo`.
 pub fn cpuinfo_has_bf16(cpuinfo: &str) -> bool {
     cpuinfo.lines().filter(|l| l.starts_with("flags")).any(|l| {
@@ -197,6 +231,12 @@ mod tests {
     #[test]
     fn bf16_is_found_in_cpuinfo_flags_and_resolved_per_device() {
         let amx = "processor\t: 0\nflags\t\t: fpu sse2 avx512f amx_bf16 amx_tile\n";
+        assert_eq!(
+            cpuinfo_description(
+                "processor\t: 0\nmodel name\t: Xeon X\nflags\t\t: fpu avx512f amx_bf16\n"
+            ),
+            "CPU: Xeon X (1 logical CPUs; avx512_bf16 no, amx_bf16 yes, avx2 no; bf16 native: yes)"
+        );
         let avx = "flags\t\t: fpu avx512f avx512_bf16\n";
         let none = "flags\t\t: fpu sse2 avx2 avx512f\nbugs\t\t: amx_bf16\n";
         assert!(cpuinfo_has_bf16(amx) && cpuinfo_has_bf16(avx));

@@ -17,13 +17,14 @@ use rand::{Rng, SeedableRng};
 use schema::{DatasetReader, VersionSel};
 use tch::{Device, Kind};
 
-/// The `[bee]` settings of each named arm (docs/results/encoder/README.md).
+/// The `[bee]` settings of each named arm (docs/results/encoder/README.md). Each names its loss,
+/// so that an arm means the same whatever the preset's default loss is.
 fn arm(name: &str) -> &str {
     match name {
-        "A0" => "",
-        "A1" => "vae_posterior = \"sigma\"\nvae_init = \"torch\"",
-        "A2" => "vae_posterior = \"sigma\"",
-        "A3" => "vae_posterior = \"bounded_log_var\"\nvae_init = \"torch\"",
+        "A0" => "vae_loss = \"paper\"",
+        "A1" => "vae_loss = \"paper\"\nvae_posterior = \"sigma\"\nvae_init = \"torch\"",
+        "A2" => "vae_loss = \"paper\"\nvae_posterior = \"sigma\"",
+        "A3" => "vae_loss = \"paper\"\nvae_posterior = \"bounded_log_var\"\nvae_init = \"torch\"",
         "A4" => "vae_loss = \"released\"",
         "A5" => "vae_loss = \"paper_per_pixel\"",
         "A6" => {

@@ -86,6 +86,7 @@ pub fn episode(b: EpisodeBench) -> Result<()> {
         Method::Smm => "SMM densities".to_string(),
         _ => format!("{} discriminators", cfg.discriminators),
     };
+    println!("{}", bee::cpu_description());
     println!(
         "beed bench episode: {} with paper models (L={}, LSTM dynamics, {models}), {} plans of {}×{}, {} updates, batch {}, torch threads {threads}, precision {}",
         b.method.as_str(), cfg.latent, 50 / cfg.replan_every, cfg.planner.samples, cfg.planner.horizon,
