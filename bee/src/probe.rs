@@ -109,14 +109,6 @@ impl EncoderReport {
         }
     }
 
-    /// The lowest channel fraction over the layers.
-    pub fn min_channel_fraction(&self) -> f64 {
-        self.channel_fractions
-            .iter()
-            .copied()
-            .fold(f64::INFINITY, f64::min)
-    }
-
     /// The lowest element fraction over the layers (the old `encoder_active` gauge).
     pub fn min_element_fraction(&self) -> f64 {
         self.element_fractions

@@ -86,10 +86,15 @@ fn episodes_done(data: &Path) -> usize {
 
 /// Waits until `n` episodes are done (the child must still be running).
 fn wait_for(data: &Path, child: &mut Child, n: usize) {
+    wait_until(child, "no progress", || episodes_done(data) >= n);
+}
+
+/// Polls `done` while the child runs; fails with `stuck` if it does not hold within 300 s.
+fn wait_until(child: &mut Child, stuck: &str, mut done: impl FnMut() -> bool) {
     let t0 = Instant::now();
-    while episodes_done(data) < n {
+    while !done() {
         assert!(child.try_wait().unwrap().is_none(), "the run ended early");
-        assert!(t0.elapsed() < Duration::from_secs(300), "no progress");
+        assert!(t0.elapsed() < Duration::from_secs(300), "{stuck}");
         std::thread::sleep(Duration::from_millis(10));
     }
 }
@@ -262,15 +267,9 @@ fn resumes_bit_identically(method: &str, moment: f64) {
     let mut child = start(&data, &cfg, None);
     // From the moment the run exists: on a loaded machine the start alone can outlast the
     // moment, and a kill before the run folder exists leaves nothing to resume.
-    let t0 = Instant::now();
-    while RunDir::new(&data, "same").state().ok().flatten().is_none() {
-        assert!(child.try_wait().unwrap().is_none(), "the run ended early");
-        assert!(
-            t0.elapsed() < Duration::from_secs(300),
-            "the run never started"
-        );
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    wait_until(&mut child, "the run never started", || {
+        RunDir::new(&data, "same").state().ok().flatten().is_some()
+    });
     std::thread::sleep(took.mul_f64(moment));
     let _ = child.kill();
     let _ = child.wait();

@@ -392,9 +392,11 @@ impl Explorer {
         }
         .run(replay, h, self.cfg.pipeline);
         if self.cfg.method != Method::Random {
-            stats.encoder = replay.last().map(|e| self.encoder_health(&e.frames));
-            if let (Some(e), true) = (replay.last(), replay.total_pushed() <= PROBE_EPISODES) {
-                self.grow_probe(&e.frames);
+            if let Some(last) = replay.last() {
+                stats.encoder = Some(self.encoder_health(&last.frames));
+                if replay.total_pushed() <= PROBE_EPISODES {
+                    self.grow_probe(&last.frames);
+                }
             }
             stats.probe = (self.probe.n_examples + self.probe.n_frames >= 2).then(|| {
                 let enc = tch::no_grad(|| self.world.image.vae.net.encoder());
