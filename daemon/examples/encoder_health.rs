@@ -8,7 +8,7 @@
 //!     DATA DATASET EXAMPLES_DIR EPISODES ARM [--seed S] [--lr LR] [--bf16] [--every K]
 //! ```
 //!
-//! ARM is one of the ablation's arms (A0 … A6, see `arm`) or a TOML fragment of `[bee]`
+//! ARM is one of the ablation's arms (A0 … A7, see `arm`) or a TOML fragment of `[bee]`
 //! settings, e.g. `'vae_posterior = "sigma"'`. The probe set is the first 50 examples and every
 //! tenth frame of the first ten episodes, the same for every arm and seed.
 use anyhow::{bail, Context, Result};
@@ -27,6 +27,7 @@ fn arm(name: &str) -> &str {
         "A3" => "vae_loss = \"paper\"\nvae_posterior = \"bounded_log_var\"\nvae_init = \"torch\"",
         "A4" => "vae_loss = \"released\"",
         "A5" => "vae_loss = \"paper_per_pixel\"",
+        "A7" => "vae_loss = \"paper_per_pixel\"\nvae_posterior = \"sigma\"\nvae_init = \"torch\"",
         "A6" => {
             "vae_posterior = \"sigma\"\nvae_init = \"torch\"\nvae_loss = \"released\"\n\
              vae_decoder_last_relu = false\ncrop_offsets = \"per_batch\""
