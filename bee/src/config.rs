@@ -5,7 +5,7 @@
 use crate::device::{DeviceKind, Precision};
 use crate::models::discriminator::EnsembleReward;
 use crate::models::dynamics::DynamicsKind;
-use crate::models::posterior::PosteriorHead;
+use crate::models::posterior::{PosteriorHead, LOGVAR_MAX, LOGVAR_MIN, SIGMA_MIN};
 use crate::models::vae::{VaeInit, VaeRecipe};
 use crate::planner::cem::CemConfig;
 use serde::{Deserialize, Serialize};
@@ -213,6 +213,10 @@ pub struct BeeConfig {
     pub vae_decoder_last_relu: bool,
     /// Crop offsets per frame (ours) or per batch (the released code).
     pub crop_offsets: CropOffsets,
+    /// Unset: the posterior's σ starts wherever the initialisation puts it (near 1 under tch's).
+    /// `s`: it starts at `s` for every input (zero weights and a matching bias in the spread
+    /// half of `enc_fc2`). Neither the paper nor the released code sets it.
+    pub vae_init_sigma: Option<f64>,
     /// Dynamics models in the Disagreement ensemble.
     pub disagreement_models: usize,
     /// SMM latent-VAE code size.
@@ -280,6 +284,7 @@ impl BeeConfig {
             vae_init: VaeInit::Tch,
             vae_decoder_last_relu: true,
             crop_offsets: CropOffsets::PerFrame,
+            vae_init_sigma: None,
             disagreement_models: 5,
             smm_code: 100,
             smm_beta: 0.5,
@@ -396,6 +401,19 @@ impl BeeConfig {
                     "smm_example_weight = {w} conflicts with smm_variant = \"released\", which \
                      weights its example term {RELEASED_SMM_EXAMPLE_WEIGHT}: remove \
                      smm_example_weight, or use smm_variant = \"paper\""
+                ));
+            }
+        }
+        if let Some(s) = self.vae_init_sigma {
+            let (lo, hi) = match self.vae_posterior {
+                PosteriorHead::LogVar => (0.0, f64::INFINITY),
+                PosteriorHead::BoundedLogVar => ((0.5 * LOGVAR_MIN).exp(), (0.5 * LOGVAR_MAX).exp()),
+                PosteriorHead::Sigma => (SIGMA_MIN, f64::INFINITY),
+            };
+            if s.is_nan() || s <= lo || s >= hi {
+                return Err(format!(
+                    "vae_init_sigma = {s} is outside the {:?} head's range ({lo:.3e}, {hi:.3e})",
+                    self.vae_posterior
                 ));
             }
         }

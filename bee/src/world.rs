@@ -204,7 +204,11 @@ impl WorldModel {
         n_dynamics: usize,
     ) -> Self {
         let vae = Trained::new(device, cfg.vae_lr.unwrap_or(cfg.lr), |p| {
-            Vae::build(p, cfg.latent, kind, cfg.vae_recipe(), cfg.vae_init)
+            let mut vae = Vae::build(p, cfg.latent, kind, cfg.vae_recipe(), cfg.vae_init);
+            if let Some(s) = cfg.vae_init_sigma {
+                vae.start_sigma(s);
+            }
+            vae
         });
         let dynamics = (0..n_dynamics)
             .map(|_| {

@@ -1,5 +1,5 @@
 //! The encoder ablation's factors (`[bee] vae_posterior`, `vae_init`, `vae_decoder_last_relu`,
-//! `crop_offsets`, `vae_loss = "paper_per_pixel"`), each against an independent computation, and
+//! `crop_offsets`, `vae_loss = "paper_per_pixel"`, `vae_init_sigma`), each against an independent computation, and
 //! the health probe that judges them.
 
 mod common;
@@ -227,6 +227,42 @@ fn per_pixel_paper_loss_is_the_paper_loss_over_the_pixels() {
     assert_eq!(cfg.crop_offsets, CropOffsets::PerBatch);
     assert_eq!(cfg.vae_recipe().head, PosteriorHead::Sigma);
     assert!(!cfg.vae_recipe().decoder_last_relu);
+}
+
+/// `vae_init_sigma` starts σ at the given value for any input, under each head, and the weights
+/// of the spread half still learn (their gradient is not zero).
+#[test]
+fn start_sigma_sets_sigma_for_every_input_under_each_head() {
+    let _g = TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner());
+    for head in [
+        PosteriorHead::LogVar,
+        PosteriorHead::BoundedLogVar,
+        PosteriorHead::Sigma,
+    ] {
+        tch::manual_seed(4);
+        let vs = VarStore::new(Device::Cpu);
+        let recipe = VaeRecipe {
+            head,
+            ..VaeRecipe::default()
+        };
+        let mut vae = Vae::build(vs.root(), 8, Kind::Float, recipe, VaeInit::Tch);
+        vae.start_sigma(0.1);
+        let bytes: Vec<u8> = (0..4).flat_map(|i| frame(40 * i, 7 * i)).collect();
+        let x = bee::models::images_to_tensor(&bytes, 4, 64, 64, Device::Cpu);
+        let post = vae.forward(&x);
+        for s in vals(&post.std) {
+            assert!((s - 0.1).abs() < 1e-6, "{head:?}: σ {s}");
+        }
+        // The means still differ between images: only the spread half was reset.
+        let m = vals(&(post.mean.get(0) - post.mean.get(3)).abs().max());
+        assert!(m[0] > 1e-4, "{head:?}: means {m:?}");
+        post.kl_terms().sum(Kind::Float).backward();
+        let g = vs.variables()["enc_fc2.weight"].grad().narrow(0, 8, 8);
+        assert!(f64::try_from(g.abs().max()).unwrap() > 0.0, "{head:?}");
+    }
+    let bad: bee::BeeConfig =
+        toml::from_str("vae_posterior = \"bounded_log_var\"\nvae_init_sigma = 5.0").unwrap();
+    assert!(bad.validate().unwrap_err().contains("vae_init_sigma"));
 }
 
 /// The probe counts a channel as firing when it is positive anywhere on any probe image, so a

@@ -8,7 +8,7 @@
 //!     DATA DATASET EXAMPLES_DIR EPISODES ARM [--seed S] [--lr LR] [--bf16] [--every K]
 //! ```
 //!
-//! ARM is one of the ablation's arms (A0 … A7, see `arm`) or a TOML fragment of `[bee]`
+//! ARM is one of the ablation's arms (A0 … A9, see `arm`) or a TOML fragment of `[bee]`
 //! settings, e.g. `'vae_posterior = "sigma"'`. The probe set is the first 50 examples and every
 //! tenth frame of the first ten episodes, the same for every arm and seed.
 use anyhow::{bail, Context, Result};
@@ -28,6 +28,8 @@ fn arm(name: &str) -> &str {
         "A4" => "vae_loss = \"released\"",
         "A5" => "vae_loss = \"paper_per_pixel\"",
         "A7" => "vae_loss = \"paper_per_pixel\"\nvae_posterior = \"sigma\"\nvae_init = \"torch\"",
+        "A8" => "vae_loss = \"paper_per_pixel\"\nvae_decoder_last_relu = false",
+        "A9" => "vae_loss = \"paper_per_pixel\"\nvae_init_sigma = 0.1",
         "A6" => {
             "vae_posterior = \"sigma\"\nvae_init = \"torch\"\nvae_loss = \"released\"\n\
              vae_decoder_last_relu = false\ncrop_offsets = \"per_batch\""

@@ -59,6 +59,13 @@ fn every_method_on_every_domain_collects_a_dataset_that_verifies() {
             // Every episode has a metrics row; the plot exists.
             let csv = std::fs::read_to_string(run.metrics_csv()).unwrap();
             assert_eq!(csv.lines().count(), 1 + 3, "{csv}");
+            // A sim run logs count.py's rule beside ours, as 0 or 1 on every row.
+            let mut rd = csv::Reader::from_reader(csv.as_bytes());
+            let col = rd.headers().unwrap().iter().position(|h| h == "moved_released");
+            let col = col.expect("moved_released column");
+            for r in rd.records() {
+                assert!(matches!(&r.unwrap()[col], "0" | "1"), "{csv}");
+            }
             assert!(run.plot().exists());
             // Models trained (except Random): the checkpoint holds the VAE.
             assert!(run.checkpoint().join("meta.json").exists());

@@ -12,9 +12,10 @@ use std::time::{Duration, Instant};
 
 const EPISODES: usize = 6;
 /// The metrics columns a resume must reproduce (the timings cannot be the same).
-const COLUMNS: [&str; 13] = [
+const COLUMNS: [&str; 14] = [
     "episode",
     "interaction",
+    "moved_released",
     "progress_m",
     "mean_reward",
     "vae_loss",

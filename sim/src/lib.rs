@@ -27,7 +27,7 @@ pub use domains::{GripperAt, ScenePose, DOMAINS};
 pub use downstream::{DownstreamTask, Success};
 pub use env::{Env, EnvError, ObjectPos, Observation, StepResult, TaskState};
 pub use examples::ExampleState;
-pub use metrics::{InteractionRule, InteractionTracker};
+pub use metrics::{InteractionRule, InteractionTracker, RELEASED_THRESHOLD};
 pub use render::{Frame, RenderError, Renderer};
 pub use tabletop::{make_env, TabletopEnv, CAMERA};
 

@@ -3,6 +3,10 @@
 
 use crate::env::TaskState;
 
+/// The released `count.py`'s threshold: the target moved more than this from its start, in the
+/// target's own units (metres for blocks and slides, radians for hinges).
+pub const RELEASED_THRESHOLD: f32 = 0.05;
+
 /// What counts as interacting with a domain's target.
 #[derive(Clone, Debug, PartialEq)]
 pub enum InteractionRule {
@@ -37,6 +41,7 @@ pub struct InteractionTracker {
     rule: InteractionRule,
     start: TaskState,
     best_m: f32,
+    best_raw: f32,
 }
 
 impl InteractionTracker {
@@ -46,6 +51,7 @@ impl InteractionTracker {
             rule,
             start: start.clone(),
             best_m: 0.0,
+            best_raw: 0.0,
         }
     }
 
@@ -54,6 +60,19 @@ impl InteractionTracker {
         let m = self.progress(now);
         if m > self.best_m {
             self.best_m = m;
+        }
+        self.best_raw = self.best_raw.max(self.displacement(now));
+    }
+
+    /// How far the target has moved at `now` in its own units and in either direction, as the
+    /// released `count.py` measures it: |Δθ| in radians for a hinge, |Δq| for a slide.
+    fn displacement(&self, now: &TaskState) -> f32 {
+        match &self.rule {
+            InteractionRule::Moved { .. } => self.progress(now),
+            InteractionRule::Arc { joint: j, .. } | InteractionRule::Opened { joint: j, .. } => {
+                let (a, b) = (self.start.joint(j), now.joint(j));
+                a.zip(b).map_or(0.0, |(a, b)| (b - a).abs())
+            }
         }
     }
 
@@ -88,6 +107,13 @@ impl InteractionTracker {
             | InteractionRule::Opened { min_m, .. } => *min_m,
         };
         self.best_m >= min
+    }
+
+    /// The released `count.py`'s rule: the target moved more than [`RELEASED_THRESHOLD`] in its
+    /// own units at any time so far. Door: 0.05 rad (9 mm of arc, where ours asks 0.05 m);
+    /// drawer: 0.05 m either way (ours: 0.03 m open); blocks: the same as ours but strict.
+    pub fn moved_released(&self) -> bool {
+        self.best_raw > RELEASED_THRESHOLD
     }
 }
 

@@ -28,6 +28,8 @@ fn hooking_the_handle_pulls_the_drawer_open() {
     let opened = end.joint("drawer_slide").unwrap() - slide0;
     assert!(opened >= 0.03, "drawer opened only {opened:.3} m");
     assert!(tracker.interacted());
+    // count.py's rule asks 5 cm of travel; this push gives it only when the drawer went that far.
+    assert_eq!(tracker.moved_released(), opened > 0.05, "opened {opened:.3} m");
     let task = DownstreamTask::by_name("open-drawer").unwrap();
     assert!(task.success.check(&start, &end));
     assert!(!task.success.check(&start, &start));
@@ -59,6 +61,8 @@ fn pushing_the_panel_swings_the_door() {
             task.name,
             tracker.best_m()
         );
+        // 5 cm of arc is 0.28 rad, well past count.py's 0.05 rad.
+        assert!(tracker.moved_released(), "{}: {angle:.3} rad", task.name);
         assert!(
             task.success.check(&start, &end),
             "{}: door at {angle:.3} rad",

@@ -20,6 +20,24 @@ pub enum PosteriorHead {
     Sigma,
 }
 
+impl PosteriorHead {
+    /// The raw head output that this head reads as σ = `sigma` (the inverse of
+    /// [`Posterior::new`]'s mapping; `sigma` must lie inside the head's range).
+    pub fn raw_for_sigma(self, sigma: f64) -> f64 {
+        // ln(eˣ − 1), the inverse of softplus.
+        let inv_softplus = |y: f64| y.exp_m1().ln();
+        let lv = 2.0 * sigma.ln();
+        match self {
+            PosteriorHead::LogVar => lv,
+            PosteriorHead::BoundedLogVar => {
+                let u = LOGVAR_MIN + inv_softplus(lv - LOGVAR_MIN);
+                LOGVAR_MAX - inv_softplus(LOGVAR_MAX - u)
+            }
+            PosteriorHead::Sigma => sigma,
+        }
+    }
+}
+
 /// The released code's lower clamp on σ.
 pub const SIGMA_MIN: f64 = 1e-5;
 /// Lower soft bound of the bounded log-variance (σ ≥ e⁻⁵ ≈ 0.0067).

@@ -301,6 +301,20 @@ impl Vae {
         }
     }
 
+    /// Starts the posterior at σ = `sigma` for every input: the spread half of `enc_fc2` gets
+    /// zero weights and the bias its head reads as `sigma`. Under tch's init σ starts near 1
+    /// against a μ spread of about 0.02, so the decoder first learns to ignore a latent that is
+    /// mostly noise (docs/results/encoder/README.md, round 2).
+    pub fn start_sigma(&mut self, sigma: f64) {
+        let raw = self.recipe.head.raw_for_sigma(sigma);
+        let l = self.latent;
+        let bs = self.fc2.bs.as_mut().expect("enc_fc2 has a bias");
+        tch::no_grad(|| {
+            let _ = self.fc2.ws.narrow(0, l, l).zero_();
+            let _ = bs.narrow(0, l, l).fill_(raw);
+        });
+    }
+
     /// The compute kind.
     pub fn kind(&self) -> Kind {
         self.kind

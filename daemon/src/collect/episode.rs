@@ -21,6 +21,8 @@ pub struct Collected {
     pub actions: Vec<f32>,
     /// Whether the target was interacted with (`None` on a robot: nothing measures it).
     pub interaction: Option<bool>,
+    /// Whether the target moved by the released `count.py`'s rule (`None` on a robot).
+    pub moved_released: Option<bool>,
     /// Why the robot needs a person, when the episode was cut short for that (the run pauses).
     pub paused: Option<String>,
     /// Largest progress towards the interaction threshold, metres.
@@ -188,6 +190,7 @@ pub fn collect(
         frames,
         actions,
         interaction: tracker.as_ref().map(|t| t.interacted()),
+        moved_released: tracker.as_ref().map(|t| t.moved_released()),
         paused,
         progress_m: tracker.as_ref().map_or(0.0, |t| t.best_m()),
         plan_s,

@@ -86,6 +86,10 @@ pub struct EpisodeRow {
     /// 1 when the probe passes the encoder criterion (`bee::probe::EncoderReport::alive`).
     #[serde(default)]
     pub encoder_alive: Option<u8>,
+    /// 1 if the target moved by the released `count.py`'s rule (more than 0.05 in its own
+    /// units: radians for the door); empty on a robot and in files of older builds.
+    #[serde(default)]
+    pub moved_released: Option<u8>,
 }
 
 impl EpisodeRow {
@@ -132,7 +136,7 @@ impl EpisodeRow {
     }
 }
 
-const HEADER: &str = "episode,interaction,progress_m,mean_reward,vae_loss,dynamics_loss,reward_loss,horizon,plan_s,step_s,train_s,commit_s,checkpoint_s,interaction_rate_100,encoder_active,latent_spread,ch_enc0,ch_enc1,ch_enc2,ch_enc3,ch_enc4,ch_enc5,ch_enc6,ch_enc7,ch_fc1,probe_element_min,posterior_sigma,example_spread,frame_spread,encoder_alive";
+const HEADER: &str = "episode,interaction,progress_m,mean_reward,vae_loss,dynamics_loss,reward_loss,horizon,plan_s,step_s,train_s,commit_s,checkpoint_s,interaction_rate_100,encoder_active,latent_spread,ch_enc0,ch_enc1,ch_enc2,ch_enc3,ch_enc4,ch_enc5,ch_enc6,ch_enc7,ch_fc1,probe_element_min,posterior_sigma,example_spread,frame_spread,encoder_alive,moved_released";
 
 /// Reads the rows with `episode < keep` and rewrites the file with only those (a crash between
 /// appending a row and checkpointing leaves rows the resumed run will write again).

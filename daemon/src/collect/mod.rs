@@ -408,6 +408,7 @@ fn run_inner(
         let checkpoint_s = tk.elapsed().as_secs_f64();
         let mut row = EpisodeRow {
             interaction: c.interaction.map(u8::from),
+            moved_released: c.moved_released.map(u8::from),
             progress_m: c.progress_m,
             plan_s: c.plan_s,
             step_s: c.step_s,
