@@ -249,7 +249,7 @@ fn start_sigma_sets_sigma_for_every_input_under_each_head() {
         vae.start_sigma(0.1);
         let bytes: Vec<u8> = (0..4).flat_map(|i| frame(40 * i, 7 * i)).collect();
         let x = bee::models::images_to_tensor(&bytes, 4, 64, 64, Device::Cpu);
-        let post = vae.forward(&x);
+        let post = vae.encode(&x);
         for s in vals(&post.std) {
             assert!((s - 0.1).abs() < 1e-6, "{head:?}: σ {s}");
         }
