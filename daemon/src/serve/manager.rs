@@ -1,7 +1,7 @@
 //! The run manager of `beed serve`: starts, resumes and stops runs, each on its own OS thread
 //! (the env owns a GL context and is `!Send`, and libtorch work must never stall the async
 //! runtime), fans their progress out to event subscribers, and enforces the concurrency limit
-//! and the one-writer-per-dataset rule before a run touches anything.
+//! before a run touches anything (several runs may write one dataset: schema/DATASET.md).
 
 use crate::collect::metrics::EpisodeRow;
 use crate::collect::{self, config::RunConfig, control::RunControl, control::StopMode, RunEvent};
