@@ -26,6 +26,14 @@ pub enum Method {
 }
 
 impl Method {
+    /// Every method, in the order `--help` lists them.
+    pub const ALL: [Method; 4] = [
+        Method::Bee,
+        Method::Disagreement,
+        Method::Smm,
+        Method::Random,
+    ];
+
     /// The method's name as written in configs and datasets.
     pub fn as_str(self) -> &'static str {
         match self {

@@ -23,7 +23,7 @@ mod world;
 pub use config::{
     BlockColor, BlocksConfig, ControlConfig, DoorConfig, DrawerConfig, ImageConfig, SimConfig,
 };
-pub use domains::{GripperAt, ScenePose, DOMAINS};
+pub use domains::{check_domain, default_task, GripperAt, ScenePose, DOMAINS};
 pub use downstream::{DownstreamTask, Success};
 pub use env::{Env, EnvError, ObjectPos, Observation, StepResult, TaskState};
 pub use examples::ExampleState;

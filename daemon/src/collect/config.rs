@@ -137,12 +137,8 @@ impl RunConfig {
             if self.examples_dir.is_none() && self.example_set.is_none() {
                 bail!(ROBOT_NEEDS_PHOTOS);
             }
-        } else if !sim::DOMAINS.contains(&self.domain.as_str()) {
-            bail!(
-                "unknown domain '{}': use one of {}",
-                self.domain,
-                sim::DOMAINS.join(", ")
-            );
+        } else {
+            sim::check_domain(&self.domain)?;
         }
         if self.episodes == 0 || self.episode_length == 0 {
             bail!("episodes and episode_length must be > 0");
@@ -162,18 +158,10 @@ impl RunConfig {
             self.dataset = format!("{}-{}", self.domain, self.method.as_str());
         }
         if self.task.is_empty() {
-            self.task = match self.domain.as_str() {
-                "blocks" => {
-                    let t: Vec<&str> = self.sim.blocks.targets.iter().map(|c| c.name()).collect();
-                    format!(
-                        "explore the {} block{}",
-                        t.join(" and "),
-                        if t.len() > 1 { "s" } else { "" }
-                    )
-                }
-                "door" => "explore the door".into(),
-                ROBOT_DOMAIN => "explore around the states in the example photos".into(),
-                _ => "explore the drawer".into(),
+            self.task = if self.robot.is_some() {
+                "explore around the states in the example photos".into()
+            } else {
+                sim::default_task(&self.domain, &self.sim)?
             };
         }
         // The precision is resolved once, here, and recorded in the run's config.toml; a resume

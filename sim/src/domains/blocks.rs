@@ -60,6 +60,12 @@ impl Domain for Blocks {
         "blocks"
     }
 
+    fn default_task(&self) -> String {
+        let t: Vec<&str> = self.cfg.targets.iter().map(|c| c.name()).collect();
+        let plural = if t.len() > 1 { "s" } else { "" };
+        format!("explore the {} block{plural}", t.join(" and "))
+    }
+
     fn compose(&self, scene: &mut SceneBuilder) {
         add_boxes(scene, &BLOCKS);
     }

@@ -75,6 +75,10 @@ impl Domain for Door {
         "door"
     }
 
+    fn default_task(&self) -> String {
+        "explore the door".into()
+    }
+
     fn compose(&self, scene: &mut SceneBuilder) {
         scene.add(
             crate::assets::DOOR,

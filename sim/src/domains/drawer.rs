@@ -59,6 +59,10 @@ impl Domain for Drawer {
         "drawer"
     }
 
+    fn default_task(&self) -> String {
+        "explore the drawer".into()
+    }
+
     fn compose(&self, scene: &mut SceneBuilder) {
         scene.add(
             crate::assets::DRAWER,

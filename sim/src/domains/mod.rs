@@ -18,8 +18,43 @@ pub(crate) use blocks::Blocks;
 pub(crate) use door::Door;
 pub(crate) use drawer::Drawer;
 
-/// Names of the domains [`crate::make_env`] knows.
-pub const DOMAINS: [&str; 3] = ["blocks", "door", "drawer"];
+/// Every domain, by name, with the function that builds its description. A new domain is its
+/// own file plus one line here; every list of domains (the command line's checks, the HTTP API's,
+/// the dashboard's and `openapi.json`'s, tested against [`DOMAINS`]) follows from it.
+const REGISTRY: [(&str, fn(&SimConfig) -> Box<dyn Domain>); 3] = [
+    ("blocks", |c| Box::new(Blocks::new(c.blocks.clone()))),
+    ("door", |c| Box::new(Door::new(c.door.clone()))),
+    ("drawer", |c| Box::new(Drawer::new(c.drawer.clone()))),
+];
+
+/// Names of the domains [`crate::make_env`] knows, in the registry's order.
+pub const DOMAINS: [&str; REGISTRY.len()] = {
+    let mut out = [""; REGISTRY.len()];
+    let mut i = 0;
+    while i < REGISTRY.len() {
+        out[i] = REGISTRY[i].0;
+        i += 1;
+    }
+    out
+};
+
+/// `Ok` when `name` is a domain, else the error that lists the known ones.
+pub fn check_domain(name: &str) -> Result<(), EnvError> {
+    if DOMAINS.contains(&name) {
+        Ok(())
+    } else {
+        Err(EnvError::UnknownDomain {
+            name: name.to_string(),
+            known: DOMAINS.join(", "),
+        })
+    }
+}
+
+/// The task text a run of domain `name` records when its config gives none, e.g.
+/// "explore the pink block".
+pub fn default_task(name: &str, cfg: &SimConfig) -> Result<String, EnvError> {
+    Ok(domain(name, cfg)?.default_task())
+}
 
 /// Where to put the gripper when posing a scene.
 #[derive(Clone, Debug, PartialEq)]
@@ -55,6 +90,8 @@ pub struct ScenePose {
 pub(crate) trait Domain {
     /// Domain name, as in [`DOMAINS`].
     fn name(&self) -> &'static str;
+    /// The task text of a run that names none (the dataset's `task`).
+    fn default_task(&self) -> String;
     /// Where the gripper starts each episode.
     fn gripper_start(&self) -> [f64; 3] {
         [0.0, -0.1, 0.1]
@@ -87,17 +124,9 @@ pub(crate) trait Domain {
 
 /// Builds the domain description for `name`.
 pub(crate) fn domain(name: &str, cfg: &SimConfig) -> Result<Box<dyn Domain>, EnvError> {
-    Ok(match name {
-        "blocks" => Box::new(Blocks::new(cfg.blocks.clone())),
-        "door" => Box::new(Door::new(cfg.door.clone())),
-        "drawer" => Box::new(Drawer::new(cfg.drawer.clone())),
-        _ => {
-            return Err(EnvError::UnknownDomain {
-                name: name.to_string(),
-                known: DOMAINS.join(", "),
-            })
-        }
-    })
+    check_domain(name)?;
+    let (_, build) = REGISTRY.iter().find(|(n, _)| *n == name).expect("checked");
+    Ok(build(cfg))
 }
 
 /// Adds loose boxes (blocks, towers) to a scene: `(name, x, y, half sizes, rgba)`.

@@ -120,16 +120,7 @@ pub async fn create(
             }
             _ => ApiError::bad_request(format!("malformed JSON: {e}")),
         })?;
-        if !sim::DOMAINS.contains(&g.domain.as_str()) {
-            return Err(ApiError::invalid(
-                "domain",
-                format!(
-                    "unknown domain '{}': use one of {}",
-                    g.domain,
-                    sim::DOMAINS.join(", ")
-                ),
-            ));
-        }
+        sim::check_domain(&g.domain).map_err(|e| ApiError::invalid("domain", e.to_string()))?;
         if g.count == 0 || g.count > max {
             return Err(ApiError::invalid(
                 "count",

@@ -66,16 +66,7 @@ pub fn parse_run_config(body: &[u8], data_dir: &std::path::Path) -> Result<RunCo
             ));
         }
     }
-    if !sim::DOMAINS.contains(&cfg.domain.as_str()) {
-        return Err(ApiError::invalid(
-            "domain",
-            format!(
-                "unknown domain '{}': use one of {}",
-                cfg.domain,
-                sim::DOMAINS.join(", ")
-            ),
-        ));
-    }
+    sim::check_domain(&cfg.domain).map_err(|e| ApiError::invalid("domain", e.to_string()))?;
     if cfg.examples_dir.is_some() {
         return Err(ApiError::invalid(
             "examples_dir",
