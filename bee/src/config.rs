@@ -415,7 +415,9 @@ impl BeeConfig {
         if let Some(s) = self.vae_init_sigma {
             let (lo, hi) = match self.vae_posterior {
                 PosteriorHead::LogVar => (0.0, f64::INFINITY),
-                PosteriorHead::BoundedLogVar => ((0.5 * LOGVAR_MIN).exp(), (0.5 * LOGVAR_MAX).exp()),
+                PosteriorHead::BoundedLogVar => {
+                    ((0.5 * LOGVAR_MIN).exp(), (0.5 * LOGVAR_MAX).exp())
+                }
                 PosteriorHead::Sigma => (SIGMA_MIN, f64::INFINITY),
             };
             if s.is_nan() || s <= lo || s >= hi {

@@ -61,7 +61,11 @@ fn every_method_on_every_domain_collects_a_dataset_that_verifies() {
             assert_eq!(csv.lines().count(), 1 + 3, "{csv}");
             // A sim run logs count.py's rule beside ours, as 0 or 1 on every row.
             let mut rd = csv::Reader::from_reader(csv.as_bytes());
-            let col = rd.headers().unwrap().iter().position(|h| h == "moved_released");
+            let col = rd
+                .headers()
+                .unwrap()
+                .iter()
+                .position(|h| h == "moved_released");
             let col = col.expect("moved_released column");
             for r in rd.records() {
                 assert!(matches!(&r.unwrap()[col], "0" | "1"), "{csv}");

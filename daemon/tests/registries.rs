@@ -77,7 +77,9 @@ fn collect_help_names_every_domain_and_method() {
         .unwrap();
     let help = String::from_utf8_lossy(&out.stdout);
     let line = |flag: &str| {
-        let at = help.find(flag).unwrap_or_else(|| panic!("no {flag} in {help}"));
+        let at = help
+            .find(flag)
+            .unwrap_or_else(|| panic!("no {flag} in {help}"));
         help[at..].lines().take(3).collect::<Vec<_>>().join(" ")
     };
     for d in domains() {
@@ -96,7 +98,13 @@ fn every_domain_has_its_own_task_text() {
         .map(|d| sim::default_task(d, &cfg).unwrap())
         .collect();
     assert_eq!(texts.len(), sim::DOMAINS.len(), "{texts:?}");
-    assert!(texts.iter().all(|t| t.starts_with("explore the")), "{texts:?}");
+    assert!(
+        texts.iter().all(|t| t.starts_with("explore the")),
+        "{texts:?}"
+    );
     let e = sim::default_task("kitchen", &cfg).unwrap_err().to_string();
-    assert!(e.contains("unknown domain 'kitchen'") && e.contains("drawer"), "{e}");
+    assert!(
+        e.contains("unknown domain 'kitchen'") && e.contains("drawer"),
+        "{e}"
+    );
 }

@@ -29,7 +29,11 @@ fn hooking_the_handle_pulls_the_drawer_open() {
     assert!(opened >= 0.03, "drawer opened only {opened:.3} m");
     assert!(tracker.interacted());
     // count.py's rule asks 5 cm of travel; this push gives it only when the drawer went that far.
-    assert_eq!(tracker.moved_released(), opened > 0.05, "opened {opened:.3} m");
+    assert_eq!(
+        tracker.moved_released(),
+        opened > 0.05,
+        "opened {opened:.3} m"
+    );
     let task = DownstreamTask::by_name("open-drawer").unwrap();
     assert!(task.success.check(&start, &end));
     assert!(!task.success.check(&start, &start));

@@ -1,13 +1,10 @@
 //! `door`: a hinged door with a handle, plus 3 or 5 loose distractor towers.
 
-use super::{add_boxes, signed_range, Domain, GripperAt, LooseBox, ScenePose};
-use crate::config::DoorConfig;
-use crate::env::TaskState;
+use super::articulated::Fixture;
+use super::{signed_range, LooseBox};
 use crate::examples::ExampleStyle;
 use crate::metrics::InteractionRule;
 use crate::rng::SplitMix64;
-use crate::scene::{num, SceneBuilder};
-use crate::world::Probe;
 
 /// Hinge post position (x, y) on the table.
 const HINGE: [f64; 2] = [-0.1, 0.1];
@@ -54,83 +51,26 @@ const TOWERS: [LooseBox; 5] = [
     },
 ];
 
-/// The door domain.
-pub(crate) struct Door {
-    cfg: DoorConfig,
-}
+/// The door: a hinged panel, 3 or 5 towers (`DoorConfig::distractors`).
+pub(crate) const DOOR: Fixture = Fixture {
+    name: "door",
+    task: "explore the door",
+    asset: crate::assets::DOOR,
+    anchor: HINGE,
+    handle: "door_handle",
+    joint: "door_hinge",
+    distractors: &TOWERS,
+    rule: || InteractionRule::Arc {
+        joint: "door_hinge".into(),
+        radius_m: HANDLE_RADIUS as f32,
+        min_m: 0.05,
+    },
+    example_joint: door_angle,
+    gripper_offset: [(-0.015, 0.015), (-0.05, -0.03), (-0.05, 0.0)],
+};
 
-impl Door {
-    /// A door with `cfg.distractors` towers.
-    pub(crate) fn new(cfg: DoorConfig) -> Self {
-        Self { cfg }
-    }
-
-    fn towers(&self) -> &'static [LooseBox] {
-        &TOWERS[..self.cfg.distractors as usize]
-    }
-}
-
-impl Domain for Door {
-    fn name(&self) -> &'static str {
-        "door"
-    }
-
-    fn default_task(&self) -> String {
-        "explore the door".into()
-    }
-
-    fn compose(&self, scene: &mut SceneBuilder) {
-        scene.add(
-            crate::assets::DOOR,
-            &[("X", num(HINGE[0])), ("Y", num(HINGE[1]))],
-        );
-        add_boxes(scene, self.towers());
-    }
-
-    fn probes(&self) -> Vec<Probe> {
-        let mut p = vec![Probe::Site("door_handle")];
-        p.extend(self.towers().iter().map(|t| Probe::Body(t.name)));
-        p
-    }
-
-    fn joints(&self) -> Vec<&'static str> {
-        vec!["door_hinge"]
-    }
-
-    fn loose(&self) -> Vec<&'static str> {
-        self.towers().iter().map(|t| t.name).collect()
-    }
-
-    fn interaction(&self) -> InteractionRule {
-        InteractionRule::Arc {
-            joint: "door_hinge".into(),
-            radius_m: HANDLE_RADIUS as f32,
-            min_m: 0.05,
-        }
-    }
-
-    /// Gripper next to the handle, door at a random angle in ±[5°, 45°]. The released code draws
-    /// the same angles (uniform in ±45°, rejecting |angle| < 5°), so both styles are this one.
-    fn example_pose(
-        &self,
-        _start: &TaskState,
-        rng: &mut SplitMix64,
-        _style: ExampleStyle,
-    ) -> ScenePose {
-        let angle = signed_range(rng, 5f64.to_radians(), 45f64.to_radians());
-        ScenePose {
-            joints: vec![("door_hinge".into(), angle)],
-            objects: Vec::new(),
-            gripper: GripperAt::Object {
-                name: "door_handle".into(),
-                offset: [
-                    rng.range(-0.015, 0.015),
-                    rng.range(-0.05, -0.03),
-                    rng.range(-0.05, 0.0),
-                ],
-            },
-            yaw: 0.0,
-            opening: 1.0,
-        }
-    }
+/// An example's door angle: uniform in ±[5°, 45°]. The released code draws the same angles
+/// (uniform in ±45°, rejecting |angle| < 5°), so both styles are this one.
+fn door_angle(rng: &mut SplitMix64, _style: ExampleStyle) -> f64 {
+    signed_range(rng, 5f64.to_radians(), 45f64.to_radians())
 }

@@ -2,6 +2,7 @@
 //! A domain only describes its objects (MJCF fragments, what to report, how to pose it);
 //! [`crate::TabletopEnv`] does the physics, control and rendering for all of them.
 
+mod articulated;
 mod blocks;
 mod door;
 mod drawer;
@@ -14,17 +15,25 @@ use crate::rng::SplitMix64;
 use crate::scene::SceneBuilder;
 use crate::world::Probe;
 
+use articulated::Articulated;
 pub(crate) use blocks::Blocks;
-pub(crate) use door::Door;
-pub(crate) use drawer::Drawer;
 
 /// Every domain, by name, with the function that builds its description. A new domain is its
 /// own file plus one line here; every list of domains (the command line's checks, the HTTP API's,
 /// the dashboard's and `openapi.json`'s, tested against [`DOMAINS`]) follows from it.
 const REGISTRY: [(&str, fn(&SimConfig) -> Box<dyn Domain>); 3] = [
     ("blocks", |c| Box::new(Blocks::new(c.blocks.clone()))),
-    ("door", |c| Box::new(Door::new(c.door.clone()))),
-    ("drawer", |c| Box::new(Drawer::new(c.drawer.clone()))),
+    ("door", |c| {
+        Box::new(Articulated::new(&door::DOOR, c.door.distractors, None))
+    }),
+    ("drawer", |c| {
+        let start = Some(c.drawer.start_open_m);
+        Box::new(Articulated::new(
+            &drawer::DRAWER,
+            c.drawer.distractors,
+            start,
+        ))
+    }),
 ];
 
 /// Names of the domains [`crate::make_env`] knows, in the registry's order.
