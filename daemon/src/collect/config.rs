@@ -12,6 +12,15 @@ use std::path::PathBuf;
 /// The domain name of runs on a real robot.
 pub const ROBOT_DOMAIN: &str = "panda";
 
+/// Upper bounds that catch absurd values (a typo'd extra digit) with a clear error.
+pub const MAX_EPISODES: usize = 1_000_000;
+/// The longest episode, in control steps.
+pub const MAX_EPISODE_LENGTH: usize = 10_000;
+/// The most examples a sim generates.
+pub const MAX_EXAMPLES: usize = 10_000;
+/// The largest camera side, pixels.
+pub const MAX_IMAGE_SIDE: u32 = 512;
+
 /// Why a robot run without example photos is refused.
 pub const ROBOT_NEEDS_PHOTOS: &str = "a robot run needs example photos: set examples_dir to a \
      folder of PNGs, or example_set to a set uploaded with POST /v1/example-sets";
@@ -129,19 +138,71 @@ impl RunConfig {
         Ok(())
     }
 
-    /// Fills the derived defaults (dataset name, task text, run id) and checks the values.
-    pub fn resolve(&mut self, now_unix: u64) -> Result<()> {
+    /// Checks every value a user gives, naming the field of the first wrong one: the command
+    /// line and the HTTP API (422 with `field`) both go through here.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        let range = |field: &str, v: usize, max: usize| {
+            if v == 0 || v > max {
+                Err(FieldError::new(
+                    field,
+                    format!("{field} = {v} must be between 1 and {max}"),
+                ))
+            } else {
+                Ok(())
+            }
+        };
+        range("episodes", self.episodes, MAX_EPISODES)?;
+        range("episode_length", self.episode_length, MAX_EPISODE_LENGTH)?;
+        range("version_every", self.version_every, MAX_EPISODES)?;
+        if self.example_set.is_none() && self.examples_dir.is_none() {
+            range("examples", self.examples, MAX_EXAMPLES)?;
+        }
+        for (f, v) in [
+            ("sim.image.width", self.sim.image.width),
+            ("sim.image.height", self.sim.image.height),
+        ] {
+            if !(8..=MAX_IMAGE_SIDE).contains(&v) {
+                return Err(FieldError::new(
+                    f,
+                    format!("{f} = {v} must be between 8 and {MAX_IMAGE_SIDE}"),
+                ));
+            }
+        }
         if let Some(r) = &self.robot {
-            r.validate()?;
-            self.domain = ROBOT_DOMAIN.into();
+            r.validate()
+                .map_err(|e| FieldError::new("robot", format!("{e:#}")))?;
             if self.examples_dir.is_none() && self.example_set.is_none() {
-                bail!(ROBOT_NEEDS_PHOTOS);
+                return Err(FieldError::new("examples_dir", ROBOT_NEEDS_PHOTOS));
             }
         } else {
-            sim::check_domain(&self.domain)?;
+            sim::check_domain(&self.domain)
+                .map_err(|e| FieldError::new("domain", e.to_string()))?;
         }
-        if self.episodes == 0 || self.episode_length == 0 {
-            bail!("episodes and episode_length must be > 0");
+        for (f, v) in [("run_id", &self.run_id), ("dataset", &self.dataset)] {
+            if !v.is_empty() && !crate::runs::valid_name(v) {
+                return Err(FieldError::new(
+                    f,
+                    format!(
+                        "{f} '{v}' may hold only letters, digits, '-', '_' and '.', must not \
+                         start with '.', at most 128 characters"
+                    ),
+                ));
+            }
+        }
+        self.sim
+            .validate()
+            .map_err(|e| FieldError::new("sim", e.to_string()))?;
+        self.bee_config()
+            .map_err(|e| FieldError::new("bee", format!("{e:#}")))?;
+        Ok(())
+    }
+
+    /// Checks the values ([`RunConfig::validate`]) and fills the derived defaults (domain of a
+    /// robot run, dataset name, task text, precision, run id).
+    pub fn resolve(&mut self, now_unix: u64) -> Result<(), FieldError> {
+        self.validate()?;
+        if self.robot.is_some() {
+            self.domain = ROBOT_DOMAIN.into();
         }
         if self.example_style != ExampleStyle::Paper
             && (self.examples_dir.is_some() || self.example_set.is_some())
@@ -151,9 +212,6 @@ impl RunConfig {
                  from examples_dir or example_set, not generated"
             );
         }
-        if self.version_every == 0 {
-            bail!("version_every must be > 0");
-        }
         if self.dataset.is_empty() {
             self.dataset = format!("{}-{}", self.domain, self.method.as_str());
         }
@@ -161,12 +219,15 @@ impl RunConfig {
             self.task = if self.robot.is_some() {
                 "explore around the states in the example photos".into()
             } else {
-                sim::default_task(&self.domain, &self.sim)?
+                sim::default_task(&self.domain, &self.sim)
+                    .map_err(|e| FieldError::new("domain", e.to_string()))?
             };
         }
         // The precision is resolved once, here, and recorded in the run's config.toml; a resume
         // on a CPU without bf16 falls back to fp32 with a warning (bee::resolve_precision).
-        let bee = self.bee_config()?;
+        let bee = self
+            .bee_config()
+            .map_err(|e| FieldError::new("bee", format!("{e:#}")))?;
         let p = bee::resolve_precision(bee.precision, bee.device, bee::cpu_has_bf16());
         if let Some(w) = &p.warning {
             tracing::warn!("{w}");
@@ -184,15 +245,27 @@ impl RunConfig {
                 self.seed
             );
         }
-        if self.run_id.contains(['/', '\\']) || self.run_id.starts_with('.') {
-            bail!(
-                "run id '{}' must not contain '/' or start with '.'",
-                self.run_id
-            );
-        }
-        self.sim.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
-        self.bee_config()?;
         Ok(())
+    }
+}
+
+/// A wrong value in a run config, with the field it is in (`sim.image.width`, `bee`, …).
+#[derive(Debug, thiserror::Error)]
+#[error("{message}")]
+pub struct FieldError {
+    /// The config key, dotted for nested tables.
+    pub field: String,
+    /// What is wrong and what to do about it.
+    pub message: String,
+}
+
+impl FieldError {
+    /// A wrong value in `field`.
+    pub fn new(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            message: message.into(),
+        }
     }
 }
 
@@ -230,6 +303,34 @@ mod tests {
         );
         let e = bee("vae_loss = \"summed\"").unwrap_err();
         assert!(format!("{e:#}").contains("vae_loss") || format!("{e:#}").contains("summed"));
+    }
+
+    /// Each check names its own field, for the command line and HTTP alike.
+    #[test]
+    fn resolve_names_the_field_of_each_wrong_value() {
+        for (toml, field, text) in [
+            ("episodes = 0", "episodes", "between 1 and"),
+            ("episode_length = 20000", "episode_length", "10000"),
+            ("version_every = 0", "version_every", "version_every"),
+            ("domain = \"moon\"", "domain", "unknown domain 'moon'"),
+            ("run_id = \"a/b\"", "run_id", "letters, digits"),
+            ("dataset = \".hidden\"", "dataset", "must not"),
+            ("[sim.image]\nwidth = 4", "sim.image.width", "between 8"),
+            ("[sim.door]\ndistractors = 4", "sim", "3 or 5"),
+            ("[bee]\nvae_lr = -1.0", "bee", "vae_lr must be > 0"),
+        ] {
+            let mut c = RunConfig::from_toml(toml).unwrap();
+            let e = c.resolve(0).unwrap_err();
+            assert_eq!(e.field, field, "{toml}: {e}");
+            assert!(e.message.contains(text), "{toml}: {e}");
+        }
+        let mut c = RunConfig::default();
+        c.resolve(7).unwrap();
+        assert_eq!(
+            (c.dataset.as_str(), c.run_id.as_str()),
+            ("blocks-bee", "7-blocks-bee-s0")
+        );
+        assert_eq!(c.task, "explore the pink block");
     }
 
     #[test]

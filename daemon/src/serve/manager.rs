@@ -110,14 +110,7 @@ fn last_metrics_row(path: &Path) -> Option<EpisodeRow> {
     rd.deserialize::<EpisodeRow>().filter_map(|r| r.ok()).last()
 }
 
-/// A valid run id or dataset name: one path component, not hidden.
-pub fn valid_name(s: &str) -> bool {
-    !s.is_empty()
-        && s.len() <= 128
-        && !s.starts_with('.')
-        && s.bytes()
-            .all(|b| b.is_ascii_alphanumeric() || b"-_.".contains(&b))
-}
+pub use crate::runs::valid_name;
 
 impl RunManager {
     /// Opens the run manager of `data`: runs whose state says `running` were cut off by a crash

@@ -4,19 +4,12 @@ use super::error::{blocking, ApiError};
 use super::AppState;
 use crate::collect::config::RunConfig;
 use crate::collect::control::StopMode;
-use crate::serve::manager::valid_name;
 use axum::body::Bytes;
 use axum::extract::{Path, Query, State};
 use axum::http::StatusCode;
 use axum::response::IntoResponse;
 use axum::Json;
 use std::collections::HashMap;
-
-/// Upper bounds that catch absurd requests (a typo'd extra digit) with a clear 422.
-const MAX_EPISODES: usize = 1_000_000;
-const MAX_EPISODE_LENGTH: usize = 10_000;
-const MAX_EXAMPLES: usize = 10_000;
-const MAX_IMAGE_SIDE: u32 = 512;
 
 /// Parses and validates a run config from a JSON body: 400 for malformed JSON, 422 naming the
 /// field for a wrong type, an unknown field or a bad value.
@@ -39,47 +32,13 @@ pub fn parse_run_config(body: &[u8], data_dir: &std::path::Path) -> Result<RunCo
         let msg = e.inner().to_string();
         ApiError::invalid(field, format!("invalid run config: {msg}"))
     })?;
-    let range = |field: &str, v: usize, max: usize| {
-        if v == 0 || v > max {
-            Err(ApiError::invalid(
-                field,
-                format!("{field} = {v} must be between 1 and {max}"),
-            ))
-        } else {
-            Ok(())
-        }
-    };
-    range("episodes", cfg.episodes, MAX_EPISODES)?;
-    range("episode_length", cfg.episode_length, MAX_EPISODE_LENGTH)?;
-    range("version_every", cfg.version_every, MAX_EPISODES)?;
-    if cfg.example_set.is_none() {
-        range("examples", cfg.examples, MAX_EXAMPLES)?;
-    }
-    for (f, v) in [
-        ("sim.image.width", cfg.sim.image.width),
-        ("sim.image.height", cfg.sim.image.height),
-    ] {
-        if !(8..=MAX_IMAGE_SIDE).contains(&v) {
-            return Err(ApiError::invalid(
-                f,
-                format!("{f} = {v} must be between 8 and {MAX_IMAGE_SIDE}"),
-            ));
-        }
-    }
-    sim::check_domain(&cfg.domain).map_err(|e| ApiError::invalid("domain", e.to_string()))?;
+    let invalid = |e: crate::collect::config::FieldError| ApiError::invalid(e.field, e.message);
+    cfg.validate().map_err(invalid)?;
     if cfg.examples_dir.is_some() {
         return Err(ApiError::invalid(
             "examples_dir",
             "examples_dir (a server path) is not accepted over HTTP: upload the images with POST /v1/example-sets and pass its id as example_set",
         ));
-    }
-    for (f, v) in [("run_id", &cfg.run_id), ("dataset", &cfg.dataset)] {
-        if !v.is_empty() && !valid_name(v) {
-            return Err(ApiError::invalid(
-                f,
-                format!("{f} '{v}' may hold only letters, digits, '-', '_' and '.', must not start with '.', at most 128 characters"),
-            ));
-        }
     }
     if let Some(id) = cfg.example_set.clone() {
         cfg.resolve_example_set(data_dir)
@@ -95,11 +54,7 @@ pub fn parse_run_config(body: &[u8], data_dir: &std::path::Path) -> Result<RunCo
             ));
         }
     }
-    cfg.resolve(crate::runs::now_unix()).map_err(|e| {
-        let msg = format!("{e:#}");
-        let field = if msg.contains("bee") { "bee" } else { "sim" };
-        ApiError::invalid(field, msg)
-    })?;
+    cfg.resolve(crate::runs::now_unix()).map_err(invalid)?;
     Ok(cfg)
 }
 
