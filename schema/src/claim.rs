@@ -106,7 +106,7 @@ pub(crate) struct Claim<'a> {
 
 /// Key of the claim on version `v` of the dataset under `prefix`.
 pub(crate) fn key(prefix: &str, v: VersionId) -> String {
-    format!("{prefix}/claims/{v}.json")
+    crate::layout::claim(prefix, v)
 }
 
 /// Tries to claim version `v`: `None` while another cutter holds a live claim on it.

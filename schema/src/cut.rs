@@ -29,7 +29,7 @@ pub(crate) fn cut(w: &mut Writer, provenance: Provenance) -> Result<CutInfo> {
         let (cur, cur_tag) = published::read_current(w)?;
         published::refresh(w, cur)?;
         let target = VersionId(cur.map_or(0, |c| c.0) + 1);
-        let vprefix = w.key(&format!("versions/{target}/"));
+        let vprefix = format!("{}/", crate::layout::version(&w.prefix, target));
         let leftovers = w.store.list(&vprefix)?;
         if leftovers.is_empty() && w.pending_uuids()?.is_empty() {
             return nothing_to_do(w);
@@ -101,7 +101,7 @@ fn nothing_to_do(w: &Writer) -> Result<CutInfo> {
 /// Moves `CURRENT` forward to `to`, only if it still has the tag `from_tag` read before the
 /// claim (absent: the dataset's first version).
 fn move_current(w: &Writer, to: VersionId, from_tag: Option<&str>) -> Result<()> {
-    let key = w.key("CURRENT");
+    let key = crate::layout::current(&w.prefix);
     let body = format!("{to}\n");
     let moved = match from_tag {
         Some(t) => w.store.put_if_match(&key, body.as_bytes(), t)?,
@@ -126,7 +126,7 @@ fn complete_leftover(w: &Writer, target: VersionId, parent: Option<VersionId>) -
     if m.parent != parent {
         return Ok(false);
     }
-    let vprefix = w.key(&format!("versions/{target}"));
+    let vprefix = crate::layout::version(&w.prefix, target);
     for f in &m.files {
         let key = format!("{vprefix}/{}", f.path);
         match w.store.get(&key)? {

@@ -17,7 +17,7 @@ pub(crate) fn current_in<S: Store + ?Sized>(
     store: &S,
     prefix: &str,
 ) -> Result<Option<(VersionId, String)>> {
-    let key = format!("{prefix}/CURRENT");
+    let key = crate::layout::current(prefix);
     let Some((bytes, tag)) = store.get(&key)? else {
         return Ok(None);
     };
@@ -34,16 +34,30 @@ pub(crate) fn current_in<S: Store + ?Sized>(
 /// The datasets in `store`: every `datasets/<name>/` holding a `dataset.json`, sorted.
 pub fn datasets(store: &dyn Store) -> Result<Vec<String>> {
     let mut out = Vec::new();
-    for name in store.list_dirs("datasets/")? {
+    for name in store.list_dirs(crate::layout::DATASETS)? {
         if crate::Dataset::check_name(&name).is_ok()
             && store
-                .head(&format!("{}/dataset.json", crate::Dataset::prefix(&name)))?
+                .head(&crate::layout::dataset_json(&crate::Dataset::prefix(&name)))?
                 .is_some()
         {
             out.push(name);
         }
     }
     Ok(out)
+}
+
+/// The env spec dataset `name` records in its `dataset.json` (`None`: no such dataset), with
+/// the file's format version checked.
+pub fn spec(store: &dyn Store, name: &str) -> Result<Option<crate::EnvSpec>> {
+    let key = crate::layout::dataset_json(&crate::Dataset::prefix(name));
+    let path = store.display_path(&key);
+    let Some((bytes, _)) = store.get(&key)? else {
+        return Ok(None);
+    };
+    let ds: crate::writer::DatasetFile =
+        serde_json::from_slice(&bytes).map_err(|e| Error::corrupt(&path, e))?;
+    crate::check_schema_version(&path, &ds.schema_version)?;
+    Ok(Some(ds.spec))
 }
 
 /// The version `CURRENT` of dataset `name` names (`None` before the first cut).
@@ -70,7 +84,7 @@ fn manifest_at<S: Store + ?Sized>(
     let Some((bytes, sha)) = manifest_files(store, prefix, id)? else {
         return Ok(None);
     };
-    let path = store.display_path(&format!("{prefix}/versions/{id}/{MANIFEST}"));
+    let path = store.display_path(&crate::layout::version_file(prefix, id, MANIFEST));
     let m = Manifest::parse(&path, &bytes, &sha)?;
     if m.version != id {
         return Err(Error::corrupt(path, format!("names version {}", m.version)));
@@ -90,7 +104,7 @@ pub(crate) fn manifest_files<S: Store + ?Sized>(
     prefix: &str,
     id: VersionId,
 ) -> Result<Option<(Vec<u8>, Vec<u8>)>> {
-    let get = |name: &str| store.get(&format!("{prefix}/versions/{id}/{name}"));
+    let get = |name: &str| store.get(&crate::layout::version_file(prefix, id, name));
     Ok(match (get(MANIFEST)?, get(MANIFEST_SHA)?) {
         (Some((m, _)), Some((sha, _))) => Some((m, sha)),
         _ => None,
@@ -101,7 +115,7 @@ pub(crate) fn manifest_files<S: Store + ?Sized>(
 pub(crate) fn load_manifest(w: &Writer, id: VersionId) -> Result<Manifest> {
     let path = || {
         w.store
-            .display_path(&w.key(&format!("versions/{id}/{MANIFEST}")))
+            .display_path(&crate::layout::version_file(&w.prefix, id, MANIFEST))
     };
     manifest_at(w.store.as_ref(), &w.prefix, id)?
         .map(|(m, _)| m)
@@ -120,7 +134,7 @@ pub(crate) fn refresh(w: &mut Writer, cur: Option<VersionId>) -> Result<()> {
         return Ok(());
     };
     let m = load_manifest(w, id)?;
-    let vprefix = w.key(&format!("versions/{id}"));
+    let vprefix = crate::layout::version(&w.prefix, id);
     let sizes: std::collections::HashMap<String, u64> = w
         .store
         .list(&format!("{vprefix}/"))?

@@ -43,7 +43,7 @@ pub trait Source {
 pub const FETCH_CHUNK: u64 = 8 << 20;
 
 fn version_key(name: &str, v: VersionId, rel: &str) -> String {
-    format!("{}/versions/{v}/{rel}", crate::Dataset::prefix(name))
+    crate::layout::version_file(&crate::Dataset::prefix(name), v, rel)
 }
 
 impl<S: Store + ?Sized> Source for S {

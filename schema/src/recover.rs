@@ -51,13 +51,13 @@ pub(crate) fn recover(w: &mut Writer) -> Result<()> {
     // object store that would download the whole dataset at every collector start, so there
     // sizes are checked (by `refresh`) and `beed verify` hashes.
     if let (Some(root), Some(p)) = (w.store.local_root(), &w.published) {
-        let vdir = root.join(w.key(&format!("versions/{}", p.id)));
+        let vdir = root.join(crate::layout::version(&w.prefix, p.id));
         p.manifest.verify_files(&vdir)?;
     }
     let next = VersionId(cur.map_or(0, |c| c.0) + 1);
     let leftovers = !w
         .store
-        .list(&w.key(&format!("versions/{next}/")))?
+        .list(&format!("{}/", crate::layout::version(&w.prefix, next)))?
         .is_empty();
     if leftovers || !w.pending_uuids()?.is_empty() {
         let prov = Provenance {

@@ -27,7 +27,7 @@ pub fn versions(store: &dyn Store, name: &str) -> Result<Vec<VersionId>> {
     else {
         return Ok(Vec::new());
     };
-    let prefix = format!("{}/versions/", crate::Dataset::prefix(name));
+    let prefix = crate::layout::versions(&crate::Dataset::prefix(name));
     let mut out: Vec<VersionId> = store
         .list(&prefix)?
         .iter()
@@ -51,10 +51,10 @@ pub fn check_version(store: &dyn Store, name: &str, v: VersionId) -> VersionChec
         problems: Vec::new(),
     };
     let prefix = crate::Dataset::prefix(name);
-    let vprefix = format!("{prefix}/versions/{v}");
+    let vprefix = crate::layout::version(&prefix, v);
     let m = match crate::published::manifest_files(store, &prefix, v) {
         Ok(Some((m, sha))) => Manifest::parse(
-            &store.display_path(&format!("{vprefix}/{MANIFEST}")),
+            &store.display_path(&crate::layout::version_file(&prefix, v, MANIFEST)),
             &m,
             &sha,
         ),

@@ -131,7 +131,7 @@ pub(crate) fn build(
     let mut raws = Vec::with_capacity(pending.len());
     for uuid in &pending {
         claim.keep()?;
-        let key = w.key(&format!("raw/{}", mcap::raw_name(uuid)));
+        let key = crate::layout::raw(&w.prefix, &mcap::raw_name(uuid));
         let path = w.store.display_path(&key);
         let (bytes, _) = w
             .store
@@ -259,12 +259,14 @@ pub(crate) fn build(
     };
 
     // Store everything under the claim: the parent's files, the new ones, the manifest last.
-    let vkey = |rel: &str| w.key(&format!("versions/{id}/{rel}"));
+    let vkey = |rel: &str| crate::layout::version_file(&w.prefix, id, rel);
     if let Some(p) = parent {
         for rel in &copies {
             claim.keep()?;
-            w.store
-                .copy(&w.key(&format!("versions/{}/{rel}", p.id)), &vkey(rel))?;
+            w.store.copy(
+                &crate::layout::version_file(&w.prefix, p.id, rel),
+                &vkey(rel),
+            )?;
         }
     }
     for f in manifest.files.iter().filter(|f| !copies.contains(&f.path)) {

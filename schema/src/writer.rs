@@ -93,7 +93,7 @@ impl Dataset {
 
     /// The key prefix of dataset `name` in a store: `datasets/<name>`.
     pub fn prefix(name: &str) -> String {
-        format!("datasets/{name}")
+        crate::layout::dataset(name)
     }
 
     /// Fails unless `name` can name a dataset.
@@ -146,15 +146,10 @@ impl Dataset {
     /// (e.g. to cut a version of what other writers committed).
     pub fn open_existing(store: Arc<dyn Store>, name: &str, info: WriterInfo) -> Result<Writer> {
         Self::check_name(name)?;
-        let key = format!("{}/dataset.json", Self::prefix(name));
-        let path = store.display_path(&key);
-        let (bytes, _) = store.get(&key)?.ok_or_else(|| {
+        let spec = crate::published::spec(store.as_ref(), name)?.ok_or_else(|| {
             Error::NotFound(format!("no dataset '{name}' in {}", store.describe()))
         })?;
-        let ds: DatasetFile =
-            serde_json::from_slice(&bytes).map_err(|e| Error::corrupt(&path, e))?;
-        crate::check_schema_version(&path, &ds.schema_version)?;
-        Self::open_in(store, name, &ds.spec, info)
+        Self::open_in(store, name, &spec, info)
     }
 }
 
@@ -203,7 +198,7 @@ impl Writer {
         lease: Duration,
     ) -> Result<Self> {
         validate_spec(spec)?;
-        let ds_key = format!("{prefix}/dataset.json");
+        let ds_key = crate::layout::dataset_json(&prefix);
         let ds_path = store.display_path(&ds_key);
         let mine = DatasetFile {
             schema_version: crate::SCHEMA_VERSION.into(),
@@ -280,16 +275,11 @@ impl Writer {
             .map_or(0, |p| p.manifest.total_episodes)
     }
 
-    /// Key of `rel` inside the dataset.
-    pub(crate) fn key(&self, rel: &str) -> String {
-        format!("{}/{rel}", self.prefix)
-    }
-
     /// The uuids of every committed episode (published or not), from `raw/`.
     pub(crate) fn raw_uuids(&self) -> Result<Vec<Uuid>> {
         Ok(self
             .store
-            .list(&self.key("raw/"))?
+            .list(&crate::layout::raw_dir(&self.prefix))?
             .iter()
             .filter_map(|m| {
                 m.key
@@ -321,7 +311,7 @@ impl Writer {
         Ok(self.in_published.contains(uuid)
             || self
                 .store
-                .head(&self.key(&format!("raw/{}", mcap::raw_name(uuid))))?
+                .head(&crate::layout::raw(&self.prefix, &mcap::raw_name(uuid)))?
                 .is_some())
     }
 
@@ -347,7 +337,7 @@ impl Writer {
     /// `episode_index` and frame indexes are assigned when a version is cut.
     pub fn commit_episode(&mut self, ep: &Episode) -> Result<CommitInfo> {
         ep.validate(&self.spec)?;
-        let key = self.key(&format!("raw/{}", mcap::raw_name(&ep.meta.uuid)));
+        let key = crate::layout::raw(&self.prefix, &mcap::raw_name(&ep.meta.uuid));
         let path = self.store.display_path(&key);
         let stamp = self.next_stamp();
         let bytes = mcap::encode_episode(

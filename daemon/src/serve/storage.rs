@@ -1,10 +1,10 @@
 //! Disk-side services of `beed serve`: free space, download holds on versions, and retention
-//! (pruning old dataset versions without ever touching `CURRENT` or a version being read).
+//! over `schema::retention` that never touches `CURRENT` or a version being read.
 
 use schema::store::Store;
 use schema::VersionId;
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::{Arc, Mutex};
 
 /// Bytes available to unprivileged writers on the filesystem holding `path`.
@@ -85,68 +85,37 @@ impl Drop for DownloadGuard {
 }
 
 /// A retention failure.
-#[derive(Debug, thiserror::Error)]
-pub enum PruneError {
-    /// The dataset's versions could not be listed, or a version's files removed.
-    #[error(transparent)]
-    Schema(#[from] schema::Error),
-    /// A local version folder could not be removed.
-    #[error("pruning {path}: {source}")]
-    Io {
-        /// The version folder.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
-}
-
-/// Removes every object of version `v` of the dataset under `prefix`, then (locally) its
-/// folder.
-fn remove_version(store: &dyn Store, prefix: &str, v: VersionId) -> Result<(), PruneError> {
-    remove_prefix(store, &format!("{prefix}/versions/{v}"))
-}
-
-/// Removes every object under key prefix `prefix`, then (locally) its folder.
-fn remove_prefix(store: &dyn Store, prefix: &str) -> Result<(), PruneError> {
-    for o in store.list(&format!("{prefix}/"))? {
-        store.delete(&o.key)?;
-    }
-    if let Some(root) = store.local_root() {
-        let dir = root.join(prefix);
-        match std::fs::remove_dir_all(&dir) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                return Err(PruneError::Io {
-                    path: dir,
-                    source: e,
-                })
-            }
-            _ => {}
-        }
-    }
-    Ok(())
-}
+pub type PruneError = schema::Error;
 
 /// Removes published version `v` of dataset `name` unless it is being downloaded (then
-/// `false`): unpublished first (manifest before data), so it never looks half there. The
-/// caller makes sure it is not `CURRENT`.
+/// `false`). The caller makes sure it is not `CURRENT`.
 pub fn remove_published(
     store: &dyn Store,
     name: &str,
     v: VersionId,
     downloads: &Downloads,
 ) -> Result<bool, PruneError> {
-    let prefix = schema::Dataset::prefix(name);
-    // The hold check and the unpublishing happen under the downloads lock, so a download
-    // that starts now either sees the whole version or gets a clean 404.
+    if !unpublish_unless_held(store, name, v, downloads)? {
+        return Ok(false);
+    }
+    schema::retention::remove_version(store, name, v)?;
+    Ok(true)
+}
+
+/// Unpublishes `v` unless it is held. The hold check and the unpublishing happen under the
+/// downloads lock, so a download that starts now either sees the whole version or gets a
+/// clean 404.
+fn unpublish_unless_held(
+    store: &dyn Store,
+    name: &str,
+    v: VersionId,
+    downloads: &Downloads,
+) -> Result<bool, PruneError> {
     let held = downloads.held.lock().expect("downloads lock");
     if held.contains_key(&(name.to_string(), v)) {
         return Ok(false);
     }
-    let vprefix = format!("{prefix}/versions/{v}");
-    store.delete(&format!("{vprefix}/{}", schema::manifest::MANIFEST_SHA))?;
-    store.delete(&format!("{vprefix}/{}", schema::manifest::MANIFEST))?;
-    drop(held);
-    remove_version(store, &prefix, v)?;
+    schema::retention::unpublish(store, name, v)?;
     Ok(true)
 }
 
@@ -156,60 +125,23 @@ pub fn downloading(downloads: &Downloads, name: &str) -> bool {
     held.keys().any(|(n, _)| n == name)
 }
 
-/// Removes dataset `name` from `store`: `dataset.json` first (from then on it is not listed
-/// nor opened), then every other object, then (locally) its folder.
+/// Removes dataset `name` from `store` ([`schema::retention::remove_dataset`]).
 pub fn remove_dataset(store: &dyn Store, name: &str) -> Result<(), PruneError> {
-    let prefix = schema::Dataset::prefix(name);
-    store.delete(&format!("{prefix}/dataset.json"))?;
-    store.delete(&format!("{prefix}/CURRENT"))?;
-    remove_prefix(store, &prefix)
+    schema::retention::remove_dataset(store, name)
 }
 
-/// Removes all but the newest `keep` published versions of dataset `name` in `store` (0 keeps
-/// all), never `CURRENT`, a held version, or one above `CURRENT` (a cut in progress, maybe
-/// another writer's). A version is unpublished first: its manifest goes before its data, so a
-/// crash mid-removal never leaves a half version that looks published; the next prune removes
-/// what is left (a folder below `CURRENT` without a manifest). Works the same on a local folder
-/// and on a bucket. Returns the versions removed.
+/// Retention: all but the newest `keep` published versions of dataset `name` go (0 keeps
+/// all), never `CURRENT`, a held version, or one above `CURRENT`
+/// ([`schema::retention::prune`]). Returns the versions removed.
 pub fn prune(
     store: &dyn Store,
     name: &str,
     keep: usize,
     downloads: &Downloads,
 ) -> Result<Vec<VersionId>, PruneError> {
-    let prefix = schema::Dataset::prefix(name);
-    if let Some(root) = store.local_root() {
-        // Leftovers of an interrupted prune of older builds (which renamed versions away).
-        if let Ok(rd) = std::fs::read_dir(root.join(&prefix).join("versions")) {
-            for e in rd.flatten() {
-                if e.file_name().to_string_lossy().starts_with(".pruning-") {
-                    let _ = std::fs::remove_dir_all(e.path());
-                }
-            }
-        }
-    }
-    if keep == 0 {
-        return Ok(Vec::new());
-    }
-    let Some(current) = schema::published::current(store, name)? else {
-        return Ok(Vec::new());
-    };
-    let versions = schema::verify::versions(store, name)?;
-    // Leftovers of an interrupted prune: below CURRENT, no manifest.
-    for d in store.list_dirs(&format!("{prefix}/versions/"))? {
-        if let Ok(v) = d.parse::<VersionId>() {
-            if v < current && !versions.contains(&v) {
-                remove_version(store, &prefix, v)?;
-            }
-        }
-    }
-    let mut removed = Vec::new();
-    let old = versions.len().saturating_sub(keep);
-    for v in &versions[..old] {
-        if *v != current && remove_published(store, name, *v, downloads)? {
-            removed.push(*v);
-        }
-    }
+    let removed = schema::retention::prune(store, name, keep, |v| {
+        unpublish_unless_held(store, name, v, downloads)
+    })?;
     if !removed.is_empty() {
         tracing::info!(dataset = name, ?removed, "retention pruned versions");
     }

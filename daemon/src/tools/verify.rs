@@ -14,8 +14,7 @@ pub fn verify(
     version: Option<VersionId>,
 ) -> Result<Vec<VersionCheck>> {
     let store = data_dir.open()?;
-    let key = format!("{}/dataset.json", schema::Dataset::prefix(name));
-    if store.head(&key)?.is_none() {
+    if schema::published::spec(store.as_ref(), name)?.is_none() {
         anyhow::bail!("no dataset '{name}' in {data_dir}");
     }
     let versions = match version {

@@ -5,50 +5,19 @@
 //! locally no path component may be a symlink. The streams (files, tars) are in `downloads`.
 
 use super::error::{blocking, ApiError};
+use super::versions::{dataset_prefix, load_manifest, parse_version, version_manifest};
 use super::AppState;
-use crate::serve::manager::valid_name;
 use crate::serve::storage;
 use axum::extract::{Path, State};
 use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use schema::store::Store;
-use schema::{EnvSpec, Manifest, Provenance, VersionId, WriterInfo};
+use schema::{EnvSpec, Provenance, WriterInfo};
 
-/// Checks that dataset `name` exists; its key prefix.
-fn dataset_prefix(st: &AppState, name: &str) -> Result<String, ApiError> {
-    let missing =
-        || ApiError::not_found(format!("no dataset '{name}': GET /v1/datasets lists them"));
-    if !valid_name(name) {
-        return Err(missing());
-    }
-    let prefix = schema::Dataset::prefix(name);
-    match st.manager.store().head(&format!("{prefix}/dataset.json"))? {
-        Some(_) => Ok(prefix),
-        None => Err(missing()),
-    }
-}
-
-fn read_spec(store: &dyn Store, prefix: &str) -> Result<EnvSpec, ApiError> {
-    let key = format!("{prefix}/dataset.json");
-    let path = store.display_path(&key);
-    let (bytes, _) = store
-        .get(&key)?
-        .ok_or_else(|| ApiError::not_found(format!("{} vanished", path.display())))?;
-    let v: serde_json::Value = serde_json::from_slice(&bytes)
-        .map_err(|e| ApiError::internal(format!("{}: {e}", path.display())))?;
-    serde_json::from_value(v["spec"].clone())
-        .map_err(|e| ApiError::internal(format!("{}: {e}", path.display())))
-}
-
-/// The checked manifest of `name`@`id`, and its bytes.
-fn load_manifest(
-    store: &dyn Store,
-    name: &str,
-    id: VersionId,
-) -> Result<(Manifest, Vec<u8>), ApiError> {
-    schema::published::manifest(store, name, id)?
-        .ok_or_else(|| ApiError::not_found(format!("dataset '{name}' has no version {id}")))
+fn read_spec(store: &dyn Store, name: &str) -> Result<EnvSpec, ApiError> {
+    schema::published::spec(store, name)?
+        .ok_or_else(|| ApiError::not_found(format!("dataset '{name}' vanished")))
 }
 
 fn summary(st: &AppState, name: &str) -> Result<serde_json::Value, ApiError> {
@@ -88,10 +57,10 @@ pub async fn show(
     Path(name): Path<String>,
 ) -> Result<impl IntoResponse, ApiError> {
     let out = blocking(move || {
-        let prefix = dataset_prefix(&st, &name)?;
+        dataset_prefix(&st, &name)?;
         let store = st.manager.store().as_ref();
         let mut v = summary(&st, &name)?;
-        v["spec"] = serde_json::to_value(read_spec(store, &prefix)?).map_err(ApiError::internal)?;
+        v["spec"] = serde_json::to_value(read_spec(store, &name)?).map_err(ApiError::internal)?;
         let mut versions = Vec::new();
         for id in schema::verify::versions(store, &name)? {
             let (m, _) = load_manifest(store, &name, id)?;
@@ -225,78 +194,6 @@ pub async fn ticket(
         "url": format!("/v1/datasets/{name}/versions/{id}.tar?ticket={t}"),
     }))
     .into_response())
-}
-
-/// Parses a version name from a path (`v000001`, `v1`).
-pub(super) fn parse_version(v: &str) -> Result<VersionId, ApiError> {
-    v.parse().map_err(|_| {
-        ApiError::not_found(format!(
-            "'{v}' is not a version name (use v000001, v1, or v000001.tar)"
-        ))
-    })
-}
-
-/// The checked manifest of version `id` of dataset `name`, and its bytes.
-pub(super) fn version_manifest(
-    st: &AppState,
-    name: &str,
-    id: VersionId,
-) -> Result<(Manifest, Vec<u8>), ApiError> {
-    dataset_prefix(st, name)?;
-    load_manifest(st.manager.store().as_ref(), name, id)
-}
-
-/// Checks a request path: relative, `/`-separated, no empty, `.` or `..` component.
-pub fn check_rel_path(p: &str) -> Result<(), ApiError> {
-    let bad =
-        |why: &str| Err(ApiError::bad_request(format!("file path '{p}' {why}")).with_field("path"));
-    if p.is_empty() {
-        return bad("is empty");
-    }
-    if p.starts_with('/') || p.contains('\\') || p.contains('\0') || p.contains(':') {
-        return bad("must be relative to the version folder, with '/' separators");
-    }
-    if p.split('/').any(|c| c.is_empty() || c == "." || c == "..") {
-        return bad("must not contain empty, '.' or '..' components");
-    }
-    Ok(())
-}
-
-/// In a local folder, refuses `rel` inside version folder `vprefix` if a component of it is a
-/// symlink or it is not a regular file: beed never makes one, so one was planted there.
-pub(super) fn check_local_file(
-    store: &dyn Store,
-    vprefix: &str,
-    rel: &str,
-) -> Result<(), ApiError> {
-    let Some(root) = store.local_root() else {
-        return Ok(());
-    };
-    let mut p = root.join(vprefix);
-    let parts: Vec<&str> = rel.split('/').collect();
-    for (i, c) in parts.iter().enumerate() {
-        p.push(c);
-        let md = std::fs::symlink_metadata(&p)
-            .map_err(|_| ApiError::not_found(format!("no file '{rel}' in this version")))?;
-        let last = i + 1 == parts.len();
-        if md.file_type().is_symlink() || (last && !md.is_file()) {
-            return Err(ApiError::new(
-                StatusCode::FORBIDDEN,
-                format!("'{rel}' goes through a symlink or is not a regular file; only regular files are served"),
-            ));
-        }
-    }
-    Ok(())
-}
-
-/// The files of a version: the manifest, its checksum, and every file it lists.
-pub(super) fn version_files(m: &Manifest) -> Vec<String> {
-    let mut v = vec![
-        schema::manifest::MANIFEST.to_string(),
-        schema::manifest::MANIFEST_SHA.to_string(),
-    ];
-    v.extend(m.files.iter().map(|f| f.path.clone()));
-    v
 }
 
 /// `GET /v1/datasets/{name}/versions/{v}`: the manifest, byte for byte (checked against

@@ -3,10 +3,10 @@
 //! small channel, so a slow client holds little memory. Each holds its version against
 //! retention and deletion until the last byte is sent.
 
-use super::datasets::{
+use super::error::{blocking, ApiError};
+use super::versions::{
     check_local_file, check_rel_path, parse_version, version_files, version_manifest,
 };
-use super::error::{blocking, ApiError};
 use super::AppState;
 use axum::body::{Body, Bytes};
 use axum::extract::{Path, State};
@@ -64,9 +64,9 @@ pub async fn file(
             )));
         }
         let store = st.manager.store().clone();
-        let vprefix = format!("{}/versions/{id}", schema::Dataset::prefix(&name));
+        let vprefix = schema::layout::version(&schema::Dataset::prefix(&name), id);
         check_local_file(store.as_ref(), &vprefix, &rel)?;
-        let key = format!("{vprefix}/{rel}");
+        let key = schema::layout::version_file(&schema::Dataset::prefix(&name), id, &rel);
         let len = store
             .head(&key)?
             .ok_or_else(|| ApiError::not_found(format!("no file '{rel}' in this version")))?
@@ -219,7 +219,8 @@ pub async fn tar(st: AppState, name: String, v: String) -> Result<Response, ApiE
         .await?
     };
     let store = st.manager.store().clone();
-    let vprefix = format!("{}/versions/{id}", schema::Dataset::prefix(&name));
+    let prefix = schema::Dataset::prefix(&name);
+    let vprefix = schema::layout::version(&prefix, id);
     let (tx, mut rx) = tokio::sync::mpsc::channel::<Result<Bytes, std::io::Error>>(8);
     tokio::task::spawn_blocking(move || {
         let _held = guard;
@@ -232,7 +233,7 @@ pub async fn tar(st: AppState, name: String, v: String) -> Result<Response, ApiE
             for rel in version_files(&m) {
                 std::thread::sleep(delay);
                 check_local_file(store.as_ref(), &vprefix, &rel).map_err(|e| e.error)?;
-                let key = format!("{vprefix}/{rel}");
+                let key = schema::layout::version_file(&prefix, id, &rel);
                 let size = store
                     .head(&key)
                     .map_err(|e| e.to_string())?

@@ -5,8 +5,8 @@
 
 use super::error::{blocking, ApiError};
 use super::AppState;
+use crate::runs::valid_name;
 use crate::serve::example_sets::{self as sets, SetError, SetInfo};
-use crate::serve::manager::valid_name;
 use axum::body::Bytes;
 use axum::extract::{FromRequest, Multipart, Path, Request, State};
 use axum::http::{header, StatusCode};

@@ -14,6 +14,7 @@ pub mod guard;
 pub mod health;
 pub mod run_files;
 pub mod runs;
+pub mod versions;
 
 use crate::serve::manager::RunManager;
 use crate::serve::storage::Downloads;

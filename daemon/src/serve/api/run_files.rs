@@ -5,8 +5,8 @@
 use super::error::{blocking, ApiError};
 use super::AppState;
 use crate::collect::metrics::{self, EpisodeRow, RunChart};
+use crate::runs::valid_name;
 use crate::runs::RunDir;
-use crate::serve::manager::valid_name;
 use axum::extract::{Path, State};
 use axum::http::header;
 use axum::response::{IntoResponse, Response};
