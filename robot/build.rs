@@ -1,7 +1,7 @@
 fn main() {
-    // The fake bridge (and so the tests) step the MuJoCo drawer scene.
+    // The fake bridge (and so the tests) step the MuJoCo drawer scene; without it, no MuJoCo.
     beed_build::link(beed_build::Natives {
-        mujoco: true,
+        mujoco: std::env::var_os("CARGO_FEATURE_FAKE").is_some(),
         torch: false,
     });
     println!("cargo:rerun-if-changed=proto/panda.proto");

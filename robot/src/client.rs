@@ -4,7 +4,7 @@
 
 use super::proto::panda_bridge_client::PandaBridgeClient;
 use super::proto::*;
-use sim::EnvError;
+use env_api::EnvError;
 use std::future::Future;
 use std::time::Duration;
 use tonic::transport::{Channel, Endpoint};

@@ -1,4 +1,4 @@
-//! `PandaEnv`: the `sim::Env` contract on a real Franka Panda behind a bridge. Each step limits
+//! `PandaEnv`: the `env_api::Env` contract on a real Franka Panda behind a bridge. Each step limits
 //! the action (speed, rate, workspace box), sends it, waits one control period (unless the
 //! bridge runs simulated time), reads the state and the newest camera frame, and records the
 //! requested and the clipped action. Reflex errors are recovered automatically a bounded number
@@ -10,9 +10,9 @@ use super::client::{BridgeClient, PROTOCOL_VERSION};
 use super::config::{CameraSource, ResetMode, RobotConfig};
 use super::limits::{Command, Limits};
 use super::proto::{HealthReply, ResetRequest, RobotMode, RobotState, StateReply, StepRequest};
+use env_api::{Env, EnvError, Observation, StepResult, TaskState};
+use env_api::{ACTION_DIM, ACTION_NAMES, CLIPPED_ACTION_KEY, STATE_NAMES};
 use schema::{EnvSpec, FeatureSpec, ImageSpec};
-use sim::env::{ACTION_DIM, ACTION_NAMES, CLIPPED_ACTION_KEY, STATE_NAMES};
-use sim::{Env, EnvError, Observation, StepResult, TaskState};
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 

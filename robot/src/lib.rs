@@ -1,5 +1,5 @@
 //! `robot` owns the real-robot backend: a Franka Panda reached over the bridge protocol
-//! (`robot/proto/panda.proto`), the [`PandaEnv`] that implements `sim::Env` on it (limits,
+//! (`robot/proto/panda.proto`), the [`PandaEnv`] that implements `env_api::Env` on it (limits,
 //! recovery, camera), its `[robot]` config, and a MuJoCo-backed [`fake`] bridge that speaks the
 //! same protocol for CI. It knows nothing of models, datasets or HTTP; the Python bridge that
 //! runs on the robot PC lives in `robot/bridge/`.
@@ -8,6 +8,7 @@ pub mod camera;
 pub mod client;
 pub mod config;
 pub mod env;
+#[cfg(feature = "fake")]
 pub mod fake;
 pub mod limits;
 #[cfg(feature = "v4l")]

@@ -39,8 +39,9 @@ def table():
             m = re.match(r"\| `([\w-]+)/` \| ([^|]*) \|", line)
             if m:
                 used = m.group(2).strip()
-                rows[m.group(1)] = [] if used == "—" else sorted(
-                    u.strip() for u in used.split(","))
+                # An item may carry a note in parentheses: "sim (optional: …)".
+                items = re.sub(r"\([^)]*\)", "", used).split(",")
+                rows[m.group(1)] = [] if used == "—" else sorted(u.strip() for u in items)
     return rows
 
 

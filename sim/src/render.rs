@@ -9,36 +9,7 @@ use mujoco_rs::wrappers::mj_model::traits::ModelType;
 use mujoco_rs::wrappers::mj_model::MjtObjBase;
 use std::path::Path;
 
-/// Rendering failed; the message says what to install or change.
-#[derive(Debug, thiserror::Error)]
-pub enum RenderError {
-    /// No EGL/OpenGL context could be made: the usual cause is a missing Mesa install.
-    #[error(
-        "could not create a headless OpenGL (EGL) context: {0}. Install Mesa's EGL driver \
-         (apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri) or run scripts/setup.sh; \
-         no X server is needed"
-    )]
-    NoContext(String),
-    /// The model has no camera of that name.
-    #[error("the model has no camera named '{0}'")]
-    NoCamera(String),
-    /// The model's offscreen buffer is smaller than the requested image.
-    #[error(
-        "the model's offscreen buffer is smaller than {width}×{height}: set \
-         <visual><global offwidth=\"{width}\" offheight=\"{height}\"/></visual> in its MJCF"
-    )]
-    BufferTooSmall { width: usize, height: usize },
-    /// Any other renderer failure.
-    #[error("rendering failed: {0}")]
-    Other(String),
-    /// Writing the PNG failed.
-    #[error("could not write {path}: {source}")]
-    Write {
-        path: String,
-        #[source]
-        source: std::io::Error,
-    },
-}
+pub use env_api::RenderError;
 
 /// An RGB frame, row-major, `height × width × 3` bytes.
 #[derive(Clone, Debug, PartialEq, Eq)]
