@@ -14,9 +14,17 @@ pub const MIN_CONV_CHANNEL_FRACTION: f64 = 0.25;
 /// An encoder passes when `enc_fc1` keeps at least this fraction of its units firing on some
 /// probe image (at initialisation it reads 24–34% under tch's init).
 pub const MIN_FC_UNIT_FRACTION: f64 = 0.10;
-/// An encoder passes when the posterior mean's std per dimension over the examples, averaged
-/// over dimensions, is at least this (a dying one measured 0.013–0.028, live ones 0.07–0.40).
+/// Criterion 1 (round 1 of the ablation): the posterior mean's std per dimension over the
+/// examples, averaged over dimensions, at least this (a dying one measured 0.013–0.028, live
+/// ones 0.07–0.40, all with σ ≈ 0.1–0.9).
 pub const MIN_EXAMPLE_SPREAD: f64 = 0.05;
+/// Criterion 2 (the one in force): the example spread at least this multiple of the mean
+/// posterior σ, since the decoder reads μ + σ·ε and what it can tell apart is μ's spread
+/// relative to σ (dead replays read ≤ 0.071, live ones ≥ 0.159; docs/results/encoder/README.md,
+/// round 3).
+pub const MIN_EXAMPLE_SNR: f64 = 0.15;
+/// Criterion 2's floor on the example spread itself, for a posterior whose σ collapsed.
+pub const MIN_EXAMPLE_SPREAD_FLOOR: f64 = 0.01;
 
 /// A fixed set of probe images: the examples, then agent frames.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -117,16 +125,28 @@ impl EncoderReport {
             .fold(f64::INFINITY, f64::min)
     }
 
-    /// Whether this measurement passes the criterion: every convolution keeps
-    /// [`MIN_CONV_CHANNEL_FRACTION`] of its channels, `enc_fc1` [`MIN_FC_UNIT_FRACTION`] of its
-    /// units, and the example spread is at least [`MIN_EXAMPLE_SPREAD`].
-    pub fn alive(&self) -> bool {
+    /// Whether the layers keep their channels: every convolution
+    /// [`MIN_CONV_CHANNEL_FRACTION`] of them, `enc_fc1` [`MIN_FC_UNIT_FRACTION`] of its units.
+    fn channels_alive(&self) -> bool {
         let (fc, convs) = self
             .channel_fractions
             .split_last()
             .expect("the encoder has ReLU layers");
-        convs.iter().all(|&c| c >= MIN_CONV_CHANNEL_FRACTION)
-            && *fc >= MIN_FC_UNIT_FRACTION
-            && self.example_spread >= MIN_EXAMPLE_SPREAD
+        convs.iter().all(|&c| c >= MIN_CONV_CHANNEL_FRACTION) && *fc >= MIN_FC_UNIT_FRACTION
+    }
+
+    /// Whether this measurement passes the criterion in force (criterion 2): the channels
+    /// live, and the example spread at least [`MIN_EXAMPLE_SNR`] × the mean σ and at least
+    /// [`MIN_EXAMPLE_SPREAD_FLOOR`].
+    pub fn alive(&self) -> bool {
+        self.channels_alive()
+            && self.example_spread >= MIN_EXAMPLE_SNR * self.mean_sigma
+            && self.example_spread >= MIN_EXAMPLE_SPREAD_FLOOR
+    }
+
+    /// Criterion 1 (the ablation's round 1): the channels live and the example spread at
+    /// least [`MIN_EXAMPLE_SPREAD`], whatever σ.
+    pub fn alive_by_spread(&self) -> bool {
+        self.channels_alive() && self.example_spread >= MIN_EXAMPLE_SPREAD
     }
 }

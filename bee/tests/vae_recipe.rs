@@ -302,3 +302,34 @@ fn probe_reads_channels_and_spreads() {
     assert!(r.example_spread < 1e-5, "{r:?}");
     assert!(r.frame_spread > 0.0);
 }
+
+/// Criterion 2 reads the example spread relative to σ, with a floor; criterion 1 reads it
+/// alone. The figures are the ablation's: `drawer/A9-s1` (0.0464 at σ 0.0616) lives by 2 and
+/// fails 1; `drawer/A5-s1` (0.0107 at σ 0.46) dies by both; a posterior whose σ collapsed
+/// passes the ratio, and the floor (0.01) catches it.
+#[test]
+fn criterion_two_reads_the_spread_against_sigma() {
+    let report = |spread: f64, sigma: f64| EncoderReport {
+        channel_fractions: vec![0.5; 9],
+        element_fractions: vec![0.3; 9],
+        mean_sigma: sigma,
+        example_spread: spread,
+        frame_spread: spread,
+        centroid_gap: 1.0,
+    };
+    let a9 = report(0.0464, 0.0616);
+    assert!(a9.alive() && !a9.alive_by_spread());
+    let a5 = report(0.0107, 0.46);
+    assert!(!a5.alive() && !a5.alive_by_spread());
+    let live = report(0.12, 0.3);
+    assert!(live.alive() && live.alive_by_spread());
+    // 0.15 × σ exactly passes; just under fails.
+    assert!(report(0.15 * 0.4, 0.4).alive());
+    assert!(!report(0.15 * 0.4 - 1e-6, 0.4).alive());
+    // A collapsed σ: the ratio is large, the floor fails it.
+    assert!(!report(0.009, 0.004).alive());
+    // Channels still count: one dead convolution fails both criteria.
+    let mut dead = report(0.12, 0.3);
+    dead.channel_fractions[1] = 0.2;
+    assert!(!dead.alive() && !dead.alive_by_spread());
+}

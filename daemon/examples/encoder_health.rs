@@ -102,7 +102,7 @@ fn main() -> Result<()> {
         .chain(layers.map(|l| format!("el_{l}")))
         .collect();
     println!(
-        "episode,vae_loss,{},mean_sigma,example_spread,frame_spread,centroid_gap,alive",
+        "episode,vae_loss,{},mean_sigma,example_spread,frame_spread,centroid_gap,alive,alive_snr",
         cols.join(",")
     );
     let step = cfg.vae_step();
@@ -132,7 +132,7 @@ fn main() -> Result<()> {
                     .join(",")
             };
             println!(
-                "{k},{:.4},{},{},{:.4},{:.4},{:.4},{:.4},{}",
+                "{k},{:.4},{},{},{:.4},{:.4},{:.4},{:.4},{},{}",
                 losses / cfg.updates_per_episode as f64,
                 f(&rep.channel_fractions),
                 f(&rep.element_fractions),
@@ -140,6 +140,7 @@ fn main() -> Result<()> {
                 rep.example_spread,
                 rep.frame_spread,
                 rep.centroid_gap,
+                rep.alive_by_spread() as u8,
                 rep.alive() as u8
             );
         }
