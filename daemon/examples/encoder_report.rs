@@ -5,10 +5,12 @@
 //! cargo run --release -p daemon --example encoder_report -- docs/results/encoder
 //! ```
 //!
-//! Prints a markdown table (per domain, arm and precision: which seeds pass the criterion of
-//! docs/results/encoder/README.md, and each seed's readings at the last probe) and draws
-//! `<domain>-example-spread.png` per domain: the example spread per arm, the mean over seeds
-//! with the seeds' range as a band, on a log axis.
+//! Prints a markdown table (per domain, arm and precision: which seeds pass criterion 1 and
+//! criterion 2 of docs/results/encoder/README.md, and each seed's readings at the last probe)
+//! and draws, per domain, `<domain>-example-spread.png` (criterion 1's reading) and
+//! `<domain>-example-snr.png` (criterion 2's: the example spread over the mean σ): per arm the
+//! mean over seeds with the seeds' range as a band, on a log axis. Criterion 2 is computed
+//! from each row's channels, spread and σ, so replays written before it existed are judged too.
 use anyhow::{Context, Result};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -20,7 +22,24 @@ struct Row {
     fc: f64,
     sigma: f64,
     example_spread: f64,
+    /// Criterion 1, as the replay judged it.
     alive: bool,
+}
+
+impl Row {
+    /// Criterion 2 (`bee::probe::EncoderReport::alive`), from the row's readings.
+    fn alive_snr(&self) -> bool {
+        use bee::probe::*;
+        self.min_conv >= MIN_CONV_CHANNEL_FRACTION
+            && self.fc >= MIN_FC_UNIT_FRACTION
+            && self.example_spread >= MIN_EXAMPLE_SNR * self.sigma
+            && self.example_spread >= MIN_EXAMPLE_SPREAD_FLOOR
+    }
+
+    /// Criterion 2's reading: the example spread over the mean σ.
+    fn snr(&self) -> f64 {
+        self.example_spread / self.sigma
+    }
 }
 
 fn read(path: &Path) -> Result<Vec<Row>> {
@@ -53,12 +72,20 @@ fn read(path: &Path) -> Result<Vec<Row>> {
     Ok(rows)
 }
 
-/// The criterion: alive at every probe in the last third of the replay.
-fn passes(rows: &[Row]) -> bool {
+/// A criterion on a replay: alive at every probe in its last third.
+fn passes(rows: &[Row], alive: fn(&Row) -> bool) -> bool {
     let last = rows.last().map_or(0.0, |r| r.episode);
     let from = (last + 1.0) * 2.0 / 3.0;
     let judged: Vec<&Row> = rows.iter().filter(|r| r.episode >= from).collect();
-    !judged.is_empty() && judged.iter().all(|r| r.alive)
+    !judged.is_empty() && judged.iter().all(|r| alive(r))
+}
+
+fn c1(r: &Row) -> bool {
+    r.alive
+}
+
+fn c2(r: &Row) -> bool {
+    r.alive_snr()
 }
 
 fn main() -> Result<()> {
@@ -90,18 +117,28 @@ fn main() -> Result<()> {
                 .insert(seed.parse()?, read(&f)?);
         }
     }
-    println!("| domain | arm, precision | seeds passing | per seed at the last probe: example spread / lowest conv channel fraction / enc_fc1 units / mean σ |");
-    println!("|---|---|---|---|");
+    println!("| domain | arm, precision | seeds passing criterion 1 | criterion 2 | per seed at the last probe: example spread / spread÷σ / lowest conv channel fraction / enc_fc1 units / mean σ |");
+    println!("|---|---|---|---|---|");
     for ((domain, arm), seeds) in &runs {
-        let pass = seeds.values().filter(|r| passes(r)).count();
+        let count = |c: fn(&Row) -> bool| seeds.values().filter(|r| passes(r, c)).count();
         let per: Vec<String> = seeds
             .iter()
             .map(|(s, r)| {
                 let l = r.last().expect("a replay has rows");
+                let fails: Vec<&str> = [(c1 as fn(&Row) -> bool, "1"), (c2, "2")]
+                    .into_iter()
+                    .filter(|(c, _)| !passes(r, *c))
+                    .map(|(_, n)| n)
+                    .collect();
                 format!(
-                    "s{s}{} {:.4} / {:.2} / {:.2} / {:.2}",
-                    if passes(r) { "" } else { " (fails)" },
+                    "s{s}{} {:.4} / {:.2} / {:.2} / {:.2} / {:.2}",
+                    if fails.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" (fails {})", fails.join(", "))
+                    },
                     l.example_spread,
+                    l.snr(),
                     l.min_conv,
                     l.fc,
                     l.sigma
@@ -109,58 +146,64 @@ fn main() -> Result<()> {
             })
             .collect();
         println!(
-            "| {domain} | {arm} | {pass} of {} | {} |",
-            seeds.len(),
-            per.join("; ")
+            "| {domain} | {arm} | {} of {n} | {} of {n} | {} |",
+            count(c1),
+            count(c2),
+            per.join("; "),
+            n = seeds.len(),
         );
     }
     let domains: Vec<String> = runs.keys().map(|(d, _)| d.clone()).collect();
+    let readings: [(&str, &str, fn(&Row) -> f64); 2] = [
+        ("example-spread", "example spread", |r| r.example_spread),
+        ("example-snr", "example spread ÷ mean σ", Row::snr),
+    ];
     for domain in domains.iter().collect::<std::collections::BTreeSet<_>>() {
-        let mut series = Vec::new();
-        let mut bands = Vec::new();
-        for ((d, arm), seeds) in &runs {
-            if d != domain {
-                continue;
+        for (file, what, read) in readings {
+            let mut series = Vec::new();
+            let mut bands = Vec::new();
+            for ((d, arm), seeds) in &runs {
+                if d != domain {
+                    continue;
+                }
+                let n = seeds.values().map(Vec::len).min().unwrap_or(0);
+                let mut pts = Vec::new();
+                let mut band = Vec::new();
+                for i in 0..n {
+                    let v: Vec<f64> = seeds.values().map(|r| read(&r[i]).max(1e-5)).collect();
+                    let x = seeds.values().next().expect("one seed")[i].episode;
+                    let mean = v.iter().sum::<f64>() / v.len() as f64;
+                    let (lo, hi) = v
+                        .iter()
+                        .fold((f64::INFINITY, 0.0f64), |(a, b), &y| (a.min(y), b.max(y)));
+                    pts.push((x, mean));
+                    band.push((x, lo, hi));
+                }
+                series.push(plot::Series {
+                    label: format!("{arm} ({} seeds)", seeds.len()),
+                    points: pts,
+                });
+                bands.push(band);
             }
-            let n = seeds.values().map(Vec::len).min().unwrap_or(0);
-            let mut pts = Vec::new();
-            let mut band = Vec::new();
-            for i in 0..n {
-                let v: Vec<f64> = seeds
-                    .values()
-                    .map(|r| r[i].example_spread.max(1e-5))
-                    .collect();
-                let x = seeds.values().next().expect("one seed")[i].episode;
-                let mean = v.iter().sum::<f64>() / v.len() as f64;
-                let (lo, hi) = v
-                    .iter()
-                    .fold((f64::INFINITY, 0.0f64), |(a, b), &y| (a.min(y), b.max(y)));
-                pts.push((x, mean));
-                band.push((x, lo, hi));
-            }
-            series.push(plot::Series {
-                label: format!("{arm} ({} seeds)", seeds.len()),
-                points: pts,
-            });
-            bands.push(band);
+            let path = root.join(format!("{domain}-{file}.png"));
+            let title = format!("{domain}: {what} in the VAE-only replay, lr 1e-3");
+            let y_label = format!("{what} (mean over seeds, band: range)");
+            plot::line_chart_with_bands(
+                &path,
+                &plot::Chart {
+                    title: &title,
+                    x_label: "episode",
+                    y_label: &y_label,
+                    log_y: true,
+                    integer_x: true,
+                    markers: &[(39.5, "last third judged from here".to_string())],
+                    ..Default::default()
+                },
+                &series,
+                &bands,
+            )?;
+            eprintln!("wrote {}", path.display());
         }
-        let path = root.join(format!("{domain}-example-spread.png"));
-        let title = format!("{domain}: example spread in the VAE-only replay, lr 1e-3");
-        plot::line_chart_with_bands(
-            &path,
-            &plot::Chart {
-                title: &title,
-                x_label: "episode",
-                y_label: "example spread (mean over seeds, band: range)",
-                log_y: true,
-                integer_x: true,
-                markers: &[(39.5, "last third judged from here".to_string())],
-                ..Default::default()
-            },
-            &series,
-            &bands,
-        )?;
-        eprintln!("wrote {}", path.display());
     }
     Ok(())
 }
