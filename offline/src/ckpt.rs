@@ -48,8 +48,13 @@ pub struct Meta<C> {
     pub format: u32,
     /// The model's settings.
     pub config: C,
-    /// The dataset version it was trained on (None for a reward model from PNG folders).
+    /// The dataset version it was trained on (None for a reward model from PNG folders); the
+    /// first of them when it was trained on several.
     pub dataset: Option<DatasetRef>,
+    /// The other dataset versions it was trained on, when several (SV2P on a method's seeds
+    /// plus random data, as the paper trains it).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub more_datasets: Vec<DatasetRef>,
     /// What the labels were (reward models), e.g. "success of open-drawer".
     pub labels: Option<String>,
     /// Training figures.

@@ -144,9 +144,11 @@ struct DataArgs {
     data_dir: PathBuf,
     /// Dataset and version: NAME (the CURRENT version) or NAME@vN, e.g. drawer-bee@v3
     /// (v3 and v000003 are the same version); or the path of a version folder made by
-    /// `beed pull` (then --data-dir is not used).
-    #[arg(long)]
-    dataset: String,
+    /// `beed pull` (then --data-dir is not used). Repeat it to train on the union, e.g. a
+    /// method's three seeds plus a random dataset of half their episodes (the paper's recipe);
+    /// each contributes its last episodes to the validation split, in proportion to its size.
+    #[arg(long, required = true)]
+    dataset: Vec<String>,
 }
 
 /// How to compute.
@@ -232,9 +234,13 @@ fn train_sv2p_cmd(a: TrainSv2p) -> Result<()> {
     refuse_overwrite(&a.out, a.force)?;
     let threads = bee::set_torch_threads(a.compute.threads);
     let device = bee::select_device(a.compute.device)?;
-    let arg: DatasetArg = a.data.dataset.parse()?;
-    let reader = arg.open(&a.data.data_dir)?;
-    let action_dim = reader.spec().action_dim() as i64;
+    let mut readers = Vec::new();
+    for d in &a.data.dataset {
+        let arg: DatasetArg = d.parse()?;
+        let reader = arg.open(&a.data.data_dir)?;
+        readers.push((arg.name, reader));
+    }
+    let action_dim = readers[0].1.spec().action_dim() as i64;
     let mut cfg = Sv2pConfig::preset(&a.preset, action_dim)
         .with_context(|| format!("unknown --preset '{}': use cpu or paper", a.preset))?;
     if let Some(n) = a.iterations {
@@ -248,16 +254,33 @@ fn train_sv2p_cmd(a: TrainSv2p) -> Result<()> {
     if let Some(b) = a.batch {
         cfg.batch = b;
     }
-    let seqs = Sequences::load(&reader, &arg.name, cfg.seq_len())?;
+    let mut seqs: Option<Sequences> = None;
+    let mut refs = Vec::new();
+    for (name, reader) in &readers {
+        let part = Sequences::load(reader, name, cfg.seq_len())?;
+        match seqs.as_mut() {
+            None => seqs = Some(part),
+            Some(s) => s.append(part, name)?,
+        }
+        refs.push(DatasetRef::of(name, reader));
+    }
+    let seqs = seqs.expect("clap requires one --dataset");
+    let domains: std::collections::BTreeSet<_> = refs.iter().map(|r| &r.domain).collect();
+    if domains.len() > 1 {
+        bail!("the datasets come from different domains ({domains:?}): train one model per domain");
+    }
     let holdout = a.holdout_episodes.unwrap_or(if seqs.episodes() >= 10 {
         seqs.episodes() / 10
     } else {
         0
     });
-    let dref = DatasetRef::of(&arg.name, &reader);
+    let names: Vec<String> = refs
+        .iter()
+        .map(|r| format!("{}@{}", r.name, r.version))
+        .collect();
     eprintln!(
-        "training SV2P ({} preset) on {}@{}: {} episodes ({} held out), {} windows of {} frames, {} iterations",
-        cfg.preset, dref.name, dref.version, seqs.episodes(), holdout, seqs.windows(), cfg.seq_len(), cfg.iterations
+        "training SV2P ({} preset) on {}: {} episodes ({:?} per dataset, {} held out), {} windows of {} frames, {} iterations",
+        cfg.preset, names.join(" + "), seqs.episodes(), seqs.parts(), holdout, seqs.windows(), cfg.seq_len(), cfg.iterations
     );
     let opts = TrainOptions {
         seed: a.compute.seed,
@@ -268,7 +291,7 @@ fn train_sv2p_cmd(a: TrainSv2p) -> Result<()> {
         precision: resolve(a.compute.precision, a.compute.device),
     };
     let trained = train_sv2p(&seqs, &cfg, &opts)?;
-    save_sv2p(&a.out, &trained, dref)?;
+    save_sv2p(&a.out, &trained, refs)?;
     let v = trained.validation;
     println!(
         "trained in {:.1} s; validation mse {:.5} vs copy-last-frame {:.5} ({} windows); checkpoint {}",

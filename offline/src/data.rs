@@ -150,6 +150,8 @@ pub struct Sequences {
     pub seq_len: usize,
     /// Where the windows may start: (episode, first frame).
     starts: Vec<(usize, usize)>,
+    /// Episodes per loaded dataset, in load order (one entry unless [`Sequences::append`]ed).
+    parts: Vec<usize>,
 }
 
 /// Refuses to hold more than this many bytes of frames in memory; bigger datasets need a
@@ -203,12 +205,37 @@ impl Sequences {
             )));
         }
         Ok(Sequences {
+            parts: vec![episodes.len()],
             episodes,
             image_size: spec.image.width as usize,
             action_dim: spec.action_dim(),
             seq_len,
             starts,
         })
+    }
+
+    /// Adds the episodes of another dataset (`name` in errors), which must have the same frame
+    /// size, action size and window length.
+    pub fn append(&mut self, other: Sequences, name: &str) -> Result<()> {
+        let (a, b) = (
+            (self.image_size, self.action_dim, self.seq_len),
+            (other.image_size, other.action_dim, other.seq_len),
+        );
+        if a != b {
+            return Err(OfflineError::Incompatible {
+                name: name.to_string(),
+                problem: format!(
+                    "its frames, actions and windows are {b:?} (side, action size, frames), the \
+                     datasets before it {a:?}: train on datasets of one camera and robot"
+                ),
+            });
+        }
+        let k0 = self.episodes.len();
+        self.starts
+            .extend(other.starts.into_iter().map(|(k, s)| (k + k0, s)));
+        self.episodes.extend(other.episodes);
+        self.parts.extend(other.parts);
+        Ok(())
     }
 
     /// Number of distinct windows.
@@ -221,11 +248,40 @@ impl Sequences {
         self.episodes.len()
     }
 
-    /// Window indexes split by episode: the last `holdout` episodes' windows form the second
-    /// list (validation), the others the first (training).
+    /// Window indexes split by episode: `holdout` episodes' windows form the second list
+    /// (validation), the others the first (training). The held-out episodes are the last ones
+    /// of each loaded dataset, in proportion to its size, so that a union of a method's data and
+    /// random data is validated on both.
     pub fn split(&self, holdout: usize) -> (Vec<usize>, Vec<usize>) {
-        let first_held = self.episodes.len().saturating_sub(holdout);
-        (0..self.starts.len()).partition(|&i| self.starts[i].0 < first_held)
+        let total = self.episodes.len();
+        let holdout = holdout.min(total);
+        let mut share: Vec<usize> = self
+            .parts
+            .iter()
+            .map(|&n| holdout * n / total.max(1))
+            .collect();
+        // What flooring left over goes to the first datasets that still have episodes.
+        let mut left = holdout - share.iter().sum::<usize>();
+        for (h, &n) in share.iter_mut().zip(&self.parts) {
+            if left > 0 && *h < n {
+                *h += 1;
+                left -= 1;
+            }
+        }
+        let mut held = vec![false; total];
+        let mut start = 0;
+        for (&n, &h) in self.parts.iter().zip(&share) {
+            held[start + n - h..start + n]
+                .iter_mut()
+                .for_each(|x| *x = true);
+            start += n;
+        }
+        (0..self.starts.len()).partition(|&i| !held[self.starts[i].0])
+    }
+
+    /// Episodes per loaded dataset, in load order.
+    pub fn parts(&self) -> &[usize] {
+        &self.parts
     }
 
     /// Window `i` of [`Self::windows`]: frames `[T,3,S,S]` in [0, 1] and actions `[T,A]`.

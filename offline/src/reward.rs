@@ -334,6 +334,7 @@ pub fn save_reward(
         format: ckpt::FORMAT,
         config: cfg.clone(),
         dataset,
+        more_datasets: Vec::new(),
         labels: Some(format!(
             "{}; {} positives, {} negatives; held-out balanced accuracy {:.3}",
             set.description,

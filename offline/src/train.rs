@@ -246,12 +246,14 @@ pub struct Sv2pExtra {
 }
 
 /// Saves a trained SV2P into `out`: weights, `model.json`, `loss.csv` and `loss.png`.
-pub fn save_sv2p(out: &Path, t: &Trained, dataset: DatasetRef) -> Result<()> {
+pub fn save_sv2p(out: &Path, t: &Trained, datasets: Vec<DatasetRef>) -> Result<()> {
+    let mut datasets = datasets.into_iter();
     let meta = Meta {
         kind: "sv2p".into(),
         format: ckpt::FORMAT,
         config: t.model.cfg.clone(),
-        dataset: Some(dataset),
+        dataset: datasets.next(),
+        more_datasets: datasets.collect(),
         labels: None,
         training: t.info.clone(),
         written_by: format!("bee-offline {}", env!("CARGO_PKG_VERSION")),
