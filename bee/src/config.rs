@@ -221,10 +221,10 @@ pub struct BeeConfig {
     pub vae_decoder_last_relu: bool,
     /// Crop offsets per frame (ours) or per batch (the released code).
     pub crop_offsets: CropOffsets,
-    /// Unset: the posterior's σ starts wherever the initialisation puts it (near 1 under tch's).
-    /// `s`: it starts at `s` for every input (zero weights and a matching bias in the spread
+    /// 0: the posterior's σ starts wherever the initialisation puts it (near 1 under tch's).
+    /// `s > 0`: it starts at `s` for every input (zero weights and a matching bias in the spread
     /// half of `enc_fc2`). Neither the paper nor the released code sets it.
-    pub vae_init_sigma: Option<f64>,
+    pub vae_init_sigma: f64,
     /// Dynamics models in the Disagreement ensemble.
     pub disagreement_models: usize,
     /// SMM latent-VAE code size.
@@ -292,7 +292,7 @@ impl BeeConfig {
             vae_init: VaeInit::Tch,
             vae_decoder_last_relu: true,
             crop_offsets: CropOffsets::PerFrame,
-            vae_init_sigma: None,
+            vae_init_sigma: 0.0,
             disagreement_models: 5,
             smm_code: 100,
             smm_beta: 0.5,
@@ -412,7 +412,8 @@ impl BeeConfig {
                 ));
             }
         }
-        if let Some(s) = self.vae_init_sigma {
+        let s = self.vae_init_sigma;
+        if s != 0.0 {
             let (lo, hi) = match self.vae_posterior {
                 PosteriorHead::LogVar => (0.0, f64::INFINITY),
                 PosteriorHead::BoundedLogVar => {
@@ -422,7 +423,8 @@ impl BeeConfig {
             };
             if s.is_nan() || s <= lo || s >= hi {
                 return Err(format!(
-                    "vae_init_sigma = {s} is outside the {:?} head's range ({lo:.3e}, {hi:.3e})",
+                    "vae_init_sigma = {s} is outside the {:?} head's range ({lo:.3e}, {hi:.3e}); \
+                     0 leaves σ as the initialisation puts it",
                     self.vae_posterior
                 ));
             }

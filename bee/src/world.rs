@@ -205,8 +205,8 @@ impl WorldModel {
     ) -> Self {
         let vae = Trained::new(device, cfg.vae_lr.unwrap_or(cfg.lr), |p| {
             let mut vae = Vae::build(p, cfg.latent, kind, cfg.vae_recipe(), cfg.vae_init);
-            if let Some(s) = cfg.vae_init_sigma {
-                vae.start_sigma(s);
+            if cfg.vae_init_sigma > 0.0 {
+                vae.start_sigma(cfg.vae_init_sigma);
             }
             vae
         });

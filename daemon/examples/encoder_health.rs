@@ -19,23 +19,25 @@ use tch::{Device, Kind};
 
 /// The `[bee]` settings of each named arm (docs/results/encoder/README.md). Each names its loss,
 /// so that an arm means the same whatever the preset's default loss is.
-fn arm(name: &str) -> &str {
-    match name {
+fn arm(name: &str) -> String {
+    let own = match name {
         "A0" => "vae_loss = \"paper\"",
         "A1" => "vae_loss = \"paper\"\nvae_posterior = \"sigma\"\nvae_init = \"torch\"",
         "A2" => "vae_loss = \"paper\"\nvae_posterior = \"sigma\"",
         "A3" => "vae_loss = \"paper\"\nvae_posterior = \"bounded_log_var\"\nvae_init = \"torch\"",
         "A4" => "vae_loss = \"released\"",
         "A5" => "vae_loss = \"paper_per_pixel\"",
-        "A7" => "vae_loss = \"paper_per_pixel\"\nvae_posterior = \"sigma\"\nvae_init = \"torch\"",
-        "A8" => "vae_loss = \"paper_per_pixel\"\nvae_decoder_last_relu = false",
-        "A9" => "vae_loss = \"paper_per_pixel\"\nvae_init_sigma = 0.1",
         "A6" => {
             "vae_posterior = \"sigma\"\nvae_init = \"torch\"\nvae_loss = \"released\"\n\
              vae_decoder_last_relu = false\ncrop_offsets = \"per_batch\""
         }
-        other => other,
-    }
+        "A7" => "vae_loss = \"paper_per_pixel\"\nvae_posterior = \"sigma\"\nvae_init = \"torch\"",
+        "A8" => "vae_loss = \"paper_per_pixel\"\nvae_decoder_last_relu = false",
+        "A9" => return "vae_loss = \"paper_per_pixel\"\nvae_init_sigma = 0.1".into(),
+        other => return other.into(),
+    };
+    // Every arm but A9 leaves σ where the initialisation puts it, whatever the default.
+    format!("{own}\nvae_init_sigma = 0.0")
 }
 
 fn main() -> Result<()> {
@@ -50,7 +52,7 @@ fn main() -> Result<()> {
     let every: usize = flag("--every").map_or(Ok(5), |s| s.parse())?;
     let bf16 = a.iter().any(|x| x == "--bf16");
     let mut cfg: bee::BeeConfig =
-        toml::from_str(arm(&a[4])).with_context(|| format!("arm {:?}", a[4]))?;
+        toml::from_str(&arm(&a[4])).with_context(|| format!("arm {:?}", a[4]))?;
     if let Some(lr) = flag("--lr") {
         cfg.vae_lr = Some(lr.parse().context("--lr")?);
     }

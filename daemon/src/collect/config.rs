@@ -21,6 +21,13 @@ pub const MAX_EXAMPLES: usize = 10_000;
 /// The largest camera side, pixels.
 pub const MAX_IMAGE_SIDE: u32 = 512;
 
+/// The `[bee]` settings every new run records in its `config.toml`, whatever it set.
+pub const RECORDED_RECIPE_KEYS: [&str; 2] = ["vae_loss", "vae_init_sigma"];
+
+/// What the builds that did not record [`RECORDED_RECIPE_KEYS`] ran: a run they started
+/// resumes with these.
+const UNRECORDED_RECIPE: [(&str, &str); 2] = [("vae_loss", "\"paper\""), ("vae_init_sigma", "0.0")];
+
 /// Why a robot run without example photos is refused.
 pub const ROBOT_NEEDS_PHOTOS: &str = "a robot run needs example photos: set examples_dir to a \
      folder of PNGs, or example_set to a set uploaded with POST /v1/example-sets";
@@ -98,6 +105,22 @@ impl RunConfig {
     pub fn from_toml(text: &str) -> Result<Self> {
         let cfg: RunConfig =
             toml::from_str(text).context("the run config is not valid TOML for a run")?;
+        Ok(cfg)
+    }
+
+    /// Parses a run's stored `config.toml` (written by [`RunConfig::resolve`]): settings an
+    /// older build did not record are filled with what that build ran, so a resume never
+    /// switches recipe.
+    pub fn from_stored_toml(text: &str) -> Result<Self> {
+        let mut cfg = Self::from_toml(text)?;
+        for (k, v) in UNRECORDED_RECIPE {
+            if !cfg.bee.contains_key(k) {
+                let v: toml::Value = toml::from_str(&format!("v = {v}"))
+                    .map(|t: toml::Table| t["v"].clone())
+                    .expect("a TOML value");
+                cfg.bee.insert(k.into(), v);
+            }
+        }
         Ok(cfg)
     }
 
@@ -236,6 +259,14 @@ impl RunConfig {
             "precision".into(),
             toml::Value::String(p.precision.as_str().into()),
         );
+        // The VAE recipe is recorded too, so that a later build's default never changes a run
+        // that resumes (the encoder ablation chose these; docs/results/encoder/README.md).
+        let recipe = toml::Table::try_from(&bee).expect("a BeeConfig serialises");
+        for k in RECORDED_RECIPE_KEYS {
+            if let Some(v) = recipe.get(k) {
+                self.bee.insert(k.to_string(), v.clone());
+            }
+        }
         if self.run_id.is_empty() {
             self.run_id = format!(
                 "{}-{}-{}-s{}",
@@ -331,6 +362,24 @@ mod tests {
             ("blocks-bee", "7-blocks-bee-s0")
         );
         assert_eq!(c.task, "explore the pink block");
+    }
+
+    /// A new run records its VAE recipe; one an older build started (no such keys) resumes
+    /// with what that build ran, whatever today's default.
+    #[test]
+    fn the_vae_recipe_is_recorded_and_old_runs_keep_theirs() {
+        let mut c = RunConfig::from_toml("[bee]\nvae_loss = \"released\"").unwrap();
+        c.resolve(0).unwrap();
+        let stored = toml::to_string(&c).unwrap();
+        let back = RunConfig::from_stored_toml(&stored).unwrap();
+        assert_eq!(back.bee["vae_loss"].as_str(), Some("released"));
+        assert!(back.bee.contains_key("vae_init_sigma"), "{stored}");
+        assert_eq!(back.bee_config().unwrap(), c.bee_config().unwrap());
+        let old =
+            RunConfig::from_stored_toml("domain = \"door\"\n[bee]\nprecision = \"fp32\"").unwrap();
+        let b = old.bee_config().unwrap();
+        assert_eq!(b.vae_loss, bee::config::VaeLossKind::Paper);
+        assert_eq!(b.vae_init_sigma, 0.0);
     }
 
     #[test]

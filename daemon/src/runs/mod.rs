@@ -253,7 +253,7 @@ impl RunDir {
     pub fn config(&self) -> Result<RunConfig> {
         let p = self.path.join("config.toml");
         let text = fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
-        RunConfig::from_toml(&text).with_context(|| format!("in {}", p.display()))
+        RunConfig::from_stored_toml(&text).with_context(|| format!("in {}", p.display()))
     }
 
     /// The stored state, if any.
