@@ -5,7 +5,8 @@ mod args;
 
 use args::{BenchCommand, Cli, CollectArgs, Command, FakeBridgeArgs};
 use clap::Parser;
-use daemon::collect::{self, config::RunConfig, control::RunControl, RunEvent};
+use daemon::collect::{self, control::RunControl, RunEvent};
+use daemon::runs::config::RunConfig;
 use daemon::runs::{self, RunDir};
 use std::process::ExitCode;
 

@@ -1,7 +1,8 @@
 //! Real collection runs with the `tiny` preset: real MuJoCo, real libtorch, real files.
 
-use daemon::collect::{self, config::RunConfig, control::RunControl};
+use daemon::collect::{self, control::RunControl};
 use daemon::location::DataDir;
+use daemon::runs::config::RunConfig;
 use daemon::runs::{RunDir, RunStatus};
 use schema::{DatasetReader, VersionSel};
 use std::process::Command;

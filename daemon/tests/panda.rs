@@ -2,8 +2,9 @@
 //! injected fault leads to its documented behaviour (retry, recover, or pause with a reason),
 //! and robot runs commit datasets that verify, without losing a committed episode.
 
-use daemon::collect::{self, config::RunConfig, control::RunControl};
+use daemon::collect::{self, control::RunControl};
 use daemon::location::DataDir;
+use daemon::runs::config::RunConfig;
 use daemon::runs::{RunDir, RunStatus};
 use robot::fake::{self, FakeBridge, FakeConfig, Faults};
 use robot::{PandaEnv, RobotConfig};

@@ -101,7 +101,7 @@ pub fn for_run(
         Some(d) => load_dir(d, w, h)?,
         None => match backend.sim() {
             Some(env) => generate(env, k, seed, style)?,
-            None => bail!(super::config::ROBOT_NEEDS_PHOTOS),
+            None => bail!(crate::runs::config::ROBOT_NEEDS_PHOTOS),
         },
     };
     save(&set, saved, w as usize, h as usize)?;

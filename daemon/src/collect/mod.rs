@@ -7,7 +7,6 @@
 //! save the run state. A crash anywhere loses at most the episode in flight.
 
 pub mod backend;
-pub mod config;
 pub mod control;
 pub mod episode;
 pub mod examples;
@@ -15,6 +14,7 @@ pub mod metrics;
 pub mod strip;
 
 use crate::location::DataDir;
+use crate::runs::config::RunConfig;
 use crate::runs::{now_unix, RunDir, RunState, RunStatus};
 use anyhow::{anyhow, Context, Result};
 use bee::{EpisodeData, Explorer, Replay};
@@ -224,7 +224,7 @@ pub fn run(
 fn run_inner(
     data: &DataDir,
     run: &RunDir,
-    cfg: &config::RunConfig,
+    cfg: &RunConfig,
     control: &RunControl,
     on_event: &mut dyn FnMut(&RunEvent),
     state: &mut RunState,
@@ -494,7 +494,7 @@ fn run_inner(
 }
 
 /// The legend label of a run's charts: method and domain.
-pub fn chart_label(cfg: &config::RunConfig) -> String {
+pub fn chart_label(cfg: &RunConfig) -> String {
     format!("{} ({})", cfg.method.as_str(), cfg.domain)
 }
 

@@ -10,13 +10,14 @@
 //! local folder becomes new prefix + pointer). A collector rescheduled onto another machine
 //! pulls the folder back and resumes from that checkpoint.
 
+pub mod config;
 mod state;
 
 pub use state::{RunState, RunStatus};
 
-use crate::collect::config::RunConfig;
 use crate::location::DataDir;
 use anyhow::{Context, Result};
+use config::RunConfig;
 use schema::store::Store;
 use std::fs;
 use std::io::Write;

@@ -1,8 +1,8 @@
 //! `state.json`: where a run stands (status, progress, last error), as the collect loop and
 //! `beed serve` both report it.
 
+use super::config::RunConfig;
 use super::now_unix;
-use crate::collect::config::RunConfig;
 use serde::{Deserialize, Serialize};
 
 /// Where a run stands.

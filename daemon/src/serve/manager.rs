@@ -4,8 +4,9 @@
 //! before a run touches anything (several runs may write one dataset: schema/DATASET.md).
 
 use crate::collect::metrics::EpisodeRow;
-use crate::collect::{self, config::RunConfig, control::RunControl, control::StopMode, RunEvent};
+use crate::collect::{self, control::RunControl, control::StopMode, RunEvent};
 use crate::location::DataDir;
+use crate::runs::config::RunConfig;
 use crate::runs::{self, RunDir, RunState, RunStatus};
 use crate::serve::config::DaemonConfig;
 use crate::serve::storage::{self, Downloads};

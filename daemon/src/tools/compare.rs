@@ -7,8 +7,8 @@
 //! and it reports each run's final rate with its 95% Wilson interval and each group's mean ±
 //! standard error over seeds.
 
-use crate::collect::config::RunConfig;
 use crate::collect::metrics::{self, EpisodeRow};
+use crate::runs::config::RunConfig;
 use crate::runs::RunDir;
 use anyhow::{bail, Context, Result};
 use plot::stats::{mean_se, wilson};
@@ -153,7 +153,7 @@ pub fn load_run(data_dir: &Path, arg: &str) -> Result<RunMetrics> {
     )
     .with_context(|| format!("in {}", cfg_path.display()))?;
     let domain = if cfg.robot.is_some() {
-        crate::collect::config::ROBOT_DOMAIN.to_string()
+        crate::runs::config::ROBOT_DOMAIN.to_string()
     } else {
         cfg.domain.clone()
     };

@@ -2,8 +2,8 @@
 
 use super::error::{blocking, ApiError};
 use super::AppState;
-use crate::collect::config::RunConfig;
 use crate::collect::control::StopMode;
+use crate::runs::config::RunConfig;
 use axum::body::Bytes;
 use axum::extract::{Path, Query, State};
 use axum::http::StatusCode;
@@ -32,7 +32,7 @@ pub fn parse_run_config(body: &[u8], data_dir: &std::path::Path) -> Result<RunCo
         let msg = e.inner().to_string();
         ApiError::invalid(field, format!("invalid run config: {msg}"))
     })?;
-    let invalid = |e: crate::collect::config::FieldError| ApiError::invalid(e.field, e.message);
+    let invalid = |e: crate::runs::config::FieldError| ApiError::invalid(e.field, e.message);
     cfg.validate().map_err(invalid)?;
     if cfg.examples_dir.is_some() {
         return Err(ApiError::invalid(
