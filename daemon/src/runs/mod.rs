@@ -10,6 +10,7 @@
 //! local folder becomes new prefix + pointer). A collector rescheduled onto another machine
 //! pulls the folder back and resumes from that checkpoint.
 
+pub mod checkpoint;
 pub mod config;
 mod state;
 
@@ -72,7 +73,7 @@ pub struct RunDir {
 }
 
 /// Key (under a run's prefix) of the pointer to its newest complete checkpoint.
-const CHECKPOINT_POINTER: &str = "checkpoint.json";
+use checkpoint::CHECKPOINT_POINTER;
 
 impl RunDir {
     /// The folder of run `id` under the local `data_dir`.
@@ -176,47 +177,6 @@ impl RunDir {
             }
         }
         Ok(())
-    }
-
-    /// Stores the checkpoint of the working copy (after `episodes_done` episodes) in the bucket:
-    /// its files under a new prefix `checkpoints/<n>/`, then the pointer `checkpoint.json`
-    /// names it, then the previous prefix is deleted. A crash at any point leaves the pointer
-    /// on a complete checkpoint.
-    pub fn push_checkpoint(&self, episodes_done: usize) -> Result<()> {
-        let Some((s, p)) = &self.remote else {
-            return Ok(());
-        };
-        let new = format!("checkpoints/{episodes_done:06}");
-        for e in fs::read_dir(self.checkpoint())? {
-            let e = e?;
-            let name = e.file_name().to_string_lossy().into_owned();
-            let bytes = fs::read(e.path())?;
-            s.put(&format!("{p}/{new}/{name}"), &bytes)?;
-        }
-        let old = self.remote_checkpoint()?;
-        let pointer = serde_json::json!({ "episodes_done": episodes_done, "prefix": new });
-        s.put(
-            &format!("{p}/{CHECKPOINT_POINTER}"),
-            pointer.to_string().as_bytes(),
-        )?;
-        if let Some(old) = old.filter(|o| *o != new) {
-            for o in s.list(&format!("{p}/{old}/"))? {
-                s.delete(&o.key)?;
-            }
-        }
-        Ok(())
-    }
-
-    fn remote_checkpoint(&self) -> Result<Option<String>> {
-        let Some((s, p)) = &self.remote else {
-            return Ok(None);
-        };
-        Ok(match s.get(&format!("{p}/{CHECKPOINT_POINTER}"))? {
-            None => None,
-            Some((b, _)) => serde_json::from_slice::<serde_json::Value>(&b)?["prefix"]
-                .as_str()
-                .map(str::to_string),
-        })
     }
 
     /// Makes the working copy the bucket's run folder (on a new machine, or after another

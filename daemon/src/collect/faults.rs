@@ -1,0 +1,21 @@
+//! Test-only fault injection: each hook aborts the process at one point of the loop, as a
+//! `kill -9` there would, when its variable holds the episode index (`daemon/tests/resume.rs`).
+
+/// `BEED_FAULT_ABORT_AFTER_COMMIT=<i>`: right after episode `i` is committed, before its version
+/// cut, training and checkpoint.
+pub(super) fn after_commit(index: usize) {
+    abort_if("BEED_FAULT_ABORT_AFTER_COMMIT", index);
+}
+
+/// `BEED_FAULT_ABORT_BEFORE_CHECKPOINT=<i>`: after episode `i`'s metrics row, before the
+/// checkpoint that counts it.
+pub(super) fn before_checkpoint(index: usize) {
+    abort_if("BEED_FAULT_ABORT_BEFORE_CHECKPOINT", index);
+}
+
+/// Aborts the process when the variable `var` holds `index`.
+fn abort_if(var: &str, index: usize) {
+    if std::env::var(var).ok().and_then(|v| v.parse().ok()) == Some(index) {
+        std::process::abort();
+    }
+}

@@ -1,0 +1,298 @@
+//! One session of a run: from opening its env, dataset and models (restored where it
+//! stopped) to its last episode, one [`Session::episode`] at a time, then [`Session::finish`]
+//! cuts the final version and saves the run's status.
+
+use super::control::{RunControl, StopMode};
+use super::metrics::{self, EpisodeRow};
+use super::{backend, chart_label, episode, examples, faults, provenance, write_strip, RunEvent};
+use crate::location::DataDir;
+use crate::runs::config::RunConfig;
+use crate::runs::{checkpoint, now_unix, RunDir, RunState, RunStatus};
+use anyhow::{anyhow, Context, Result};
+use bee::{EpisodeData, Explorer, Replay};
+use schema::{Writer, WriterInfo};
+use std::time::Instant;
+
+/// What the loop does after an episode.
+pub(super) enum Flow {
+    /// Go on with the next episode.
+    Next,
+    /// Stop, as the control asked.
+    Stop(StopMode),
+    /// Pause: the robot needs a person.
+    Paused(String),
+}
+
+/// Everything a running run holds.
+pub(super) struct Session<'a> {
+    run: &'a RunDir,
+    cfg: &'a RunConfig,
+    state: &'a mut RunState,
+    env: backend::Backend,
+    writer: Writer,
+    explorer: Explorer,
+    replay: Replay,
+    rows: Vec<EpisodeRow>,
+    config_json: serde_json::Value,
+    /// The first episode this session collects.
+    pub start: usize,
+}
+
+impl<'a> Session<'a> {
+    /// Opens the env, the dataset and the models, and restores the run where it stopped.
+    pub fn open(
+        data: &'a DataDir,
+        run: &'a RunDir,
+        cfg: &'a RunConfig,
+        state: &'a mut RunState,
+    ) -> Result<Self> {
+        let bee_cfg = cfg.bee_config()?;
+        let threads = bee::set_torch_threads(bee_cfg.torch_threads);
+        let mut env = backend::Backend::open(&cfg.domain, &cfg.sim, cfg.robot.as_ref())?;
+        let spec = env.env().spec();
+        let (h, w) = (spec.image.height as usize, spec.image.width as usize);
+        let mut writer = data.open_writer(
+            &cfg.dataset,
+            &spec,
+            WriterInfo::new("beed", env!("CARGO_PKG_VERSION")),
+        )?;
+        let ex = examples::for_run(
+            &mut env,
+            &run.examples(),
+            cfg.examples_dir.as_deref(),
+            cfg.examples,
+            cfg.seed,
+            cfg.example_style,
+        )?;
+        run.push_dir("examples")?;
+        let recent = bee_cfg.recent_episodes;
+        let mut explorer = Explorer::new(bee_cfg, (h, w), spec.action_dim(), ex.frames, cfg.seed)?;
+        state.warning = explorer.precision_warning().map(str::to_string);
+        if let Some(w) = &state.warning {
+            tracing::warn!(run = %cfg.run_id, "{w}");
+        }
+        tracing::info!(
+            run = %cfg.run_id,
+            precision = explorer.precision().as_str(),
+            threads,
+            "models ready"
+        );
+        let replay = Replay::new(recent, h * w * 3, spec.action_dim());
+        let restored =
+            super::resume::restore(data, run, cfg, &mut writer, &mut explorer, state, replay)?;
+        let config_json = serde_json::to_value(cfg)?;
+        state.status = RunStatus::Running;
+        state.episodes_done = restored.start;
+        state.error = None;
+        state.updated_unix = now_unix();
+        run.save_state(state)?;
+        Ok(Self {
+            run,
+            cfg,
+            state,
+            env,
+            writer,
+            explorer,
+            replay: restored.replay,
+            rows: restored.rows,
+            config_json,
+            start: restored.start,
+        })
+    }
+
+    /// Collects, commits and trains on episode `i`, checkpoints, and writes its row.
+    pub fn episode(
+        &mut self,
+        i: usize,
+        control: &RunControl,
+        on_event: &mut dyn FnMut(&RunEvent),
+    ) -> Result<Flow> {
+        let (cfg, run) = (self.cfg, self.run);
+        if let Some(m) = control.mode() {
+            return Ok(Flow::Stop(m));
+        }
+        // E.g. the daemon's free-space reserve: failing here, between episodes, leaves every
+        // committed episode intact (the next open of the dataset publishes any not yet cut).
+        control
+            .preflight()
+            .map_err(|e| anyhow!("before episode {i}: {e}"))?;
+        self.explorer.begin_episode(i as u64);
+        let id = episode::EpisodeIdentity {
+            run_id: &cfg.run_id,
+            method: cfg.method.as_str(),
+            task: &cfg.task,
+            index: i as u64,
+            seed: cfg.seed.wrapping_add(i as u64),
+        };
+        let c = match episode::collect(
+            &mut self.env,
+            &mut self.explorer,
+            &id,
+            cfg.episode_length,
+            control,
+        ) {
+            Ok(Some(c)) => c,
+            Ok(None) => return Ok(Flow::Stop(StopMode::Abandon)),
+            Err(e) => match super::needs_human(&e) {
+                Some(why) => return Ok(Flow::Paused(why)),
+                None => return Err(e),
+            },
+        };
+        let tc = Instant::now();
+        self.writer
+            .commit_episode(&c.episode)
+            .context("committing the episode")?;
+        faults::after_commit(i);
+        // A picture for people: a failure to draw it never stops the run.
+        if let Err(e) = write_strip(run, &c.episode, self.writer.spec()) {
+            tracing::warn!(run = %cfg.run_id, error = %format!("{e:#}"), "could not write last-episode.png");
+        }
+        if (i + 1) % cfg.version_every == 0 {
+            let cut = self.writer.cut_version(provenance(
+                &cfg.run_id,
+                &format!("every {} episodes", cfg.version_every),
+                self.config_json.clone(),
+                Some(cfg.seed),
+            ))?;
+            self.state.last_version = Some(cut.version.to_string());
+            on_event(&RunEvent::Version {
+                version: cut.version.to_string(),
+                new_episodes: cut.new_episodes,
+            });
+        }
+        let commit_s = tc.elapsed().as_secs_f64();
+        let mean_reward =
+            c.episode.steps.iter().map(|s| s.reward).sum::<f32>() / c.episode.len() as f32;
+        if let Some(why) = c.paused {
+            // Committed as truncated; the checkpoint must count it, or a resume would collect
+            // index i again under the same episode uuid.
+            let explorer = &self.explorer;
+            checkpoint::save(run, i + 1, |d| Ok(explorer.save(d)?))?;
+            self.state.episodes_done = i + 1;
+            return Ok(Flow::Paused(why));
+        }
+        self.replay.push(EpisodeData {
+            frames: c.frames,
+            actions: c.actions,
+        });
+        let tt = Instant::now();
+        let stats = self.explorer.train(&self.replay, i + 1);
+        let train_s = tt.elapsed().as_secs_f64();
+        let tk = Instant::now();
+        let explorer = &self.explorer;
+        checkpoint::prepare(run, i + 1, |d| Ok(explorer.save(d)?))?;
+        let checkpoint_s = tk.elapsed().as_secs_f64();
+        let mut row = EpisodeRow {
+            interaction: c.interaction.map(u8::from),
+            moved_released: c.moved_released.map(u8::from),
+            progress_m: c.progress_m,
+            plan_s: c.plan_s,
+            step_s: c.step_s,
+            train_s,
+            commit_s,
+            checkpoint_s,
+            ..EpisodeRow::trained(i, mean_reward, &stats)
+        };
+        self.rows.push(row.clone());
+        row.interaction_rate_100 = metrics::rate_100(&self.rows);
+        *self.rows.last_mut().expect("just pushed") = row.clone();
+        // The row goes in before the checkpoint that counts its episode: a crash between the
+        // two leaves the row ahead of the checkpoint, which the resume drops and collects
+        // again; the other order could leave a checkpointed episode without its row.
+        metrics::append(&run.metrics_csv(), &row)?;
+        run.push("metrics.csv")?;
+        faults::before_checkpoint(i);
+        checkpoint::publish(run, i + 1)?;
+        self.warn_once(i);
+        let is_robot = cfg.robot.is_some();
+        if (i + 1) % 10 == 0 {
+            metrics::write_charts(run, &chart_label(cfg), &self.rows, !is_robot)?;
+        }
+        self.state.episodes_done = i + 1;
+        self.state.interaction_rate_100 = (!is_robot).then_some(row.interaction_rate_100);
+        self.state.updated_unix = now_unix();
+        run.save_state(self.state)?;
+        on_event(&RunEvent::Episode(Box::new(row)));
+        Ok(Flow::Next)
+    }
+
+    /// Each health warning goes to the log once, when it first holds, and stays in state.json.
+    fn warn_once(&mut self, i: usize) {
+        let health = [
+            (
+                self.cfg.method == bee::Method::Bee
+                    && metrics::discriminators_at_chance(&self.rows),
+                metrics::DISCRIMINATORS_AT_CHANCE,
+            ),
+            (metrics::encoder_dead(&self.rows), metrics::ENCODER_DEAD),
+        ];
+        for (holds, msg) in health {
+            if holds
+                && !self
+                    .state
+                    .warning
+                    .as_deref()
+                    .is_some_and(|w| w.contains(msg))
+            {
+                tracing::warn!(run = %self.cfg.run_id, episode = i, "{msg}");
+                self.state.add_warning(msg);
+            }
+        }
+    }
+
+    /// Cuts the final version, draws the charts and saves the run's status: paused (the robot
+    /// needs a person), finished, or stopped.
+    pub fn finish(
+        mut self,
+        paused: Option<String>,
+        stop: Option<StopMode>,
+        on_event: &mut dyn FnMut(&RunEvent),
+    ) -> Result<()> {
+        let (cfg, run) = (self.cfg, self.run);
+        let reason = match (&paused, stop) {
+            (Some(_), _) => "paused: the robot needs a person",
+            (None, Some(_)) => "stop",
+            (None, None) => "end of run",
+        };
+        // A run stopped before its first episode into a new dataset has nothing to publish:
+        // that is a stop, not a failure (cut_version would fail with `Empty`).
+        if self.writer.episode_count()? > 0 {
+            let cut = self.writer.cut_version(provenance(
+                &cfg.run_id,
+                reason,
+                self.config_json,
+                Some(cfg.seed),
+            ))?;
+            if cut.created {
+                on_event(&RunEvent::Version {
+                    version: cut.version.to_string(),
+                    new_episodes: cut.new_episodes,
+                });
+            }
+        }
+        if self.writer.current_version().is_some() {
+            self.state.last_version = self.writer.current_version().map(|v| v.to_string());
+        }
+        if !self.rows.is_empty() {
+            metrics::write_charts(run, &chart_label(cfg), &self.rows, cfg.robot.is_none())?;
+        }
+        if let Some(why) = paused {
+            // Stop the arm before anyone walks up to it (the bridge's watchdog would too).
+            let _ = self.env.stop();
+            tracing::warn!(run = %cfg.run_id, reason = %why, "run paused: the robot needs a person");
+            self.state.status = RunStatus::Paused;
+            self.state.error = Some(format!(
+                "paused: {why}. Committed episodes are safe; resume the run when it is fixed"
+            ));
+        } else {
+            self.state.status = if self.state.episodes_done >= cfg.episodes {
+                RunStatus::Finished
+            } else {
+                RunStatus::Stopped
+            };
+        }
+        self.state.updated_unix = now_unix();
+        run.save_state(self.state)?;
+        Ok(())
+    }
+}
