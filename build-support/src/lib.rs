@@ -78,8 +78,14 @@ pub fn provenance() {
     {
         let git_dir = String::from_utf8_lossy(&top.stdout).trim().to_string();
         if !git_dir.is_empty() {
+            // HEAD names the branch; a commit rewrites the branch's ref file (or packed-refs),
+            // not HEAD: watch the file itself, since a directory's mtime misses a rewrite.
             println!("cargo:rerun-if-changed={git_dir}/HEAD");
-            println!("cargo:rerun-if-changed={git_dir}/refs/heads");
+            println!("cargo:rerun-if-changed={git_dir}/packed-refs");
+            let head = std::fs::read_to_string(format!("{git_dir}/HEAD")).unwrap_or_default();
+            if let Some(r) = head.trim().strip_prefix("ref: ") {
+                println!("cargo:rerun-if-changed={git_dir}/{r}");
+            }
         }
     }
 }

@@ -2,9 +2,9 @@
 # Issue 14's interaction runs, one after another: scripts/interaction/run.sh DATA_DIR RUN...
 # where each RUN is DOMAIN/NAME-sSEED (e.g. blocks/bee-s0, door/smm-released-s1). NAME is one of
 # bee, smm, smm-released, disagreement, random, bee-released-examples, bee-released-disc,
-# bee-every-update; any of these with the suffix -vae-lr (e.g. bee-vae-lr, smm-vae-lr) adds
-# vae_lr = 3e-4, the live-encoder condition of docs/results/README.md that is not in the issue's
-# list. The binary is $BEED (default: $CARGO_TARGET_DIR/release/beed, else target/release/beed);
+# bee-every-update; any of these with the suffixes -a9 (issue 30's VAE recipe A9), -bf16
+# (precision = "bf16") and -vae-lr (vae_lr = 3e-4, the live-encoder condition of
+# docs/results/README.md that is not in the issue's list), in that order, e.g. bee-a9-bf16. The binary is $BEED (default: $CARGO_TARGET_DIR/release/beed, else target/release/beed);
 # a run that already has a folder is resumed with the binary that started it (recorded in
 # DATA_DIR/bin-of/<run-id>), so an interrupted queue is restarted with the same command. When a
 # run finishes, its metrics.csv and config.toml are copied to
@@ -32,8 +32,13 @@ for item in "$@"; do
     out="$out/recollected"
   fi
   if [ -f "$out/metrics.csv" ]; then echo "$id: already in $out"; continue; fi
-  # The paper's lr kills our VAE's encoder on the door (docs/results/README.md, "The encoder dies").
-  base=${name%-vae-lr}; vae=""; [ "$base" = "$name" ] || vae='vae_lr = 3e-4'
+  # Suffixes, in this order: -a9 (issue 30's recipe A9: the paper loss per pixel, sigma starting
+  # at 0.1), -bf16 (precision = "bf16"), -vae-lr (vae_lr = 3e-4: the paper's lr killed our VAE's
+  # encoder on the door, docs/results/README.md, "The encoder dies").
+  base=$name; vae=""; recipe=""; prec=""
+  case $base in *-vae-lr) base=${base%-vae-lr}; vae='vae_lr = 3e-4' ;; esac
+  case $base in *-bf16) base=${base%-bf16}; prec='precision = "bf16"' ;; esac
+  case $base in *-a9) base=${base%-a9}; recipe=$'vae_loss = "paper_per_pixel"\nvae_init_sigma = 0.1' ;; esac
   method=$base; extra=(); bee=""
   case $base in
     bee|smm|disagreement|random) ;;
@@ -50,7 +55,9 @@ for item in "$@"; do
   else
     need_bin "$BEED"; rev=$("$BEED" doctor 2>/dev/null | sed -n 's/.*(git \([0-9a-f]*\)).*/\1/p' | head -1)
     bin="$D/bin/beed-$rev"; [ -x "$bin" ] || cp "$BEED" "$bin"; echo "$bin" > "$D/bin-of/$id"
-    cp "$here/$domain.toml" "$D/configs/$id.toml"; for line in "$bee" "$vae"; do if [ -n "$line" ]; then echo "$line" >> "$D/configs/$id.toml"; fi; done
+    # A later key overrides one of the base file's [bee] table (precision), so filter it out.
+    if [ -n "$prec" ]; then grep -v '^precision' "$here/$domain.toml" > "$D/configs/$id.toml"; else cp "$here/$domain.toml" "$D/configs/$id.toml"; fi
+    for line in "$bee" "$vae" "$recipe" "$prec"; do if [ -n "$line" ]; then printf '%b\n' "$line" >> "$D/configs/$id.toml"; fi; done
     echo "$(date -u +%FT%TZ) $id: starting with $bin"
     "$bin" collect --data-dir "$D" --config "$D/configs/$id.toml" --method "$method" --seed "$seed" \
       --dataset "$id" --run-id "$id" "${extra[@]}" >>"$D/logs/$id.log" 2>&1
