@@ -157,6 +157,8 @@ pub const COLLECT_AFTER_HELP: &str = r#"The authors' released code differs from 
   [bee] crop_offsets = "per_batch"       one crop offset per batch, in 0..2·pad
   [bee] vae_loss = "paper_per_pixel"     the paper's loss divided by 3·64·64 (not a released
                                          variant: it isolates Adam's ε in the encoder ablation)
+  [bee] vae_init_sigma = S               the VAE posterior's σ starts at S for every input (not a
+                                         released variant: the encoder ablation's arm A9)
   [bee] smm_example_weight = W           weight of log p* (paper 1; released variant 1000)
   [bee] vae_lr = R                       the VAE's own Adam rate (not a released variant: at the
                                          paper's lr = 1e-3 the encoder died on the door)
