@@ -16,6 +16,16 @@ use crate::manifest::VersionId;
 /// Where the datasets of a store live.
 pub const DATASETS: &str = "datasets/";
 
+/// `rest` inside the dataset under `prefix`; the empty prefix is a store rooted at the dataset
+/// folder itself (a local dataset folder opened on its own).
+fn at(prefix: &str, rest: &str) -> String {
+    if prefix.is_empty() {
+        rest.to_string()
+    } else {
+        format!("{prefix}/{rest}")
+    }
+}
+
 /// The key prefix of dataset `name`: `datasets/<name>`.
 pub fn dataset(name: &str) -> String {
     format!("{DATASETS}{name}")
@@ -23,42 +33,42 @@ pub fn dataset(name: &str) -> String {
 
 /// `<prefix>/dataset.json`.
 pub fn dataset_json(prefix: &str) -> String {
-    format!("{prefix}/dataset.json")
+    at(prefix, "dataset.json")
 }
 
 /// `<prefix>/CURRENT`.
 pub fn current(prefix: &str) -> String {
-    format!("{prefix}/CURRENT")
+    at(prefix, "CURRENT")
 }
 
 /// `<prefix>/raw/`: the folder of committed episodes.
 pub fn raw_dir(prefix: &str) -> String {
-    format!("{prefix}/raw/")
+    at(prefix, "raw/")
 }
 
 /// `<prefix>/raw/<file>` (`file` from `mcap::raw_name`).
 pub fn raw(prefix: &str, file: &str) -> String {
-    format!("{prefix}/raw/{file}")
+    at(prefix, &format!("raw/{file}"))
 }
 
 /// `<prefix>/claims/<v>.json`.
 pub fn claim(prefix: &str, v: VersionId) -> String {
-    format!("{prefix}/claims/{v}.json")
+    at(prefix, &format!("claims/{v}.json"))
 }
 
 /// `<prefix>/versions/`: the folder of every version.
 pub fn versions(prefix: &str) -> String {
-    format!("{prefix}/versions/")
+    at(prefix, "versions/")
 }
 
 /// `<prefix>/versions/<v>`: one version's folder (no trailing slash).
 pub fn version(prefix: &str, v: VersionId) -> String {
-    format!("{prefix}/versions/{v}")
+    at(prefix, &format!("versions/{v}"))
 }
 
 /// `<prefix>/versions/<v>/<rel>`.
 pub fn version_file(prefix: &str, v: VersionId, rel: &str) -> String {
-    format!("{prefix}/versions/{v}/{rel}")
+    at(prefix, &format!("versions/{v}/{rel}"))
 }
 
 #[cfg(test)]
@@ -79,5 +89,9 @@ mod tests {
             format!("{}/meta/info.json", version(&p, v))
         );
         assert!(version(&p, v).starts_with(&versions(&p)));
+        assert_eq!(
+            version_file("", v, "manifest.json"),
+            "versions/v000003/manifest.json"
+        );
     }
 }

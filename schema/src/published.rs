@@ -31,6 +31,30 @@ pub(crate) fn current_in<S: Store + ?Sized>(
     Ok(Some((id, tag)))
 }
 
+/// The published versions of the dataset under key `prefix`, oldest first: the version folders
+/// with a manifest, up to the one `CURRENT` names (one above it is a cut in progress, or an
+/// unfinished one). The one rule for every store and for a local dataset folder.
+pub(crate) fn versions_in<S: Store + ?Sized>(store: &S, prefix: &str) -> Result<Vec<VersionId>> {
+    // An unreadable `CURRENT` publishes nothing (what `DatasetReader` and `verify` then report).
+    let Ok(Some((current, _))) = current_in(store, prefix) else {
+        return Ok(Vec::new());
+    };
+    let mut out = Vec::new();
+    for d in store.list_dirs(&crate::layout::versions(prefix))? {
+        if let Ok(v) = d.parse::<VersionId>() {
+            if v <= current
+                && store
+                    .head(&crate::layout::version_file(prefix, v, MANIFEST))?
+                    .is_some()
+            {
+                out.push(v);
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
 /// The datasets in `store`: every `datasets/<name>/` holding a `dataset.json`, sorted.
 pub fn datasets(store: &dyn Store) -> Result<Vec<String>> {
     let mut out = Vec::new();

@@ -16,28 +16,7 @@ pub const ABANDONED_AFTER: Duration = Duration::from_secs(3600);
 /// `vNNNNNN` with a manifest, up to the one `CURRENT` names (a folder above it is an
 /// unfinished cut).
 pub(crate) fn list_versions(dir: &std::path::Path) -> Result<Vec<VersionId>> {
-    let vdir = dir.join("versions");
-    let current: Option<VersionId> = std::fs::read_to_string(dir.join("CURRENT"))
-        .ok()
-        .and_then(|s| s.trim().parse().ok());
-    let Some(current) = current else {
-        return Ok(Vec::new());
-    };
-    let mut out = Vec::new();
-    let rd = std::fs::read_dir(&vdir).map_err(|e| Error::io(&vdir, "listing", e))?;
-    for e in rd {
-        let e = e.map_err(|e| Error::io(&vdir, "listing", e))?;
-        let name = e.file_name().to_string_lossy().to_string();
-        if name.len() == 7 && name.starts_with('v') {
-            if let Ok(id) = name.parse::<VersionId>() {
-                if id <= current && e.path().join(crate::manifest::MANIFEST).exists() {
-                    out.push(id);
-                }
-            }
-        }
-    }
-    out.sort();
-    Ok(out)
+    published::versions_in(&crate::store::LocalStore::new(dir), "")
 }
 
 pub(crate) fn recover(w: &mut Writer) -> Result<()> {

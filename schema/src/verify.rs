@@ -23,23 +23,7 @@ pub struct VersionCheck {
 /// The published versions of dataset `name` in `store`, oldest first: those with a manifest,
 /// up to the one `CURRENT` names (one above it is a cut in progress, or an unfinished one).
 pub fn versions(store: &dyn Store, name: &str) -> Result<Vec<VersionId>> {
-    let Ok(Some((current, _))) = crate::published::current_in(store, &crate::Dataset::prefix(name))
-    else {
-        return Ok(Vec::new());
-    };
-    let prefix = crate::layout::versions(&crate::Dataset::prefix(name));
-    let mut out: Vec<VersionId> = store
-        .list(&prefix)?
-        .iter()
-        .filter_map(|o| {
-            let rest = o.key.strip_prefix(&prefix)?;
-            let (v, file) = rest.split_once('/')?;
-            (file == MANIFEST).then(|| v.parse().ok()).flatten()
-        })
-        .filter(|v| *v <= current)
-        .collect();
-    out.sort();
-    Ok(out)
+    crate::published::versions_in(store, &crate::Dataset::prefix(name))
 }
 
 /// Checks version `v` of dataset `name` in `store`.
