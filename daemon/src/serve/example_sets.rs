@@ -74,9 +74,62 @@ pub enum SetError {
     /// The set is empty or too large.
     #[error("{0}")]
     Count(String),
+    /// The sim could not generate the set.
+    #[error("generating the example set: {0:#}")]
+    Generate(anyhow::Error),
     /// Storing failed.
     #[error("storing the example set: {0:#}")]
     Store(anyhow::Error),
+}
+
+/// Processes uploaded PNGs `(name, bytes)` to the `w`×`h` camera and stores them as a new set.
+pub fn create_uploaded(
+    data_dir: &Path,
+    files: &[(String, Vec<u8>)],
+    w: u32,
+    h: u32,
+    max: usize,
+) -> Result<SetInfo, SetError> {
+    let (set, originals) = process_uploads(files, w, h, max)?;
+    let info = SetInfo {
+        id: new_id(),
+        count: set.count,
+        width: w,
+        height: h,
+        source: "upload".into(),
+        domain: None,
+        originals,
+        created_unix: crate::runs::now_unix(),
+    };
+    store(data_dir, &set, &info)?;
+    Ok(info)
+}
+
+/// Generates `count` example states of `domain` with the sim (the paper's generator) and stores
+/// them as a new set. The env owns a GL context: call it on one thread from start to end.
+pub fn create_generated(
+    data_dir: &Path,
+    domain: &str,
+    count: usize,
+    seed: u64,
+    sim: &sim::SimConfig,
+) -> Result<SetInfo, SetError> {
+    let mut env = sim::make_env(domain, sim)
+        .map_err(|e| SetError::Generate(anyhow::anyhow!("making the env: {e}")))?;
+    let set = examples::generate(&mut env, count, seed, sim::examples::ExampleStyle::Paper)
+        .map_err(SetError::Generate)?;
+    let info = SetInfo {
+        id: new_id(),
+        count: set.count,
+        width: sim.image.width,
+        height: sim.image.height,
+        source: "generated".into(),
+        domain: Some(domain.to_string()),
+        originals: Vec::new(),
+        created_unix: crate::runs::now_unix(),
+    };
+    store(data_dir, &set, &info)?;
+    Ok(info)
 }
 
 /// Decodes uploaded PNGs, checks that they share one size, and fits them to `width × height`.

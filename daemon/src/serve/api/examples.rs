@@ -29,18 +29,20 @@ struct GenerateRequest {
 impl From<SetError> for ApiError {
     fn from(e: SetError) -> Self {
         match e {
-            SetError::Store(e) => ApiError::internal(format!("{e:#}")),
+            SetError::Store(_) | SetError::Generate(_) => ApiError::internal(e.to_string()),
             e => ApiError::invalid("file", e.to_string()),
         }
     }
 }
 
+/// The camera size a set is made for, within a run's bounds (`sim.image`).
 fn check_camera(w: u32, h: u32) -> Result<(), ApiError> {
+    let max = crate::runs::config::MAX_IMAGE_SIDE;
     for (f, v) in [("width", w), ("height", h)] {
-        if !(8..=512).contains(&v) {
+        if !(8..=max).contains(&v) {
             return Err(ApiError::invalid(
                 f,
-                format!("{f} = {v} must be between 8 and 512 (the run's sim.image size)"),
+                format!("{f} = {v} must be between 8 and {max} (the run's sim.image size)"),
             ));
         }
     }
@@ -72,88 +74,14 @@ pub async fn create(
     let data = st.manager.data_dir().to_path_buf();
     let max = st.manager.config().max_examples_per_set;
     let info = if ctype.starts_with("multipart/form-data") {
-        let mut mp = Multipart::from_request(req, &())
-            .await
-            .map_err(|e| ApiError::bad_request(e.body_text()))?;
-        let (mut w, mut h) = (64u32, 64u32);
-        let mut files = Vec::new();
-        while let Some(field) = mp.next_field().await.map_err(multipart_error)? {
-            let name = field.name().unwrap_or("").to_string();
-            let fname = field.file_name().unwrap_or("").to_string();
-            let bytes = field.bytes().await.map_err(multipart_error)?;
-            match name.as_str() {
-                "file" => files.push((if fname.is_empty() { format!("file {}", files.len() + 1) } else { fname }, bytes.to_vec())),
-                "width" | "height" => {
-                    let v: u32 = std::str::from_utf8(&bytes)
-                        .ok()
-                        .and_then(|s| s.trim().parse().ok())
-                        .ok_or_else(|| ApiError::invalid(name.clone(), format!("{name} must be a whole number of pixels")))?;
-                    if name == "width" { w = v } else { h = v }
-                }
-                other => return Err(ApiError::invalid(other, format!("unknown multipart field '{other}': send `file` (repeatable), `width`, `height`"))),
-            }
-        }
-        check_camera(w, h)?;
-        blocking(move || {
-            let (set, originals) = sets::process_uploads(&files, w, h, max)?;
-            let info = SetInfo {
-                id: sets::new_id(),
-                count: set.count,
-                width: w,
-                height: h,
-                source: "upload".into(),
-                domain: None,
-                originals,
-                created_unix: crate::runs::now_unix(),
-            };
-            sets::store(&data, &set, &info)?;
-            Ok(info)
-        })
-        .await?
+        let (files, w, h) = read_upload(req).await?;
+        blocking(move || Ok(sets::create_uploaded(&data, &files, w, h, max)?)).await?
     } else if ctype.starts_with("application/json") {
-        let body = Bytes::from_request(req, &())
-            .await
-            .map_err(|e| ApiError::bad_request(e.body_text()))?;
-        let g: GenerateRequest = serde_json::from_slice(&body).map_err(|e| match e.classify() {
-            serde_json::error::Category::Data => {
-                ApiError::invalid("body", format!("invalid generate request: {e}"))
-            }
-            _ => ApiError::bad_request(format!("malformed JSON: {e}")),
-        })?;
-        sim::check_domain(&g.domain).map_err(|e| ApiError::invalid("domain", e.to_string()))?;
-        if g.count == 0 || g.count > max {
-            return Err(ApiError::invalid(
-                "count",
-                format!("count = {} must be between 1 and {max}", g.count),
-            ));
-        }
-        check_camera(g.sim.image.width, g.sim.image.height)?;
-        g.sim
-            .validate()
-            .map_err(|e| ApiError::invalid("sim", e.to_string()))?;
-        // The env owns a GL context: make it, use it and drop it on one blocking thread.
+        let g = read_generate(req, max).await?;
         blocking(move || {
-            let mut env = sim::make_env(&g.domain, &g.sim)
-                .map_err(|e| ApiError::internal(format!("making the env: {e}")))?;
-            let set = crate::collect::examples::generate(
-                &mut env,
-                g.count,
-                g.seed,
-                sim::examples::ExampleStyle::Paper,
-            )
-            .map_err(|e| ApiError::internal(format!("{e:#}")))?;
-            let info = SetInfo {
-                id: sets::new_id(),
-                count: set.count,
-                width: g.sim.image.width,
-                height: g.sim.image.height,
-                source: "generated".into(),
-                domain: Some(g.domain.clone()),
-                originals: Vec::new(),
-                created_unix: crate::runs::now_unix(),
-            };
-            sets::store(&data, &set, &info)?;
-            Ok(info)
+            Ok(sets::create_generated(
+                &data, &g.domain, g.count, g.seed, &g.sim,
+            )?)
         })
         .await?
     } else {
@@ -163,6 +91,61 @@ pub async fn create(
         ));
     };
     Ok((StatusCode::CREATED, Json(info)))
+}
+
+/// An upload's PNG `file` fields `(name, bytes)` and its camera size.
+async fn read_upload(req: Request) -> Result<(Vec<(String, Vec<u8>)>, u32, u32), ApiError> {
+    let mut mp = Multipart::from_request(req, &())
+        .await
+        .map_err(|e| ApiError::bad_request(e.body_text()))?;
+    let (mut w, mut h) = (64u32, 64u32);
+    let mut files = Vec::new();
+    while let Some(field) = mp.next_field().await.map_err(multipart_error)? {
+        let name = field.name().unwrap_or("").to_string();
+        let fname = field.file_name().unwrap_or("").to_string();
+        let bytes = field.bytes().await.map_err(multipart_error)?;
+        match name.as_str() {
+            "file" => {
+                let fname = if fname.is_empty() { format!("file {}", files.len() + 1) } else { fname };
+                files.push((fname, bytes.to_vec()));
+            }
+            "width" | "height" => {
+                let v: u32 = std::str::from_utf8(&bytes)
+                    .ok()
+                    .and_then(|s| s.trim().parse().ok())
+                    .ok_or_else(|| ApiError::invalid(name.clone(), format!("{name} must be a whole number of pixels")))?;
+                if name == "width" { w = v } else { h = v }
+            }
+            other => return Err(ApiError::invalid(other, format!("unknown multipart field '{other}': send `file` (repeatable), `width`, `height`"))),
+        }
+    }
+    check_camera(w, h)?;
+    Ok((files, w, h))
+}
+
+/// A generate request, checked.
+async fn read_generate(req: Request, max: usize) -> Result<GenerateRequest, ApiError> {
+    let body = Bytes::from_request(req, &())
+        .await
+        .map_err(|e| ApiError::bad_request(e.body_text()))?;
+    let g: GenerateRequest = serde_json::from_slice(&body).map_err(|e| match e.classify() {
+        serde_json::error::Category::Data => {
+            ApiError::invalid("body", format!("invalid generate request: {e}"))
+        }
+        _ => ApiError::bad_request(format!("malformed JSON: {e}")),
+    })?;
+    sim::check_domain(&g.domain).map_err(|e| ApiError::invalid("domain", e.to_string()))?;
+    if g.count == 0 || g.count > max {
+        return Err(ApiError::invalid(
+            "count",
+            format!("count = {} must be between 1 and {max}", g.count),
+        ));
+    }
+    check_camera(g.sim.image.width, g.sim.image.height)?;
+    g.sim
+        .validate()
+        .map_err(|e| ApiError::invalid("sim", e.to_string()))?;
+    Ok(g)
 }
 
 fn multipart_error(e: axum::extract::multipart::MultipartError) -> ApiError {
