@@ -34,6 +34,53 @@ impl Method {
         Method::Random,
     ];
 
+    /// Whether the method learns anything (every method but Random): models, training,
+    /// planning, the encoder's health.
+    pub fn learns(self) -> bool {
+        self != Method::Random
+    }
+
+    /// Whether the method needs example images (BEE's discriminators, SMM's target density).
+    pub fn needs_examples(self) -> bool {
+        matches!(self, Method::Bee | Method::Smm)
+    }
+
+    /// Whether its reward comes from relevance discriminators (their chance-level warning).
+    pub fn has_discriminators(self) -> bool {
+        self == Method::Bee
+    }
+
+    /// Whether its reward models train in every update rather than once per episode (SMM's
+    /// densities, as the paper and the released code train them).
+    pub fn reward_trains_every_update(self) -> bool {
+        self == Method::Smm
+    }
+
+    /// How many latent dynamics models it keeps: Disagreement's ensemble, else one.
+    pub fn dynamics_models(self, cfg: &BeeConfig) -> usize {
+        if self == Method::Disagreement {
+            cfg.disagreement_models
+        } else {
+            1
+        }
+    }
+
+    /// Whether its reward models are trained on and score posterior samples when
+    /// `latent_input = "sample"` (Disagreement's reward is the dynamics' spread: no).
+    pub fn reward_reads_latent_input(self) -> bool {
+        self != Method::Disagreement
+    }
+
+    /// What its reward models are, for benchmark output.
+    pub fn reward_models(self, cfg: &BeeConfig) -> String {
+        match self {
+            Method::Bee => format!("{} discriminators", cfg.discriminators),
+            Method::Disagreement => format!("{} dynamics models", cfg.disagreement_models),
+            Method::Smm => "SMM densities".into(),
+            Method::Random => "nothing".into(),
+        }
+    }
+
     /// The method's name as written in configs and datasets.
     pub fn as_str(self) -> &'static str {
         match self {

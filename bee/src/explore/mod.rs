@@ -237,7 +237,7 @@ impl Explorer {
                 "example bytes are not a whole number of frames".into(),
             ));
         }
-        if examples.is_empty() && matches!(cfg.method, Method::Bee | Method::Smm) {
+        if examples.is_empty() && cfg.method.needs_examples() {
             return Err(ExplorerError::NoExamples(cfg.method.as_str()));
         }
         let device = select_device(cfg.device)?;
@@ -245,11 +245,7 @@ impl Explorer {
         let mut cfg = cfg;
         cfg.precision = resolved.precision;
         tch::manual_seed(seed as i64);
-        let n_dyn = if cfg.method == Method::Disagreement {
-            cfg.disagreement_models
-        } else {
-            1
-        };
+        let n_dyn = cfg.method.dynamics_models(&cfg);
         let world = WorldModel::new(&cfg, device, cfg.precision.kind(), image, action_dim, n_dyn);
         let reward: Box<dyn RewardModel> = match cfg.method {
             Method::Bee => Box::new(bee::BeeReward::new(&cfg, device)),
@@ -294,7 +290,7 @@ impl Explorer {
 
     /// Whether episode `index` (0-based) is a warm-up episode of uniform random actions.
     pub fn is_warmup(&self, index: usize) -> bool {
-        self.cfg.method == Method::Random || index < self.cfg.warmup_episodes
+        !self.cfg.method.learns() || index < self.cfg.warmup_episodes
     }
 
     /// Plans the next `planner.horizon` actions (row-major `[T, A]`) from the current frame, with
@@ -336,7 +332,7 @@ impl Explorer {
     /// frames, `actions` T actions. Zeros for the Random method.
     pub fn transition_rewards(&self, frames: &[u8], actions: &[f32]) -> Vec<f32> {
         let t = actions.len() / self.action_dim;
-        if self.cfg.method == Method::Random || t == 0 {
+        if !self.cfg.method.learns() || t == 0 {
             return vec![0.0; t];
         }
         tch::no_grad(|| {
@@ -356,7 +352,7 @@ impl Explorer {
             );
             // The reward models score what they are trained on: posterior samples, if so set.
             let next_z = match self.cfg.latent_input {
-                LatentInput::Sample if self.cfg.method != Method::Disagreement => {
+                LatentInput::Sample if self.cfg.method.reward_reads_latent_input() => {
                     let fl = self.frame_len;
                     self.world
                         .image
@@ -391,7 +387,7 @@ impl Explorer {
             frame_len: self.frame_len,
         }
         .run(replay, h, self.cfg.pipeline);
-        if self.cfg.method != Method::Random {
+        if self.cfg.method.learns() {
             if let Some(last) = replay.last() {
                 stats.encoder = Some(self.encoder_health(&last.frames));
                 if replay.total_pushed() <= PROBE_EPISODES {

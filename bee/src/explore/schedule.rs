@@ -10,7 +10,7 @@
 //! intra-op thread.
 
 use super::{sample_examples, RewardModel, TrainStats, UpdateCtx};
-use crate::config::{BeeConfig, DiscriminatorSchedule, Method};
+use crate::config::{BeeConfig, DiscriminatorSchedule};
 use crate::models::vae::{Encoder, Vae};
 use crate::replay::{Replay, SequenceBatch};
 use crate::world::{fit_dynamics, ImageModel, WorldModel};
@@ -42,7 +42,7 @@ impl Round<'_> {
             horizon,
             ..Default::default()
         };
-        if self.cfg.method == Method::Random || replay.is_empty() {
+        if !self.cfg.method.learns() || replay.is_empty() {
             return stats;
         }
         let threads = tch::get_num_threads().max(1) as usize;
@@ -56,7 +56,7 @@ impl Round<'_> {
         let action_dim = *action_dim;
         let bs = cfg.batch_size;
         let format = image.format;
-        let every = cfg.method == Method::Smm
+        let every = cfg.method.reward_trains_every_update()
             || cfg.discriminator_schedule == DiscriminatorSchedule::EveryUpdate;
         let mut main = Main {
             cfg,

@@ -220,7 +220,7 @@ impl<'a> Session<'a> {
     fn warn_once(&mut self, i: usize) {
         let health = [
             (
-                self.cfg.method == bee::Method::Bee
+                self.cfg.method.has_discriminators()
                     && metrics::discriminators_at_chance(&self.rows),
                 metrics::DISCRIMINATORS_AT_CHANCE,
             ),

@@ -44,7 +44,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// Runs the benchmark.
 pub fn episode(b: EpisodeBench) -> Result<()> {
-    if b.method == Method::Random {
+    if !b.method.learns() {
         bail!("random trains nothing and plans nothing: bench bee, disagreement or smm");
     }
     if b.compare && b.method != Method::Bee {
@@ -81,11 +81,7 @@ pub fn episode(b: EpisodeBench) -> Result<()> {
     if let Some(w) = ex.precision_warning() {
         eprintln!("warning: {w}");
     }
-    let models = match b.method {
-        Method::Disagreement => format!("{} dynamics models", cfg.disagreement_models),
-        Method::Smm => "SMM densities".to_string(),
-        _ => format!("{} discriminators", cfg.discriminators),
-    };
+    let models = b.method.reward_models(&cfg);
     println!("{}", bee::cpu_description());
     println!(
         "beed bench episode: {} with paper models (L={}, LSTM dynamics, {models}), {} plans of {}×{}, {} updates, batch {}, torch threads {threads}, precision {}",
