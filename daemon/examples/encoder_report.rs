@@ -80,6 +80,9 @@ fn passes(rows: &[Row], alive: fn(&Row) -> bool) -> bool {
     !judged.is_empty() && judged.iter().all(|r| alive(r))
 }
 
+/// What a figure plots of each row.
+type Reading = fn(&Row) -> f64;
+
 fn c1(r: &Row) -> bool {
     r.alive
 }
@@ -154,7 +157,7 @@ fn main() -> Result<()> {
         );
     }
     let domains: Vec<String> = runs.keys().map(|(d, _)| d.clone()).collect();
-    let readings: [(&str, &str, fn(&Row) -> f64); 2] = [
+    let readings: [(&str, &str, Reading); 2] = [
         ("example-spread", "example spread", |r| r.example_spread),
         ("example-snr", "example spread ÷ mean σ", Row::snr),
     ];

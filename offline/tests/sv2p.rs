@@ -68,7 +68,12 @@ fn shared() -> &'static Shared {
         let first: f64 = h[..20].iter().map(|r| r.mse).sum::<f64>() / 20.0;
         let last: f64 = h[h.len() - 20..].iter().map(|r| r.mse).sum::<f64>() / 20.0;
         let ckpt = dir.path().join("ckpt");
-        save_sv2p(&ckpt, &trained, offline::data::DatasetRef::of("train", &r)).unwrap();
+        save_sv2p(
+            &ckpt,
+            &trained,
+            vec![offline::data::DatasetRef::of("train", &r)],
+        )
+        .unwrap();
         Shared {
             dir,
             ckpt,

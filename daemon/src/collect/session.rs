@@ -147,7 +147,7 @@ impl<'a> Session<'a> {
         if let Err(e) = write_strip(run, &c.episode, self.writer.spec()) {
             tracing::warn!(run = %cfg.run_id, error = %format!("{e:#}"), "could not write last-episode.png");
         }
-        if (i + 1) % cfg.version_every == 0 {
+        if (i + 1).is_multiple_of(cfg.version_every) {
             let cut = self.writer.cut_version(provenance(
                 &cfg.run_id,
                 &format!("every {} episodes", cfg.version_every),
@@ -205,7 +205,7 @@ impl<'a> Session<'a> {
         checkpoint::publish(run, i + 1)?;
         self.warn_once(i);
         let is_robot = cfg.robot.is_some();
-        if (i + 1) % 10 == 0 {
+        if (i + 1).is_multiple_of(10) {
             metrics::write_charts(run, &chart_label(cfg), &self.rows, !is_robot)?;
         }
         self.state.episodes_done = i + 1;

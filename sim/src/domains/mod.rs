@@ -18,10 +18,13 @@ use crate::world::Probe;
 use articulated::Articulated;
 pub(crate) use blocks::Blocks;
 
+/// Builds a domain's description from the sim config.
+type BuildDomain = fn(&SimConfig) -> Box<dyn Domain>;
+
 /// Every domain, by name, with the function that builds its description. A new domain is its
 /// own file plus one line here; every list of domains (the command line's checks, the HTTP API's,
 /// the dashboard's and `openapi.json`'s, tested against [`DOMAINS`]) follows from it.
-const REGISTRY: [(&str, fn(&SimConfig) -> Box<dyn Domain>); 3] = [
+const REGISTRY: [(&str, BuildDomain); 3] = [
     ("blocks", |c| Box::new(Blocks::new(c.blocks.clone()))),
     ("door", |c| {
         Box::new(Articulated::new(&door::DOOR, c.door.distractors, None))
