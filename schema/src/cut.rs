@@ -15,9 +15,9 @@
 
 use crate::claim::{self, Watch};
 use crate::error::{Error, Result};
+use crate::handle::{CutInfo, Writer};
 use crate::manifest::{Provenance, VersionId, MANIFEST, MANIFEST_SHA};
 use crate::published;
-use crate::writer::{CutInfo, Writer};
 use std::time::Duration;
 
 /// How long a waiting cutter sleeps between looks at another writer's claim.

@@ -17,6 +17,7 @@ pub mod episode;
 pub mod error;
 mod final_obs;
 pub mod fsutil;
+mod handle;
 pub mod image;
 pub mod layout;
 pub mod lerobot;

@@ -4,11 +4,11 @@
 //! and a version's manifest.
 
 use crate::error::{Error, Result};
+use crate::handle::{Published, Writer};
 use crate::lerobot;
 use crate::manifest::{Manifest, VersionId, MANIFEST, MANIFEST_SHA};
 use crate::store::Store;
 use crate::tables;
-use crate::writer::{Published, Writer};
 use std::path::PathBuf;
 
 /// The version `CURRENT` of the dataset under key `prefix` names, and its tag (`None` before
@@ -78,7 +78,7 @@ pub fn spec(store: &dyn Store, name: &str) -> Result<Option<crate::EnvSpec>> {
     let Some((bytes, _)) = store.get(&key)? else {
         return Ok(None);
     };
-    let ds: crate::writer::DatasetFile =
+    let ds: crate::handle::DatasetFile =
         serde_json::from_slice(&bytes).map_err(|e| Error::corrupt(&path, e))?;
     crate::check_schema_version(&path, &ds.schema_version)?;
     Ok(Some(ds.spec))

@@ -3,9 +3,9 @@
 //! (finishing or removing a version that a dead writer left half-cut).
 
 use crate::error::{Error, Result};
+use crate::handle::Writer;
 use crate::manifest::{Provenance, VersionId};
 use crate::published;
-use crate::writer::Writer;
 use std::time::Duration;
 
 /// A temporary file older than this is abandoned: writes and cuts finish far sooner, so no

@@ -5,10 +5,10 @@
 
 use crate::claim::Claim;
 use crate::error::{Error, IoContext, Result};
+use crate::handle::{Published, Writer};
 use crate::lerobot::{self, EpisodeInfo};
 use crate::manifest::{FileEntry, Manifest, Provenance, VersionId, MANIFEST, MANIFEST_SHA};
 use crate::mcap;
-use crate::writer::{Published, Writer};
 use crate::{final_obs, fsutil, tables};
 use std::collections::BTreeSet;
 use std::fs;

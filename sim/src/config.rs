@@ -243,3 +243,29 @@ impl Default for DrawerConfig {
         }
     }
 }
+
+/// Which example generator: the paper's text or the authors' released code, where they differ.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ExampleStyle {
+    /// The appendix's examples (block at its start position, drawer open 0–14 cm, …).
+    #[default]
+    Paper,
+    /// The released code's (`envs/manip_env/utils.py`, `tabletop.py` `get_goal`): the target block
+    /// moved anywhere in a ±0.2 m square with the gripper above it, the drawer open 5–14 cm. The
+    /// door's generator draws the same angles as the paper's, so the door is unchanged.
+    Released,
+}
+
+impl std::str::FromStr for ExampleStyle {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "paper" => Ok(Self::Paper),
+            "released" => Ok(Self::Released),
+            o => Err(format!(
+                "unknown example style '{o}': use paper or released"
+            )),
+        }
+    }
+}

@@ -5,13 +5,13 @@
 //! `1 / (hz · timestep_s)` physics substeps; the gripper follows through a weld constraint.
 //! Default 20 Hz, 10 substeps of 5 ms.
 
+use crate::config::ExampleStyle;
 use crate::config::SimConfig;
 use crate::domains::{self, Domain, GripperAt, ScenePose};
 use crate::env::{
     clip_action, Env, EnvError, Observation, StepResult, TaskState, ACTION_DIM, ACTION_NAMES,
     CLIPPED_ACTION_KEY, STATE_NAMES,
 };
-use crate::examples::ExampleStyle;
 use crate::gripper::GripperControl;
 use crate::metrics::{InteractionRule, InteractionTracker};
 use crate::render::Renderer;

@@ -3,8 +3,8 @@
 //! interacting and how an example poses it; [`Articulated`] does the rest for all of them.
 
 use super::{add_boxes, Domain, GripperAt, LooseBox, ScenePose};
+use crate::config::ExampleStyle;
 use crate::env::TaskState;
-use crate::examples::ExampleStyle;
 use crate::metrics::InteractionRule;
 use crate::rng::SplitMix64;
 use crate::scene::{num, SceneBuilder};

@@ -1,9 +1,9 @@
 //! `blocks`: three small coloured blocks; one or two of them are the exploration target.
 
 use super::{add_boxes, offset, Domain, GripperAt, LooseBox, ScenePose};
+use crate::config::ExampleStyle;
 use crate::config::{BlockColor, BlocksConfig};
 use crate::env::TaskState;
-use crate::examples::ExampleStyle;
 use crate::metrics::InteractionRule;
 use crate::rng::SplitMix64;
 use crate::scene::SceneBuilder;

@@ -2,7 +2,7 @@
 
 use super::articulated::Fixture;
 use super::{signed_range, LooseBox};
-use crate::examples::ExampleStyle;
+use crate::config::ExampleStyle;
 use crate::metrics::InteractionRule;
 use crate::rng::SplitMix64;
 

@@ -2,8 +2,8 @@
 
 use super::articulated::Fixture;
 use super::LooseBox;
+use crate::config::ExampleStyle;
 use crate::domains::blocks::BLOCK_HALF;
-use crate::examples::ExampleStyle;
 use crate::metrics::InteractionRule;
 use crate::rng::SplitMix64;
 

@@ -7,9 +7,9 @@ mod blocks;
 mod door;
 mod drawer;
 
+use crate::config::ExampleStyle;
 use crate::config::SimConfig;
 use crate::env::{EnvError, TaskState};
-use crate::examples::ExampleStyle;
 use crate::metrics::InteractionRule;
 use crate::rng::SplitMix64;
 use crate::scene::SceneBuilder;
