@@ -116,11 +116,7 @@ fn a_stopped_run_commits_what_is_complete_and_resumes() {
     .unwrap();
     assert_eq!(state.status, RunStatus::Finished);
     let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
-    let idx: Vec<u64> = r
-        .episodes()
-        .iter()
-        .map(|e| e.meta.run_episode_index)
-        .collect();
+    let idx = r.run_episode_indices();
     assert_eq!(idx, [0, 1, 2, 3]);
 }
 
@@ -187,11 +183,7 @@ fn a_killed_run_resumes_with_no_duplicate_or_lost_episode() {
     assert_eq!(state.episodes_done, total);
     let r = DatasetReader::open(data.path(), "drawer-bee", VersionSel::Current).unwrap();
     r.verify().unwrap();
-    let idx: Vec<u64> = r
-        .episodes()
-        .iter()
-        .map(|e| e.meta.run_episode_index)
-        .collect();
+    let idx = r.run_episode_indices();
     assert_eq!(
         idx,
         (0..total as u64).collect::<Vec<_>>(),

@@ -234,6 +234,17 @@ fn no_bridge_is_a_clear_error() {
     );
 }
 
+/// Runs (or resumes) `run` in the local data folder `data` until it ends, pauses or fails.
+fn run_to_end(data: &std::path::Path, run: &RunDir) -> daemon::runs::RunState {
+    collect::run(
+        &DataDir::Local(data.to_path_buf()),
+        run,
+        &RunControl::default(),
+        &mut |_| {},
+    )
+    .unwrap()
+}
+
 fn robot_run(b: &FakeBridge, examples: &std::path::Path, id: &str, episodes: usize) -> RunConfig {
     let mut cfg = RunConfig {
         preset: bee::Preset::Tiny,
@@ -264,13 +275,7 @@ fn a_tiny_bee_run_on_the_fake_robot_commits_a_dataset_that_verifies() {
     let cfg = robot_run(&b, &data.path().join("photos"), "panda-ok", 3);
     assert_eq!(cfg.domain, "panda");
     let run = RunDir::create(&DataDir::Local(data.path().to_path_buf()), &cfg).unwrap();
-    let st = collect::run(
-        &DataDir::Local(data.path().to_path_buf()),
-        &run,
-        &RunControl::default(),
-        &mut |_| {},
-    )
-    .unwrap();
+    let st = run_to_end(data.path(), &run);
     assert_eq!(st.status, RunStatus::Finished, "{:?}", st.error);
     assert_eq!(
         st.interaction_rate_100, None,
@@ -315,13 +320,7 @@ fn a_user_stop_mid_run_pauses_keeps_every_episode_and_resumes() {
     examples(&b, &data.path().join("photos"));
     let cfg = robot_run(&b, &data.path().join("photos"), "panda-stop", 3);
     let run = RunDir::create(&DataDir::Local(data.path().to_path_buf()), &cfg).unwrap();
-    let st = collect::run(
-        &DataDir::Local(data.path().to_path_buf()),
-        &run,
-        &RunControl::default(),
-        &mut |_| {},
-    )
-    .unwrap();
+    let st = run_to_end(data.path(), &run);
     assert_eq!(st.status, RunStatus::Paused);
     let why = st.error.clone().unwrap();
     assert!(why.contains("user stop") && why.contains("resume"), "{why}");
@@ -340,21 +339,11 @@ fn a_user_stop_mid_run_pauses_keeps_every_episode_and_resumes() {
     assert!(t.contains("49 of 100") && t.contains("user stop"), "{t}");
     // A person releases the stop; the run goes on with the next episode index.
     b.release_user_stop();
-    let st = collect::run(
-        &DataDir::Local(data.path().to_path_buf()),
-        &run,
-        &RunControl::default(),
-        &mut |_| {},
-    )
-    .unwrap();
+    let st = run_to_end(data.path(), &run);
     assert_eq!(st.status, RunStatus::Finished, "{:?}", st.error);
     let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
     r.verify().unwrap();
-    let idx: Vec<u64> = r
-        .episodes()
-        .iter()
-        .map(|e| e.meta.run_episode_index)
-        .collect();
+    let idx = r.run_episode_indices();
     assert_eq!(idx, vec![0, 1, 2]);
     assert_eq!(r.total_frames(), 249);
 }
@@ -412,13 +401,7 @@ fn no_fault_loses_a_committed_episode() {
         examples(&b, &data.path().join("photos"));
         let cfg = robot_run(&b, &data.path().join("photos"), &format!("fault-{i}"), 2);
         let run = RunDir::create(&DataDir::Local(data.path().to_path_buf()), &cfg).unwrap();
-        let st = collect::run(
-            &DataDir::Local(data.path().to_path_buf()),
-            &run,
-            &RunControl::default(),
-            &mut |_| {},
-        )
-        .unwrap();
+        let st = run_to_end(data.path(), &run);
         assert_eq!(st.status, *status, "{faults:?}: {:?}", st.error);
         let why = st.error.clone().unwrap_or_default();
         for w in *words {
@@ -563,25 +546,13 @@ fn an_episode_committed_ahead_of_its_checkpoint_is_kept_on_resume() {
     examples(&b, &data.path().join("photos"));
     let cfg = robot_run(&b, &data.path().join("photos"), "panda-crash", 3);
     let run = RunDir::create(&DataDir::Local(data.path().to_path_buf()), &cfg).unwrap();
-    let st = collect::run(
-        &DataDir::Local(data.path().to_path_buf()),
-        &run,
-        &RunControl::default(),
-        &mut |_| {},
-    )
-    .unwrap();
+    let st = run_to_end(data.path(), &run);
     assert_eq!(st.status, RunStatus::Paused);
     // As if the process had died before the checkpoint counted the truncated episode.
     let meta = run.checkpoint().join("meta.json");
     std::fs::write(&meta, r#"{"episodes_done": 1}"#).unwrap();
     b.release_user_stop();
-    let st = collect::run(
-        &DataDir::Local(data.path().to_path_buf()),
-        &run,
-        &RunControl::default(),
-        &mut |_| {},
-    )
-    .unwrap();
+    let st = run_to_end(data.path(), &run);
     assert_eq!(st.status, RunStatus::Finished, "{:?}", st.error);
     let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
     r.verify().unwrap();

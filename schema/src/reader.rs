@@ -229,6 +229,15 @@ impl DatasetReader {
         &self.episodes
     }
 
+    /// Each episode's index in the run that collected it, by `episode_index` (which run
+    /// episodes a version holds, e.g. after a resume).
+    pub fn run_episode_indices(&self) -> Vec<u64> {
+        self.episodes
+            .iter()
+            .map(|e| e.meta.run_episode_index)
+            .collect()
+    }
+
     /// Task texts, by `task_index`.
     pub fn tasks(&self) -> &[String] {
         &self.tasks

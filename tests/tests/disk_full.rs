@@ -137,10 +137,6 @@ fn a_full_disk_fails_the_run_clearly_keeps_versions_intact_and_resume_finishes()
     );
     let r = schema::DatasetReader::open(&data, "full-ds", schema::VersionSel::Current).unwrap();
     r.verify().unwrap();
-    let idx: Vec<u64> = r
-        .episodes()
-        .iter()
-        .map(|e| e.meta.run_episode_index)
-        .collect();
+    let idx = r.run_episode_indices();
     assert_eq!(idx, (0..150).collect::<Vec<u64>>());
 }

@@ -209,11 +209,7 @@ fn an_api_run_whose_bridge_dies_mid_episode_pauses_and_resumes_on_a_new_bridge()
     assert_eq!(fin["status"], "finished", "{fin}");
     let r = DatasetReader::open(&data, "arm-ds", VersionSel::Current).unwrap();
     r.verify().unwrap();
-    let idx: Vec<u64> = r
-        .episodes()
-        .iter()
-        .map(|e| e.meta.run_episode_index)
-        .collect();
+    let idx = r.run_episode_indices();
     assert_eq!(idx, vec![0, 1, 2]);
     assert_eq!(r.total_frames(), 249);
 }

@@ -55,11 +55,7 @@ fn kill_9_mid_run_then_restart_resume_and_finish() {
     // Exactly one copy of each of the run's episodes, all verified.
     let r = DatasetReader::open(&data, "crash-ds", VersionSel::Current).unwrap();
     r.verify().unwrap();
-    let mut idx: Vec<u64> = r
-        .episodes()
-        .iter()
-        .map(|e| e.meta.run_episode_index)
-        .collect();
+    let mut idx = r.run_episode_indices();
     idx.sort();
     assert_eq!(idx, (0..total).collect::<Vec<_>>());
     // A finished run is not resumable.
