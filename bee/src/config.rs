@@ -334,12 +334,15 @@ impl BeeConfig {
             discriminator_loss: DiscriminatorLoss::Paper,
             mixup_weight: None,
             latent_input: LatentInput::Mean,
-            vae_loss: VaeLossKind::Paper,
+            // The encoder ablation's choice (docs/results/encoder/README.md, arm A9): the
+            // paper's summed loss kills the encoder at lr 1e-3; per pixel, with σ starting at
+            // 0.1, it keeps coding the scene in every domain and precision.
+            vae_loss: VaeLossKind::PaperPerPixel,
             vae_posterior: PosteriorHead::LogVar,
             vae_init: VaeInit::Tch,
             vae_decoder_last_relu: true,
             crop_offsets: CropOffsets::PerFrame,
-            vae_init_sigma: 0.0,
+            vae_init_sigma: 0.1,
             disagreement_models: 5,
             smm_code: 100,
             smm_beta: 0.5,
