@@ -132,16 +132,15 @@ impl EncoderReport {
             .channel_fractions
             .split_last()
             .expect("the encoder has ReLU layers");
-        convs.iter().all(|&c| c >= MIN_CONV_CHANNEL_FRACTION) && *fc >= MIN_FC_UNIT_FRACTION
+        let lowest_conv = convs.iter().copied().fold(f64::INFINITY, f64::min);
+        channels_alive(lowest_conv, *fc)
     }
 
     /// Whether this measurement passes the criterion in force (criterion 2): the channels
     /// live, and the example spread at least [`MIN_EXAMPLE_SNR`] × the mean σ and at least
     /// [`MIN_EXAMPLE_SPREAD_FLOOR`].
     pub fn alive(&self) -> bool {
-        self.channels_alive()
-            && self.example_spread >= MIN_EXAMPLE_SNR * self.mean_sigma
-            && self.example_spread >= MIN_EXAMPLE_SPREAD_FLOOR
+        self.channels_alive() && latent_alive(self.example_spread, self.mean_sigma)
     }
 
     /// Criterion 1 (the ablation's round 1): the channels live and the example spread at
@@ -149,4 +148,14 @@ impl EncoderReport {
     pub fn alive_by_spread(&self) -> bool {
         self.channels_alive() && self.example_spread >= MIN_EXAMPLE_SPREAD
     }
+}
+
+/// Criterion 2's channel lines, from the lowest convolution's and `enc_fc1`'s fractions.
+pub fn channels_alive(lowest_conv: f64, fc: f64) -> bool {
+    lowest_conv >= MIN_CONV_CHANNEL_FRACTION && fc >= MIN_FC_UNIT_FRACTION
+}
+
+/// Criterion 2's latent lines: the example spread against the mean σ, and its floor.
+pub fn latent_alive(example_spread: f64, mean_sigma: f64) -> bool {
+    example_spread >= MIN_EXAMPLE_SNR * mean_sigma && example_spread >= MIN_EXAMPLE_SPREAD_FLOOR
 }

@@ -29,11 +29,8 @@ struct Row {
 impl Row {
     /// Criterion 2 (`bee::probe::EncoderReport::alive`), from the row's readings.
     fn alive_snr(&self) -> bool {
-        use bee::probe::*;
-        self.min_conv >= MIN_CONV_CHANNEL_FRACTION
-            && self.fc >= MIN_FC_UNIT_FRACTION
-            && self.example_spread >= MIN_EXAMPLE_SNR * self.sigma
-            && self.example_spread >= MIN_EXAMPLE_SPREAD_FLOOR
+        bee::probe::channels_alive(self.min_conv, self.fc)
+            && bee::probe::latent_alive(self.example_spread, self.sigma)
     }
 
     /// Criterion 2's reading: the example spread over the mean σ.

@@ -26,7 +26,12 @@ pub const RECORDED_RECIPE_KEYS: [&str; 2] = ["vae_loss", "vae_init_sigma"];
 
 /// What the builds that did not record [`RECORDED_RECIPE_KEYS`] ran: a run they started
 /// resumes with these.
-const UNRECORDED_RECIPE: [(&str, &str); 2] = [("vae_loss", "\"paper\""), ("vae_init_sigma", "0.0")];
+fn unrecorded_recipe() -> [(&'static str, toml::Value); 2] {
+    [
+        ("vae_loss", toml::Value::String("paper".into())),
+        ("vae_init_sigma", toml::Value::Float(0.0)),
+    ]
+}
 
 /// Why a robot run without example photos is refused.
 pub const ROBOT_NEEDS_PHOTOS: &str = "a robot run needs example photos: set examples_dir to a \
@@ -113,13 +118,8 @@ impl RunConfig {
     /// switches recipe.
     pub fn from_stored_toml(text: &str) -> Result<Self> {
         let mut cfg = Self::from_toml(text)?;
-        for (k, v) in UNRECORDED_RECIPE {
-            if !cfg.bee.contains_key(k) {
-                let v: toml::Value = toml::from_str(&format!("v = {v}"))
-                    .map(|t: toml::Table| t["v"].clone())
-                    .expect("a TOML value");
-                cfg.bee.insert(k.into(), v);
-            }
+        for (k, v) in unrecorded_recipe() {
+            cfg.bee.entry(k).or_insert(v);
         }
         Ok(cfg)
     }
