@@ -8,7 +8,7 @@
 //!     DATA DATASET EXAMPLES_DIR EPISODES ARM [--seed S] [--lr LR] [--bf16] [--every K]
 //! ```
 //!
-//! ARM is one of the ablation's arms (A0 … A9, see `arm`) or a TOML fragment of `[bee]`
+//! ARM is one of the ablation's arms (A0 … A11, see `arm`) or a TOML fragment of `[bee]`
 //! settings, e.g. `'vae_posterior = "sigma"'`. The probe set is the first 50 examples and every
 //! tenth frame of the first ten episodes, the same for every arm and seed.
 use anyhow::{bail, Context, Result};
@@ -16,6 +16,9 @@ use bee::probe::{EncoderReport, ProbeSet};
 use rand::{Rng, SeedableRng};
 use schema::{DatasetReader, VersionSel};
 use tch::{Device, Kind};
+
+/// Arm A9's recipe: the paper loss per pixel, σ starting at 0.1 (the default since round 3).
+const A9: &str = "vae_loss = \"paper_per_pixel\"\nvae_init_sigma = 0.1";
 
 /// The `[bee]` settings of each named arm (docs/results/encoder/README.md). Each names its loss,
 /// so that an arm means the same whatever the preset's default loss is.
@@ -33,10 +36,13 @@ fn arm(name: &str) -> String {
         }
         "A7" => "vae_loss = \"paper_per_pixel\"\nvae_posterior = \"sigma\"\nvae_init = \"torch\"",
         "A8" => "vae_loss = \"paper_per_pixel\"\nvae_decoder_last_relu = false",
-        "A9" => return "vae_loss = \"paper_per_pixel\"\nvae_init_sigma = 0.1".into(),
+        "A9" => return A9.into(),
+        // Round 4: one change each to A9.
+        "A10" => return format!("{A9}\nvae_lr = 3e-4"),
+        "A11" => return format!("{A9}\ncrop_offsets = \"per_batch\""),
         other => return other.into(),
     };
-    // Every arm but A9 leaves σ where the initialisation puts it, whatever the default.
+    // Every arm before A9 leaves σ where the initialisation puts it, whatever the default.
     format!("{own}\nvae_init_sigma = 0.0")
 }
 
