@@ -159,3 +159,34 @@ pub fn channels_alive(lowest_conv: f64, fc: f64) -> bool {
 pub fn latent_alive(example_spread: f64, mean_sigma: f64) -> bool {
     example_spread >= MIN_EXAMPLE_SNR * mean_sigma && example_spread >= MIN_EXAMPLE_SPREAD_FLOOR
 }
+
+/// The ROC AUC of scores that should rank `pos` above `neg`: the probability that a random
+/// positive outscores a random negative, ties counting one half (the Mann–Whitney U over
+/// |pos|·|neg|). 0.5 is chance, 1 a perfect ranking. `None` when either side is empty or a
+/// score is NaN.
+pub fn roc_auc(pos: &[f64], neg: &[f64]) -> Option<f64> {
+    if pos.is_empty() || neg.is_empty() || pos.iter().chain(neg).any(|x| x.is_nan()) {
+        return None;
+    }
+    // Rank all scores together (ties get their mean rank); U = rank sum of pos − n(n+1)/2.
+    let mut all: Vec<(f64, bool)> = pos
+        .iter()
+        .map(|&x| (x, true))
+        .chain(neg.iter().map(|&x| (x, false)))
+        .collect();
+    all.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut rank_sum = 0.0;
+    let mut i = 0;
+    while i < all.len() {
+        let mut j = i;
+        while j < all.len() && all[j].0 == all[i].0 {
+            j += 1;
+        }
+        // Ranks i+1 ..= j share their mean.
+        let mean_rank = (i + 1 + j) as f64 / 2.0;
+        rank_sum += mean_rank * all[i..j].iter().filter(|e| e.1).count() as f64;
+        i = j;
+    }
+    let (p, n) = (pos.len() as f64, neg.len() as f64);
+    Some((rank_sum - p * (p + 1.0) / 2.0) / (p * n))
+}

@@ -68,13 +68,49 @@ fn every_method_on_every_domain_collects_a_dataset_that_verifies() {
                 .iter()
                 .position(|h| h == "moved_released");
             let col = col.expect("moved_released column");
+            // The held-out relevance gauge: a number in [0, 1] for the methods that score
+            // states, empty for the others.
+            let auc = rd
+                .headers()
+                .unwrap()
+                .iter()
+                .position(|h| h == "relevance_auc")
+                .expect("relevance_auc column");
             for r in rd.records() {
-                assert!(matches!(&r.unwrap()[col], "0" | "1"), "{csv}");
+                let r = r.unwrap();
+                assert!(matches!(&r[col], "0" | "1"), "{csv}");
+                let v = r[auc].parse::<f64>().ok();
+                match method {
+                    "bee" | "smm" => assert!(v.is_some_and(|v| (0.0..=1.0).contains(&v)), "{csv}"),
+                    _ => assert!(r[auc].is_empty(), "{method}: {csv}"),
+                }
             }
             assert!(run.plot().exists());
             // Models trained (except Random): the checkpoint holds the VAE.
             assert!(run.checkpoint().join("meta.json").exists());
         }
+    }
+}
+
+/// Generated examples: the run trains on the generator's first k states, exactly those a
+/// run with no held-out set would get, and keeps the next 20 (saved, never the same images).
+#[test]
+fn generated_runs_hold_out_the_next_states_of_the_example_stream() {
+    let data = tempfile::tempdir().unwrap();
+    let dir = DataDir::Local(data.path().to_path_buf());
+    let cfg = tiny("door", "random", 1);
+    let run = RunDir::create(&dir, &cfg).unwrap();
+    collect::run(&dir, &run, &RunControl::default(), &mut |_| {}).unwrap();
+    let (train, held) = (run.examples(), run.held_out_examples());
+    let pngs = |d: &std::path::Path| std::fs::read_dir(d).unwrap().count();
+    assert_eq!((pngs(&train), pngs(&held)), (6, 20));
+    let mut env = sim::make_env("door", &cfg.sim).unwrap();
+    let alone = collect::examples::generate(&mut env, 6, cfg.seed, cfg.example_style).unwrap();
+    let saved = collect::examples::load_dir(&train, 64, 64).unwrap();
+    assert_eq!(saved.frames, alone.frames, "the training examples changed");
+    let held = collect::examples::load_dir(&held, 64, 64).unwrap();
+    for h in held.frames.chunks(64 * 64 * 3) {
+        assert!(!saved.frames.chunks(64 * 64 * 3).any(|t| t == h));
     }
 }
 

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 const EPISODES: usize = 6;
 /// The metrics columns a resume must reproduce (the timings cannot be the same).
-const COLUMNS: [&str; 14] = [
+const COLUMNS: [&str; 15] = [
     "episode",
     "interaction",
     "moved_released",
@@ -28,6 +28,7 @@ const COLUMNS: [&str; 14] = [
     "example_spread",
     "frame_spread",
     "encoder_alive",
+    "relevance_auc",
 ];
 
 fn config(dir: &Path, method: &str) -> PathBuf {

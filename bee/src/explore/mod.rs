@@ -14,7 +14,7 @@ use crate::models::dynamics::Dynamics;
 use crate::models::stack::DynamicsStack;
 use crate::models::vae::Encoder;
 use crate::planner::cem;
-use crate::probe::{EncoderReport, ProbeSet};
+use crate::probe::{roc_auc, EncoderReport, ProbeSet};
 use crate::replay::Replay;
 use crate::world::{ImageModel, WorldModel};
 use rand::rngs::StdRng;
@@ -118,6 +118,10 @@ pub struct TrainStats {
     pub encoder: Option<EncoderHealth>,
     /// The encoder's health on the run's fixed probe set, after the updates.
     pub probe: Option<ProbeHealth>,
+    /// For methods that score states (BEE's discriminators, SMM's densities): the ROC AUC of
+    /// that state reward on held-out examples (never trained on) against the probe's frames,
+    /// after the updates. `None` without held-out examples.
+    pub relevance_auc: Option<f64>,
 }
 
 /// [`EncoderReport`] on the run's probe set, flattened for `metrics.csv`.
@@ -211,6 +215,9 @@ pub struct Explorer {
     /// The fixed probe set of the encoder's health: examples, then warm-up frames (added as the
     /// first episodes are trained on, then fixed; saved with the checkpoint).
     probe: ProbeSet,
+    /// Examples no model trains on, kept to measure the state reward's ranking
+    /// ([`TrainStats::relevance_auc`]).
+    held_out: Vec<u8>,
     rng: StdRng,
     seed: u64,
 }
@@ -265,9 +272,38 @@ impl Explorer {
             world,
             reward,
             examples,
+            held_out: Vec::new(),
             rng: StdRng::seed_from_u64(seed),
             seed,
         })
+    }
+
+    /// Sets the held-out examples (whole frames, never trained on) that
+    /// [`TrainStats::relevance_auc`] is measured on.
+    pub fn set_held_out_examples(&mut self, frames: Vec<u8>) -> Result<(), ExplorerError> {
+        if !frames.len().is_multiple_of(self.frame_len) {
+            return Err(ExplorerError::Config(
+                "held-out example bytes are not a whole number of frames".into(),
+            ));
+        }
+        self.held_out = frames;
+        Ok(())
+    }
+
+    /// The ROC AUC of the state reward on the held-out examples against the probe's frames:
+    /// whether what the planner climbs still ranks unseen target states above the agent's.
+    fn relevance_auc(&self) -> Option<f64> {
+        let fl = self.frame_len;
+        let (n_pos, n_neg) = (self.held_out.len() / fl, self.probe.n_frames);
+        if n_pos == 0 || n_neg == 0 {
+            return None;
+        }
+        let frames = &self.probe.bytes[self.probe.n_examples * fl..];
+        let score = |bytes: &[u8], n: usize| -> Option<Vec<f64>> {
+            let r = tch::no_grad(|| self.reward.latent_reward(&self.world.embed(bytes, n)))?;
+            Vec::<f64>::try_from(r.to_kind(Kind::Double).to_device(Device::Cpu)).ok()
+        };
+        roc_auc(&score(&self.held_out, n_pos)?, &score(frames, n_neg)?)
     }
 
     /// Reseeds every random source of planning for episode `index`, so a resumed run repeats
@@ -402,6 +438,7 @@ impl Explorer {
                     &self.probe,
                 ))
             });
+            stats.relevance_auc = self.relevance_auc();
         }
         stats
     }

@@ -82,28 +82,78 @@ pub fn save(set: &ExampleSet, dir: &Path, width: usize, height: usize) -> Result
     Ok(())
 }
 
-/// The examples of a run: those saved in its folder when resuming, else from `examples_dir`,
-/// else generated.
+/// Held-out examples per generated run: the next this many states of the generator's stream
+/// after the run's own, so the training examples are those a run without them gets.
+pub const HELD_OUT_EXAMPLES: usize = 20;
+
+/// A run's examples: those the models train on, and those kept out of training to measure
+/// the state reward's ranking (`None` for photos: every one of them trains).
+pub struct RunExamples {
+    /// The training examples.
+    pub train: ExampleSet,
+    /// The held-out ones.
+    pub held_out: Option<ExampleSet>,
+}
+
+/// The examples of a run: those saved in its folders (`saved`, `saved_held_out`) when
+/// resuming, else from `examples_dir`, else generated: `k` to train on, then
+/// [`HELD_OUT_EXAMPLES`] more of the same stream held out. A run of an older build, resumed,
+/// gets its held-out ones generated then.
 pub fn for_run(
     backend: &mut Backend,
     saved: &Path,
+    saved_held_out: &Path,
     from_dir: Option<&Path>,
     k: usize,
     seed: u64,
     style: ExampleStyle,
-) -> Result<ExampleSet> {
+) -> Result<RunExamples> {
     let spec = backend.env().spec();
     let (w, h) = (spec.image.width, spec.image.height);
-    if saved.is_dir() {
-        return load_dir(saved, w, h);
-    }
-    let set = match from_dir {
-        Some(d) => load_dir(d, w, h)?,
-        None => match backend.sim() {
-            Some(env) => generate(env, k, seed, style)?,
-            None => bail!(crate::runs::config::ROBOT_NEEDS_PHOTOS),
-        },
+    let fl = (w * h * 3) as usize;
+    let load = |dir: &Path| dir.is_dir().then(|| load_dir(dir, w, h)).transpose();
+    let train = match (load(saved)?, load(saved_held_out)?) {
+        (Some(train), held_out @ Some(_)) => return Ok(RunExamples { train, held_out }),
+        (train, _) => train,
     };
-    save(&set, saved, w as usize, h as usize)?;
-    Ok(set)
+    let env = match (from_dir, backend.sim()) {
+        (None, Some(env)) => env,
+        // Photos: every one trains, none is held out.
+        (Some(d), _) => {
+            let train = match train {
+                Some(t) => t,
+                None => {
+                    let t = load_dir(d, w, h)?;
+                    save(&t, saved, w as usize, h as usize)?;
+                    t
+                }
+            };
+            return Ok(RunExamples {
+                train,
+                held_out: None,
+            });
+        }
+        (None, None) => bail!(crate::runs::config::ROBOT_NEEDS_PHOTOS),
+    };
+    let all = generate(env, k + HELD_OUT_EXAMPLES, seed, style)?;
+    let part = |f: &[u8], count| ExampleSet {
+        frames: f.to_vec(),
+        count,
+    };
+    let (first, rest) = all.frames.split_at(k * fl);
+    let held = part(rest, HELD_OUT_EXAMPLES);
+    save(&held, saved_held_out, w as usize, h as usize)?;
+    // A resumed run keeps the training examples it saved (the same stream's first k).
+    let train = match train {
+        Some(t) => t,
+        None => {
+            let t = part(first, k);
+            save(&t, saved, w as usize, h as usize)?;
+            t
+        }
+    };
+    Ok(RunExamples {
+        train,
+        held_out: Some(held),
+    })
 }

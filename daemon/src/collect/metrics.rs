@@ -90,6 +90,11 @@ pub struct EpisodeRow {
     /// units: radians for the door); empty on a robot and in files of older builds.
     #[serde(default)]
     pub moved_released: Option<u8>,
+    /// The ROC AUC of the method's state reward (BEE's discriminators, SMM's densities) on
+    /// held-out examples against the probe's frames; empty where the run has no held-out
+    /// examples (photos from a folder or the API, all trained on) and in older builds' files.
+    #[serde(default)]
+    pub relevance_auc: Option<f64>,
 }
 
 impl EpisodeRow {
@@ -105,6 +110,7 @@ impl EpisodeRow {
             horizon: stats.horizon,
             encoder_active: stats.encoder.map(|e| e.min_relu_active),
             latent_spread: stats.encoder.map(|e| e.latent_spread),
+            relevance_auc: stats.relevance_auc,
             ..EpisodeRow::default()
         }
         .with_probe(stats.probe.as_ref())
@@ -136,7 +142,7 @@ impl EpisodeRow {
     }
 }
 
-const HEADER: &str = "episode,interaction,progress_m,mean_reward,vae_loss,dynamics_loss,reward_loss,horizon,plan_s,step_s,train_s,commit_s,checkpoint_s,interaction_rate_100,encoder_active,latent_spread,ch_enc0,ch_enc1,ch_enc2,ch_enc3,ch_enc4,ch_enc5,ch_enc6,ch_enc7,ch_fc1,probe_element_min,posterior_sigma,example_spread,frame_spread,encoder_alive,moved_released";
+const HEADER: &str = "episode,interaction,progress_m,mean_reward,vae_loss,dynamics_loss,reward_loss,horizon,plan_s,step_s,train_s,commit_s,checkpoint_s,interaction_rate_100,encoder_active,latent_spread,ch_enc0,ch_enc1,ch_enc2,ch_enc3,ch_enc4,ch_enc5,ch_enc6,ch_enc7,ch_fc1,probe_element_min,posterior_sigma,example_spread,frame_spread,encoder_alive,moved_released,relevance_auc";
 
 /// Reads the rows with `episode < keep` and rewrites the file with only those (a crash between
 /// appending a row and checkpointing leaves rows the resumed run will write again).

@@ -59,6 +59,7 @@ impl<'a> Session<'a> {
         let ex = examples::for_run(
             &mut env,
             &run.examples(),
+            &run.held_out_examples(),
             cfg.examples_dir.as_deref(),
             cfg.examples,
             cfg.seed,
@@ -66,7 +67,17 @@ impl<'a> Session<'a> {
         )?;
         run.push_dir("examples")?;
         let recent = bee_cfg.recent_episodes;
-        let mut explorer = Explorer::new(bee_cfg, (h, w), spec.action_dim(), ex.frames, cfg.seed)?;
+        let mut explorer = Explorer::new(
+            bee_cfg,
+            (h, w),
+            spec.action_dim(),
+            ex.train.frames,
+            cfg.seed,
+        )?;
+        if let Some(held_out) = ex.held_out {
+            run.push_dir("examples-held-out")?;
+            explorer.set_held_out_examples(held_out.frames)?;
+        }
         state.warning = explorer.precision_warning().map(str::to_string);
         if let Some(w) = &state.warning {
             tracing::warn!(run = %cfg.run_id, "{w}");

@@ -268,6 +268,11 @@ impl RunDir {
     pub fn examples(&self) -> PathBuf {
         self.path.join("examples")
     }
+
+    /// Generated examples no model trains on, for the state reward's held-out ROC AUC.
+    pub fn held_out_examples(&self) -> PathBuf {
+        self.path.join("examples-held-out")
+    }
 }
 
 /// Every run in `data` (its local folder, or the working copies of a bucket), sorted by id.
