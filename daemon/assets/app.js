@@ -383,12 +383,13 @@ async function deleteRun(id) {
   } catch (e) { banner(e.message); }
 }
 
-// Start form.
+// Start form. A choice list is an array, or a function of GET /v1/catalog (the registries of
+// domains and methods), so a new domain or method needs no edit here.
 const FIELDS = [
   ["run_id", "Run id", "text", "", "optional: derived from method, domain and time"],
-  ["domain", "Domain", ["blocks", "door", "drawer"]],
+  ["domain", "Domain", (c) => c.domains.map((d) => d.name)],
   ["target", "Target block", ["pink", "green", "blue"], "", "blocks only"],
-  ["method", "Method", ["bee", "smm", "disagreement", "random"]],
+  ["method", "Method", (c) => c.methods.map((m) => m.name)],
   ["preset", "Preset", ["paper", "tiny"]],
   ["episodes", "Episodes", "number", "400"],
   ["seed", "Seed", "number", "0"],
@@ -396,10 +397,16 @@ const FIELDS = [
   ["examples", "Generated examples", "number", "30", "how many example images the sim generates"],
 ];
 
-function viewStart() {
+let catalog = null;
+
+async function viewStart() {
+  try {
+    catalog = catalog || await api.get("/v1/catalog");
+  } catch (e) { banner(e.message); return; }
   const form = el("form", { class: "grid", id: "start-form", novalidate: true });
-  for (const [name, label, kind, dflt, help] of FIELDS) {
+  for (const [name, label, kind0, dflt, help] of FIELDS) {
     const id = `f-${name}`;
+    const kind = typeof kind0 === "function" ? kind0(catalog) : kind0;
     const input = Array.isArray(kind)
       ? el("select", { id, name }, kind.map((o) => el("option", { value: o, text: o })))
       : el("input", { id, name, type: kind, value: dflt || "", placeholder: help || "" });

@@ -1,7 +1,7 @@
 //! Every list of domains and methods a user meets follows the registries (`sim::DOMAINS`,
-//! `bee::Method::ALL`): `openapi.json`'s enums, the dashboard's start form, `beed collect
-//! --help`, and the default task text. A domain or method added to one and missed in another
-//! fails here.
+//! `bee::Method::ALL`): the served OpenAPI document's enums and `GET /v1/catalog` are made from
+//! them, the dashboard's start form reads the catalog, `beed collect --help` and the default
+//! task text name each one. No other file keeps a copy that a new domain would have to edit.
 
 use std::collections::BTreeSet;
 use std::process::Command;
@@ -37,36 +37,65 @@ fn enums(v: &serde_json::Value, field: &str, out: &mut Vec<BTreeSet<String>>) {
 
 #[test]
 fn openapi_enums_are_the_registries() {
-    let doc: serde_json::Value = serde_json::from_str(daemon::serve::api::OPENAPI).unwrap();
+    let served: serde_json::Value =
+        serde_json::from_str(daemon::serve::api::catalog::openapi_document()).unwrap();
+    let file: serde_json::Value = serde_json::from_str(daemon::serve::api::OPENAPI).unwrap();
     for (field, want, at_least) in [("domain", domains(), 2), ("method", methods(), 1)] {
         let mut found = Vec::new();
-        enums(&doc, field, &mut found);
+        enums(&served, field, &mut found);
         assert!(found.len() >= at_least, "{field}: {found:?}");
         for e in found {
-            assert_eq!(e, want, "openapi.json's {field} enum");
+            assert_eq!(e, want, "the served document's {field} enum");
         }
+        let mut copies = Vec::new();
+        enums(&file, field, &mut copies);
+        assert!(
+            copies.is_empty(),
+            "openapi.json keeps a {field} list: {copies:?}"
+        );
     }
 }
 
-/// The start form's choices, e.g. `["domain", "Domain", ["blocks", "door", "drawer"]]`.
-fn form_choices(js: &str, field: &str) -> BTreeSet<String> {
-    let key = format!("[\"{field}\", ");
-    let line = js
-        .lines()
-        .find(|l| l.trim_start().starts_with(&key))
-        .unwrap_or_else(|| panic!("app.js has no {field} field"));
-    let list = &line[line.find(", [").expect("a choice list") + 3..];
-    let list = &list[..list.find(']').unwrap()];
-    list.split(',')
-        .map(|s| s.trim().trim_matches('"').to_string())
-        .collect()
+#[test]
+fn the_catalog_is_the_registries() {
+    let c = serde_json::to_value(daemon::serve::api::catalog::catalog()).unwrap();
+    let names = |k: &str| -> BTreeSet<String> {
+        c[k].as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["name"].as_str().unwrap().to_string())
+            .collect()
+    };
+    assert_eq!(names("domains"), domains());
+    assert_eq!(names("methods"), methods());
+    let random = c["methods"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["name"] == "random");
+    assert_eq!(random.unwrap()["learns"], false);
 }
 
+/// The start form's domain and method fields take their choices from the catalog: no line of
+/// `FIELDS` lists them.
 #[test]
-fn dashboard_form_offers_the_registries() {
+fn dashboard_form_reads_the_catalog() {
     let js = include_str!("../assets/app.js");
-    assert_eq!(form_choices(js, "domain"), domains());
-    assert_eq!(form_choices(js, "method"), methods());
+    for (field, from) in [("domain", "c.domains"), ("method", "c.methods")] {
+        let key = format!("[\"{field}\", ");
+        let line = js
+            .lines()
+            .find(|l| l.trim_start().starts_with(&key))
+            .unwrap_or_else(|| panic!("app.js has no {field} field"));
+        assert!(line.contains(from), "app.js's {field} choices: {line}");
+        for d in domains().iter().chain(&methods()) {
+            assert!(
+                !line.contains(&format!("\"{d}\"")),
+                "app.js lists {d}: {line}"
+            );
+        }
+    }
+    assert!(js.contains("\"/v1/catalog\""));
 }
 
 #[test]

@@ -115,7 +115,10 @@ fn status_name(s: RunStatus) -> &'static str {
 
 /// The OpenAPI description of this API.
 pub async fn openapi() -> impl IntoResponse {
-    ([(header::CONTENT_TYPE, "application/json")], super::OPENAPI)
+    (
+        [(header::CONTENT_TYPE, "application/json")],
+        super::catalog::openapi_document(),
+    )
 }
 
 /// JSON 404 for unknown paths.

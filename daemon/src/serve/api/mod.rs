@@ -4,6 +4,7 @@
 //! and are exempt.
 
 pub mod auth;
+pub mod catalog;
 pub mod dashboard;
 pub mod datasets;
 pub mod downloads;
@@ -23,7 +24,8 @@ use axum::routing::{get, post, MethodRouter};
 use axum::Router;
 use std::sync::Arc;
 
-/// The OpenAPI description served at `/openapi.json`.
+/// The OpenAPI description as written, without the registries' enums (see
+/// [`catalog::openapi_document`], which `/openapi.json` serves).
 pub const OPENAPI: &str = include_str!("../../../openapi.json");
 
 /// What every handler shares.
@@ -60,6 +62,7 @@ pub fn route_table() -> Vec<(
             get(runs::list).post(runs::start),
         ),
         ("/v1/events", &["get"], get(events::all)),
+        ("/v1/catalog", &["get"], get(catalog::show)),
         (
             "/v1/runs/{id}",
             &["get", "delete"],
