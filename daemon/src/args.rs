@@ -183,14 +183,14 @@ pub struct CollectArgs {
     /// Continue the run with this id from its last checkpoint (other flags are ignored).
     #[arg(long, value_name = "RUN_ID")]
     pub resume: Option<String>,
-    /// Domain: blocks, door or drawer.
-    #[arg(long)]
+    /// Domain (the list comes from `sim::DOMAINS`).
+    #[arg(long, help = one_of("Domain", &sim::DOMAINS))]
     pub domain: Option<String>,
     /// Target block(s) of the blocks domain: pink, green, blue, or two comma-separated.
     #[arg(long, value_delimiter = ',')]
     pub target: Option<Vec<String>>,
-    /// Exploration method: bee, disagreement, smm or random.
-    #[arg(long)]
+    /// Exploration method (the list comes from `bee::Method::ALL`).
+    #[arg(long, help = one_of("Exploration method", &bee::Method::ALL.map(|m| m.as_str())))]
     pub method: Option<String>,
     /// Preset of model sizes and schedule: paper (default) or tiny (tests and demos).
     #[arg(long)]
@@ -293,4 +293,12 @@ pub enum BenchCommand {
         #[arg(long)]
         compare: bool,
     },
+}
+
+/// `"{what}: a, b or c"`, for a flag whose choices come from a registry.
+fn one_of(what: &str, names: &[&str]) -> String {
+    match names.split_last() {
+        Some((last, rest)) if !rest.is_empty() => format!("{what}: {} or {last}", rest.join(", ")),
+        _ => format!("{what}: {}", names.join(", ")),
+    }
 }
