@@ -95,10 +95,13 @@ fn example_states_differ_and_follow_the_appendix() {
                     let a = ts.joint("door_hinge").unwrap().abs().to_degrees();
                     assert!((4.9..=45.1).contains(&a), "door at {a}°");
                 }
-                _ => {
+                "drawer" => {
                     let s = ts.joint("drawer_slide").unwrap();
                     assert!((0.0..=0.14).contains(&s), "drawer at {s}");
                 }
+                // A domain's own appendix numbers belong with its own tests; the checks above
+                // every domain must pass.
+                _ => {}
             }
         }
     }
