@@ -18,11 +18,13 @@ phase "cargo clippy (warnings are errors)"
 cargo clippy --release --locked --workspace --all-targets -- -D warnings
 phase "cargo build (the end-to-end tests drive the real binaries)"
 cargo build --release --locked --workspace --bins
-phase "cargo test"
+phase "cargo test (the test binaries side by side: scripts/test_binaries.py)"
 # Unit and integration tests only: the examples are benchmarks and diagnostics (clippy above
 # type-checks them), and there are no doc tests, so linking eight more release binaries and
-# running ten empty rustdoc passes would only cost CI time.
-cargo test --release --locked --workspace --lib --bins --tests
+# running ten empty rustdoc passes would only cost CI time. The same binaries as
+# `cargo test --release --locked --workspace --lib --bins --tests`, two at a time, the ones that
+# time real deadlines alone at the end.
+python3 scripts/test_binaries.py
 phase "pytest scripts/tests (the Ray launcher, on the release beed)"
 BEED_BIN="${CARGO_TARGET_DIR:-$root/target}/release/beed" "$BEED_CACHE/venv-test/bin/python" -m pytest -q scripts/tests
 phase "pytest tests/browser (the dashboard in headless Chromium, on the release beed)"
