@@ -4,6 +4,7 @@
 //! HTTP service ([`serve`]) and the command-line tools ([`tools`]). The algorithm lives in `bee`,
 //! the environments in `sim`, the Panda backend in `robot`, the files in `schema`.
 
+pub mod cli;
 pub mod collect;
 pub mod location;
 pub mod runs;

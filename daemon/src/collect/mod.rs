@@ -7,6 +7,7 @@
 //! save the run state. A crash anywhere loses at most the episode in flight.
 
 pub mod backend;
+pub mod cli;
 pub mod control;
 pub mod episode;
 pub mod examples;

@@ -222,6 +222,40 @@ pub fn pull(
     r.with_context(|| format!("pulling {name} into {}", dir.display()))
 }
 
+/// Runs `beed pull`: fetches the version and says what it did.
+pub fn command(
+    source: &str,
+    dataset: &str,
+    dir: &std::path::Path,
+    token_file: Option<&std::path::Path>,
+    quiet: bool,
+) -> Result<()> {
+    // The daemon's own token file format, read as `beed serve` reads it.
+    let token = token_file
+        .map(crate::serve::server::read_token)
+        .transpose()?
+        .map(|t| t.to_string());
+    let src = Source::parse(source, token)?;
+    let (name, v) = parse_dataset(dataset)?;
+    let r = pull(&src, &name, v, dir, !quiet)?;
+    println!(
+        "pulled {name}@{}: {} files fetched ({} bytes), {} already in place; {}",
+        r.version,
+        r.fetched.len(),
+        r.bytes,
+        r.kept,
+        dir.display()
+    );
+    if !r.unlisted.is_empty() {
+        println!(
+            "left alone, not in the manifest ({}): {}",
+            r.unlisted.len(),
+            r.unlisted.join(", ")
+        );
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

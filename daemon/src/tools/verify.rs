@@ -27,3 +27,34 @@ pub fn verify(
         .map(|v| schema::verify::check_version(store.as_ref(), name, v))
         .collect())
 }
+
+/// Runs `beed verify`: prints each version's result; fails when any is bad.
+pub fn command(data_dir: &schema::store::Location, dataset: &str) -> Result<()> {
+    let (name, v) = super::pull::parse_dataset(dataset)?;
+    let checks = verify(data_dir, &name, v)?;
+    let mut bad = 0;
+    for c in &checks {
+        if c.problems.is_empty() {
+            println!(
+                "{name}@{}: ok ({} files, {} bytes)",
+                c.version, c.files, c.bytes
+            );
+        } else {
+            bad += 1;
+            println!("{name}@{}: {} bad file(s)", c.version, c.problems.len());
+            for p in &c.problems {
+                println!("  {p}");
+            }
+        }
+    }
+    if checks.is_empty() {
+        println!("{name}: no published version");
+    }
+    if bad > 0 {
+        anyhow::bail!(
+            "{bad} of {} version(s) of '{name}' failed verification",
+            checks.len()
+        );
+    }
+    Ok(())
+}

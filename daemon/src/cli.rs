@@ -1,4 +1,5 @@
-//! The `beed` binary's command-line definitions (clap); `main.rs` runs them.
+//! The `beed` command line's definitions (clap): `main.rs` parses them and dispatches to each
+//! command's body beside its tool.
 
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
@@ -48,7 +49,7 @@ pub enum Command {
     /// its 95% Wilson interval and each group's mean ± standard error over seeds.
     Compare {
         /// Data folder holding the runs named by id.
-        #[arg(long, default_value = "data", value_parser = daemon::location::parse_data_dir)]
+        #[arg(long, default_value = "data", value_parser = crate::location::parse_data_dir)]
         data_dir: PathBuf,
         /// Folder for the PNGs.
         #[arg(long, default_value = "comparison")]
@@ -56,7 +57,7 @@ pub enum Command {
         /// `name`: runs whose names differ only by a -s<seed> suffix form one group (mean over
         /// seeds); `run` (default): every run alone.
         #[arg(long, default_value = "run")]
-        group_by: daemon::tools::compare::GroupBy,
+        group_by: crate::tools::compare::GroupBy,
         /// Runs to compare (ids or folders).
         #[arg(required = true)]
         runs: Vec<String>,
@@ -89,7 +90,7 @@ pub enum Command {
     /// makes sure the last version holds every committed episode.
     Cut {
         /// Data location (datasets/ lives under it): a folder or s3://bucket/prefix.
-        #[arg(value_parser = daemon::location::parse_location)]
+        #[arg(value_parser = crate::location::parse_location)]
         data_dir: schema::store::Location,
         /// Dataset name.
         dataset: String,
@@ -99,7 +100,7 @@ pub enum Command {
     /// Names every bad file; the exit code is non-zero if any version fails.
     Verify {
         /// Data location (datasets/ lives under it): a folder or s3://bucket/prefix.
-        #[arg(value_parser = daemon::location::parse_location)]
+        #[arg(value_parser = crate::location::parse_location)]
         data_dir: schema::store::Location,
         /// NAME (every version) or NAME@vN (that one).
         dataset: String,
@@ -175,8 +176,8 @@ pub struct CollectArgs {
     /// (endpoint and credentials from AWS_ENDPOINT_URL, AWS_ACCESS_KEY_ID,
     /// AWS_SECRET_ACCESS_KEY, AWS_REGION, AWS_ALLOW_HTTP; run folders are then mirrored to the
     /// bucket from a working copy under ~/.cache/beed/s3/).
-    #[arg(long, default_value = "data", value_parser = daemon::location::parse_dir_or_bucket)]
-    pub data_dir: daemon::location::DataDir,
+    #[arg(long, default_value = "data", value_parser = crate::location::parse_dir_or_bucket)]
+    pub data_dir: crate::location::DataDir,
     /// A run.toml with any of the fields below (flags given here override it).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -240,8 +241,8 @@ pub struct ServeArgs {
     /// Data location: a folder (datasets/, runs/ and example-sets/ live under it), or
     /// s3://bucket/prefix (datasets and run folders in the bucket; run working copies and
     /// example sets under ~/.cache/beed/s3/; endpoint and credentials from AWS_*).
-    #[arg(long, default_value = "data", value_parser = daemon::location::parse_dir_or_bucket)]
-    pub data_dir: daemon::location::DataDir,
+    #[arg(long, default_value = "data", value_parser = crate::location::parse_dir_or_bucket)]
+    pub data_dir: crate::location::DataDir,
     /// Address to listen on (loopback by default; port 0 picks a free port).
     #[arg(long, default_value = "127.0.0.1:7878")]
     pub listen: std::net::SocketAddr,
