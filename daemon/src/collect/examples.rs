@@ -133,7 +133,16 @@ pub fn for_run(
                 held_out: None,
             });
         }
-        (None, None) => bail!(crate::runs::config::ROBOT_NEEDS_PHOTOS),
+        // A robot run resumed: the photos it saved (none held out).
+        (None, None) => match train {
+            Some(train) => {
+                return Ok(RunExamples {
+                    train,
+                    held_out: None,
+                })
+            }
+            None => bail!(crate::runs::config::ROBOT_NEEDS_PHOTOS),
+        },
     };
     let all = generate(env, k + HELD_OUT_EXAMPLES, seed, style)?;
     let part = |f: &[u8], count| ExampleSet {
