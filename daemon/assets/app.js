@@ -325,7 +325,8 @@ function viewRun(id) {
       el("button", { id: "delete-run", class: "danger", onclick: () => deleteRun(id) }, "Delete run")),
     el("div", { class: "charts" },
       el("div", { class: "card" }, el("h2", { text: "Interaction rate" }), ...img(`/v1/runs/${q}/charts/interaction.svg`, "interaction rate chart")),
-      el("div", { class: "card" }, el("h2", { text: "Losses" }), ...img(`/v1/runs/${q}/charts/losses.svg`, "loss chart"))),
+      el("div", { class: "card" }, el("h2", { text: "Losses" }), ...img(`/v1/runs/${q}/charts/losses.svg`, "loss chart")),
+      el("div", { class: "card" }, el("h2", { text: "Encoder and reward health" }), ...img(`/v1/runs/${q}/charts/health.svg`, "encoder and reward health chart"))),
     el("div", { class: "card frames" }, el("h2", { text: "Last episode" }), ...img(`/v1/runs/${q}/last-episode.png`, "frames of the last episode")),
     el("div", { class: "card examples" }, el("h2", { text: "Example images" }), ...img(`/v1/runs/${q}/examples.png`, "example images")),
     el("div", { class: "card" }, el("h2", { text: "Resolved config" }), el("pre", { class: "config", id: "run-config" })));

@@ -86,6 +86,8 @@ fn every_method_on_every_domain_collects_a_dataset_that_verifies() {
                 }
             }
             assert!(run.plot().exists());
+            // A method with an encoder draws its health; Random has none.
+            assert_eq!(run.health_plot().exists(), method != "random", "{method}");
             // Models trained (except Random): the checkpoint holds the VAE.
             assert!(run.checkpoint().join("meta.json").exists());
         }

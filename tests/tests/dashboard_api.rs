@@ -120,7 +120,7 @@ fn page_events_run_files_and_deletions() {
         ew >= 2 * w && eh >= 2 * h,
         "4 examples on a 2×2 sheet: {ew}×{eh}"
     );
-    for chart in ["interaction", "losses"] {
+    for chart in ["interaction", "losses", "health"] {
         let r = d.get(&format!("/v1/runs/a/charts/{chart}.svg"));
         assert_eq!(r.status, 200, "{chart}");
         assert_eq!(r.content_type, "image/svg+xml");

@@ -272,27 +272,48 @@ pub enum RunChart {
     /// The training losses, log-scaled when they span decades, with the horizon curriculum's
     /// steps marked.
     Losses,
+    /// The encoder's health on the probe set (the `enc_fc1` units and the lowest convolution's
+    /// channels that fire) and the state reward's held-out ROC AUC, all in [0, 1].
+    Health,
 }
 
 impl RunChart {
-    /// Parses `interaction` / `losses`.
+    /// Parses `interaction` / `losses` / `health`.
     pub fn parse(s: &str) -> Option<Self> {
         match s {
             "interaction" => Some(Self::Interaction),
             "losses" => Some(Self::Losses),
+            "health" => Some(Self::Health),
             _ => None,
         }
     }
 }
 
-/// The series of each loss a run logs (episodes without one are skipped).
-pub fn loss_series(rows: &[EpisodeRow]) -> Vec<plot::Series> {
-    type Pick = fn(&EpisodeRow) -> Option<f64>;
+/// The series of the health chart (episodes without a probe are skipped; an empty series,
+/// e.g. the AUC of a Disagreement run, is left out).
+pub fn health_series(rows: &[EpisodeRow]) -> Vec<plot::Series> {
+    let lowest_conv: Pick = |r| {
+        let ch = [
+            r.ch_enc0, r.ch_enc1, r.ch_enc2, r.ch_enc3, r.ch_enc4, r.ch_enc5, r.ch_enc6, r.ch_enc7,
+        ];
+        ch.iter()
+            .copied()
+            .collect::<Option<Vec<f64>>>()
+            .map(|v| v.into_iter().fold(f64::INFINITY, f64::min))
+    };
     let pick: [(&str, Pick); 3] = [
-        ("VAE", |r| r.vae_loss),
-        ("dynamics", |r| r.dynamics_loss),
-        ("reward models", |r| r.reward_loss),
+        ("enc_fc1 units firing", |r| r.ch_fc1),
+        ("lowest convolution's channels firing", lowest_conv),
+        ("reward's ROC AUC on held-out examples", |r| r.relevance_auc),
     ];
+    series_of(rows, &pick)
+}
+
+/// Reads one value of a row, or skips the row.
+type Pick = fn(&EpisodeRow) -> Option<f64>;
+
+/// One series per `(label, pick)`, at episode + 1, without the episodes `pick` skips.
+fn series_of(rows: &[EpisodeRow], pick: &[(&str, Pick)]) -> Vec<plot::Series> {
     pick.iter()
         .map(|(label, f)| plot::Series {
             label: label.to_string(),
@@ -303,6 +324,16 @@ pub fn loss_series(rows: &[EpisodeRow]) -> Vec<plot::Series> {
         })
         .filter(|s| !s.points.is_empty())
         .collect()
+}
+
+/// The series of each loss a run logs (episodes without one are skipped).
+pub fn loss_series(rows: &[EpisodeRow]) -> Vec<plot::Series> {
+    let pick: [(&str, Pick); 3] = [
+        ("VAE", |r| r.vae_loss),
+        ("dynamics", |r| r.dynamics_loss),
+        ("reward models", |r| r.reward_loss),
+    ];
+    series_of(rows, &pick)
 }
 
 /// Where the dynamics horizon grows: `(episode, "horizon H")`.
@@ -328,6 +359,18 @@ pub fn draw_chart(
 ) -> Result<Option<String>> {
     let (series, markers, chart) = match kind {
         RunChart::Interaction => (vec![rate_series(label, rows)], Vec::new(), rate_chart()),
+        RunChart::Health => (
+            health_series(rows),
+            Vec::new(),
+            plot::Chart {
+                title: "Encoder and reward health (probe set, after each episode's training)",
+                x_label: "episodes collected",
+                y_label: "fraction / AUC",
+                y_range: Some((0.0, 1.0)),
+                integer_x: true,
+                ..Default::default()
+            },
+        ),
         RunChart::Losses => {
             let series = loss_series(rows);
             let ys = series.iter().flat_map(|s| s.points.iter().map(|p| p.1));
@@ -359,7 +402,7 @@ pub fn draw_chart(
 }
 
 /// Writes a run's charts into its folder (and mirrors them): `interaction.png` for a sim run,
-/// and `losses.png`.
+/// `losses.png`, and `health.png` for a method that trains an encoder.
 pub fn write_charts(
     run: &crate::runs::RunDir,
     label: &str,
@@ -371,7 +414,12 @@ pub fn write_charts(
         run.push("interaction.png")?;
     }
     draw_chart(RunChart::Losses, label, rows, Some(&run.losses_plot()))?;
-    run.push("losses.png")
+    run.push("losses.png")?;
+    if !health_series(rows).is_empty() {
+        draw_chart(RunChart::Health, label, rows, Some(&run.health_plot()))?;
+        run.push("health.png")?;
+    }
+    Ok(())
 }
 
 /// Draws several runs' rolling interaction rates on one chart (the paper's figure).
@@ -452,6 +500,39 @@ mod tests {
         append(&p, &rows[20]).unwrap();
         let back = load_and_truncate(&p, 100).unwrap();
         assert_eq!(back[0].encoder_active, Some(0.004));
+    }
+
+    /// The health chart reads the committed online A9 door run: `enc_fc1` and the lowest of
+    /// the eight convolutions per episode, and no AUC series for a file that has none.
+    #[test]
+    fn the_health_chart_reads_the_probe_columns() {
+        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../docs/results/interaction/door/bee-a9-bf16-s0/metrics.csv");
+        let rows: Vec<EpisodeRow> = csv::Reader::from_path(&p)
+            .unwrap()
+            .deserialize()
+            .collect::<Result<_, _>>()
+            .unwrap();
+        let s = health_series(&rows);
+        assert_eq!(s.len(), 2, "no relevance_auc in this older file");
+        let r = &rows[300];
+        assert_eq!(s[0].points[300], (301.0, r.ch_fc1.unwrap()));
+        let convs = [
+            r.ch_enc0, r.ch_enc1, r.ch_enc2, r.ch_enc3, r.ch_enc4, r.ch_enc5, r.ch_enc6, r.ch_enc7,
+        ];
+        let lowest = convs.iter().map(|c| c.unwrap()).fold(1.0, f64::min);
+        assert_eq!(s[1].points[300].1, lowest);
+        assert!(
+            lowest < r.ch_enc0.unwrap(),
+            "the minimum, not the first layer"
+        );
+        let mut with_auc = rows.clone();
+        with_auc[7].relevance_auc = Some(0.8);
+        assert_eq!(health_series(&with_auc)[2].points, [(8.0, 0.8)]);
+        let svg = draw_chart(RunChart::Health, "bee on door", &rows, None)
+            .unwrap()
+            .unwrap();
+        assert!(svg.contains("enc_fc1 units firing"), "legend");
     }
 
     /// Rows with the probe's columns are judged by `encoder_alive`: 25 failed rows in a row

@@ -259,6 +259,11 @@ impl RunDir {
         self.path.join("losses.png")
     }
 
+    /// The encoder-and-reward health plot.
+    pub fn health_plot(&self) -> PathBuf {
+        self.path.join("health.png")
+    }
+
     /// The last episode's frames, as a strip (the dashboard shows it).
     pub fn last_frames(&self) -> PathBuf {
         self.path.join("last-episode.png")

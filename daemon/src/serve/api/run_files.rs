@@ -94,7 +94,7 @@ pub async fn examples(
     Ok(png(bytes))
 }
 
-/// `GET /v1/runs/{id}/charts/{interaction|losses}.svg`: the run's chart, drawn now from its
+/// `GET /v1/runs/{id}/charts/{interaction|losses|health}.svg`: the run's chart, drawn now from its
 /// `metrics.csv`.
 pub async fn chart(
     State(st): State<AppState>,
@@ -106,7 +106,7 @@ pub async fn chart(
             .and_then(RunChart::parse)
             .ok_or_else(|| {
                 ApiError::not_found(format!(
-                    "no chart '{file}': use interaction.svg or losses.svg"
+                    "no chart '{file}': use interaction.svg, losses.svg or health.svg"
                 ))
             })?;
         let run = run_dir(&st, &id)?;
