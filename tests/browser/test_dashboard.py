@@ -88,6 +88,16 @@ def accept_confirm(d):
     d.switch_to.alert.accept()
 
 
+def assert_form_offers_the_catalog(d):
+    """The start form's domain and method choices are the daemon's catalog (its registries)."""
+    catalog = d.execute_async_script(
+        "const done = arguments[0]; fetch('/v1/catalog').then((r) => r.json()).then(done);")
+    for field in ("domain", "method"):
+        offered = [o.get_attribute("value") for o in Select(d.find_element(By.ID, f"f-{field}")).options]
+        assert offered == [e["name"] for e in catalog[field + "s"]], (field, offered)
+    assert "drawer" in [e["name"] for e in catalog["domains"]]
+
+
 def test_start_watch_stop_find_and_delete_a_run(tmp_path, browser, shots):
     proc, base = serve(tmp_path / "data")
     d = browser
@@ -100,13 +110,7 @@ def test_start_watch_stop_find_and_delete_a_run(tmp_path, browser, shots):
         # A bad form: the API's error shows next to the field it names.
         d.find_element(By.LINK_TEXT, "Start a run").click()
         wait(d, EC.presence_of_element_located((By.ID, "start-form")))
-        # The domain and method choices are the daemon's catalog (its registries).
-        catalog = d.execute_async_script(
-            "const done = arguments[0]; fetch('/v1/catalog').then((r) => r.json()).then(done);")
-        for field in ("domain", "method"):
-            offered = [o.get_attribute("value") for o in Select(d.find_element(By.ID, f"f-{field}")).options]
-            assert offered == [e["name"] for e in catalog[field + "s"]], (field, offered)
-        assert "drawer" in [e["name"] for e in catalog["domains"]]
+        assert_form_offers_the_catalog(d)
         Select(d.find_element(By.ID, "f-preset")).select_by_value("tiny")
         for field, value in (("run_id", "ui"), ("dataset", "ui-ds"), ("episodes", "0"), ("examples", "4")):
             e = d.find_element(By.ID, f"f-{field}")
@@ -190,13 +194,7 @@ def test_a_run_from_uploaded_example_photos(tmp_path, browser, shots):
     try:
         d.get(base + "/#/start")
         wait(d, EC.presence_of_element_located((By.ID, "start-form")))
-        # The domain and method choices are the daemon's catalog (its registries).
-        catalog = d.execute_async_script(
-            "const done = arguments[0]; fetch('/v1/catalog').then((r) => r.json()).then(done);")
-        for field in ("domain", "method"):
-            offered = [o.get_attribute("value") for o in Select(d.find_element(By.ID, f"f-{field}")).options]
-            assert offered == [e["name"] for e in catalog[field + "s"]], (field, offered)
-        assert "drawer" in [e["name"] for e in catalog["domains"]]
+        assert_form_offers_the_catalog(d)
         Select(d.find_element(By.ID, "f-preset")).select_by_value("tiny")
         Select(d.find_element(By.ID, "f-method")).select_by_value("random")
         for field, value in (("run_id", "photos"), ("episodes", "1")):
