@@ -80,6 +80,9 @@ struct Active {
     dataset: String,
     events: broadcast::Sender<ServerEvent>,
     last: Option<EpisodeRow>,
+    /// Its thread saved `running` and began collecting, so a later final status on disk
+    /// means it is ending (before, the disk still holds a resumed run's old status).
+    started: bool,
 }
 
 /// Every run of the data location and the ones running now.
@@ -241,6 +244,40 @@ impl RunManager {
             .collect())
     }
 
+    /// Waits (at most a minute) while every slot is taken and one of its runs has already saved
+    /// its last status: that run is only pruning versions and sending its end event, so a
+    /// client that saw `finished` and starts the next run gets a slot rather than a 409.
+    async fn wait_for_ending_runs(&self) {
+        let mut rx = self.running.subscribe();
+        let _ = tokio::time::timeout(Duration::from_secs(60), async {
+            while self.slot_held_by_ending_run() {
+                if rx.changed().await.is_err() {
+                    return;
+                }
+            }
+        })
+        .await;
+    }
+
+    fn slot_held_by_ending_run(&self) -> bool {
+        let ids: Vec<String> = {
+            let act = self.active.lock().expect("run manager lock");
+            if act.len() < self.cfg.max_concurrent_runs {
+                return false;
+            }
+            act.iter()
+                .filter(|(_, a)| a.started)
+                .map(|(id, _)| id.clone())
+                .collect()
+        };
+        ids.iter().any(|id| {
+            matches!(
+                RunDir::in_data(&self.data, id).state(),
+                Ok(Some(s)) if !matches!(s.status, RunStatus::Pending | RunStatus::Running)
+            )
+        })
+    }
+
     /// Checks the limit and the dataset's writer, then reserves a slot (under the lock).
     fn admit(&self, id: &str, dataset: &str) -> Result<Arc<RunControl>, RunError> {
         if !self.accepting.load(Ordering::SeqCst) {
@@ -272,6 +309,7 @@ impl RunManager {
                 dataset: dataset.to_string(),
                 events: broadcast::channel(256).0,
                 last: None,
+                started: false,
             },
         );
         self.running.send_replace(act.len());
@@ -287,6 +325,7 @@ impl RunManager {
     /// Starts a new run from a resolved config; returns once it has opened its dataset and
     /// begun collecting, or with the reason it could not (a 409 leaves no run behind).
     pub async fn start(self: &Arc<Self>, cfg: RunConfig) -> Result<RunView, RunError> {
+        self.wait_for_ending_runs().await;
         let control = self.admit(&cfg.run_id, &cfg.dataset)?;
         // Blocking: with a bucket these are requests (on the store's own runtime).
         let created = tokio::task::block_in_place(|| {
@@ -328,6 +367,7 @@ impl RunManager {
                 view.state.episodes_done
             )));
         }
+        self.wait_for_ending_runs().await;
         let control = self.admit(id, &view.state.dataset)?;
         let run = RunDir::in_data(&self.data, id);
         // The bucket's folder is the truth: another machine may have advanced the run.
@@ -383,6 +423,9 @@ impl RunManager {
             let mut on_event = |ev: &RunEvent| {
                 match ev {
                     RunEvent::Started { .. } => {
+                        if let Some(a) = self.active.lock().expect("run manager lock").get_mut(id) {
+                            a.started = true;
+                        }
                         if let Some(tx) = ready.take() {
                             let _ = tx.send(Ok(()));
                         }
