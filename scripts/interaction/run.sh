@@ -4,7 +4,9 @@
 # bee, smm, smm-released, disagreement, random, bee-released-examples, bee-released-disc,
 # bee-every-update; any of these with the suffixes -a9 (issue 30's VAE recipe A9), -bf16
 # (precision = "bf16") and -vae-lr (vae_lr = 3e-4, the live-encoder condition of
-# docs/results/README.md that is not in the issue's list), in that order, e.g. bee-a9-bf16. The binary is $BEED (default: $CARGO_TARGET_DIR/release/beed, else target/release/beed);
+# docs/results/README.md that is not in the issue's list), in that order, e.g. bee-a9-bf16;
+# -batch-crops (crop_offsets = "per_batch", the released code's crops) may follow -a9
+# (bee-a9-batch-crops-bf16 is issue 30's arm A11). The binary is $BEED (default: $CARGO_TARGET_DIR/release/beed, else target/release/beed);
 # a run that already has a folder is resumed with the binary that started it (recorded in
 # DATA_DIR/bin-of/<run-id>), so an interrupted queue is restarted with the same command. When a
 # run finishes, its metrics.csv and config.toml are copied to
@@ -38,6 +40,7 @@ for item in "$@"; do
   base=$name; vae=""; recipe=""; prec=""
   case $base in *-vae-lr) base=${base%-vae-lr}; vae='vae_lr = 3e-4' ;; esac
   case $base in *-bf16) base=${base%-bf16}; prec='precision = "bf16"' ;; esac
+  crops=""; case $base in *-batch-crops) base=${base%-batch-crops}; crops='crop_offsets = "per_batch"' ;; esac
   case $base in *-a9) base=${base%-a9}; recipe=$'vae_loss = "paper_per_pixel"\nvae_init_sigma = 0.1' ;; esac
   method=$base; extra=(); bee=""
   case $base in
@@ -57,7 +60,7 @@ for item in "$@"; do
     bin="$D/bin/beed-$rev"; [ -x "$bin" ] || cp "$BEED" "$bin"; echo "$bin" > "$D/bin-of/$id"
     # A later key overrides one of the base file's [bee] table (precision), so filter it out.
     if [ -n "$prec" ]; then grep -v '^precision' "$here/$domain.toml" > "$D/configs/$id.toml"; else cp "$here/$domain.toml" "$D/configs/$id.toml"; fi
-    for line in "$bee" "$vae" "$recipe" "$prec"; do if [ -n "$line" ]; then printf '%b\n' "$line" >> "$D/configs/$id.toml"; fi; done
+    for line in "$bee" "$vae" "$recipe" "$crops" "$prec"; do if [ -n "$line" ]; then printf '%b\n' "$line" >> "$D/configs/$id.toml"; fi; done
     echo "$(date -u +%FT%TZ) $id: starting with $bin"
     "$bin" collect --data-dir "$D" --config "$D/configs/$id.toml" --method "$method" --seed "$seed" \
       --dataset "$id" --run-id "$id" "${extra[@]}" >>"$D/logs/$id.log" 2>&1
