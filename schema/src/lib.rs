@@ -8,33 +8,31 @@
 //! any number of writers may write one dataset at once. [`Writer::commit_episode`] stores one
 //! episode exactly once in `raw/<uuid>.mcap`; [`Writer::cut_version`] publishes everything
 //! committed as a new immutable LeRobot v3.0 version through a claim with a lease (see
-//! `cut`). Reading: [`DatasetReader::open`] at `CURRENT` or a pinned version. The layout, the
-//! commit protocol and every column are described in `schema/DATASET.md`.
+//! `cut`). Reading: [`DatasetReader::open`] at `CURRENT` or a pinned version. The commit
+//! protocol and its invariants are in `log`; the layout and every column are described in
+//! `schema/DATASET.md`.
 
-mod claim;
-mod cut;
 pub mod episode;
 pub mod error;
 mod final_obs;
 pub mod fsutil;
-mod handle;
 pub mod image;
-pub mod layout;
 pub mod lerobot;
+mod log;
 pub mod manifest;
 pub mod mcap;
-pub mod published;
 pub mod pull;
 pub mod reader;
-mod recover;
-pub mod retention;
 pub mod spec;
 pub mod stats;
 pub mod store;
 mod tables;
 pub mod verify;
-mod version;
 pub mod writer;
+
+// The commit protocol's modules, at the paths the crate and its users know them by.
+use log::{build, claim, cut, handle, recover};
+pub use log::{layout, published, retention};
 
 pub use claim::DEFAULT_LEASE;
 pub use episode::{Episode, EpisodeMeta, FinalObservation, Step};

@@ -184,7 +184,7 @@ impl DatasetReader {
         {
             f.verify(&vdir)?;
         }
-        let beed_path = vdir.join(crate::version::BEED_META);
+        let beed_path = vdir.join(crate::build::BEED_META);
         let beed: serde_json::Value = serde_json::from_slice(&fsutil::read(&beed_path)?)
             .map_err(|e| Error::corrupt(&beed_path, e))?;
         let spec: EnvSpec = serde_json::from_value(beed["env_spec"].clone())

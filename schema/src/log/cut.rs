@@ -8,7 +8,7 @@
 //!    (manifest present, every file matching it, parent N) is rolled forward; any other is
 //!    removed, manifest first.
 //! 4. List `raw/`: every episode that version N does not hold is pending. Build the version
-//!    ([`crate::version`]), renewing the claim as it goes; the manifest is written last.
+//!    ([`crate::build`]), renewing the claim as it goes; the manifest is written last.
 //! 5. Check the claim, then move `CURRENT` from N to N+1 with a compare-and-swap on its tag
 //!    (create-if-absent for the first version): `CURRENT` only moves forward, and only to a
 //!    complete version. Release the claim.
@@ -73,7 +73,7 @@ pub(crate) fn cut(w: &mut Writer, provenance: Provenance) -> Result<CutInfo> {
             return nothing_to_do(w);
         }
         let n = pending.len() as u64;
-        let p = crate::version::build(w, &mut claim, target, pending, provenance.clone())?;
+        let p = crate::build::build(w, &mut claim, target, pending, provenance.clone())?;
         claim.check()?;
         move_current(w, target, cur_tag.as_deref())?;
         claim.release()?;

@@ -1,7 +1,7 @@
 //! A dataset writer's state: its store and key prefix, the spec and identity it writes with,
-//! and the published version it knows. The protocol's modules work on it (`cut`, `recover`,
-//! `version`, `published`); `writer` is its public API. Keeping the state apart keeps those
-//! modules from importing each other in a circle.
+//! and the published version it knows. The protocol's modules work on it (`claim`, `cut`,
+//! `recover`, `build`, `published`); `writer` is its public API. Keeping the state apart keeps
+//! those modules from importing each other in a circle.
 
 use crate::lerobot::EpisodeInfo;
 use crate::manifest::{Manifest, VersionId};
