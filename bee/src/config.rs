@@ -5,6 +5,7 @@
 use crate::device::{DeviceKind, Precision};
 use crate::models::discriminator::EnsembleReward;
 use crate::models::dynamics::DynamicsKind;
+pub use crate::models::posterior::LatentInput;
 use crate::models::posterior::{PosteriorHead, LOGVAR_MAX, LOGVAR_MIN, SIGMA_MIN};
 use crate::models::vae::{VaeInit, VaeRecipe};
 use crate::planner::cem::CemConfig;
@@ -141,17 +142,6 @@ pub enum DiscriminatorLoss {
     /// The released code's: clean BCE + 0.1 × output-consistency mixup (each agent latent mixed
     /// with an example latent, the target is the mixed outputs), summed over the ensemble.
     Released,
-}
-
-/// What the reward models (discriminators, SMM densities) are trained on and scored with.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum LatentInput {
-    /// The posterior mean (the latent the dynamics and planner use).
-    #[default]
-    Mean,
-    /// A sample from the posterior (the released code).
-    Sample,
 }
 
 /// The image VAE's loss.

@@ -103,3 +103,14 @@ impl Posterior {
         f64::try_from(self.std.mean(Kind::Float)).unwrap_or(f64::NAN)
     }
 }
+
+/// What the reward models (discriminators, SMM densities) are trained on and scored with.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LatentInput {
+    /// The posterior mean (the latent the dynamics and planner use).
+    #[default]
+    Mean,
+    /// A sample from the posterior (the released code).
+    Sample,
+}

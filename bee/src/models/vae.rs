@@ -10,7 +10,7 @@
 //! the fp32 master weights (the cast's backward hands fp32 gradients to them); the latent head
 //! (`enc_fc2`), the final sigmoid and the loss stay fp32.
 
-use crate::config::LatentInput;
+use super::posterior::LatentInput;
 use crate::models::cast;
 use crate::models::posterior::{Posterior, PosteriorHead};
 use serde::{Deserialize, Serialize};

@@ -2,7 +2,7 @@
 //! of a job), then the run in the foreground with a progress bar; Ctrl-C finishes the episode
 //! in flight and stops.
 
-use crate::cli::CollectArgs;
+use super::args::CollectArgs;
 use crate::collect::{self, control::RunControl, RunEvent};
 use crate::runs::config::RunConfig;
 use crate::runs::{self, RunDir};

@@ -6,6 +6,7 @@
 //! `version_every` episodes, train, checkpoint (atomic folder swap), append a metrics row, and
 //! save the run state. A crash anywhere loses at most the episode in flight.
 
+pub mod args;
 pub mod backend;
 pub mod cli;
 pub mod control;

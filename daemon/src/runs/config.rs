@@ -21,11 +21,9 @@ pub const MAX_EXAMPLES: usize = 10_000;
 /// The largest camera side, pixels.
 pub const MAX_IMAGE_SIDE: u32 = 512;
 
-/// The `[bee]` settings every new run records in its `config.toml`, whatever it set.
-pub const RECORDED_RECIPE_KEYS: [&str; 2] = ["vae_loss", "vae_init_sigma"];
-
-/// What the builds that did not record [`RECORDED_RECIPE_KEYS`] ran: a run they started
-/// resumes with these.
+/// What the builds that recorded only the `[bee]` settings a run changed ran by default for
+/// the VAE recipe, which has changed since: a run they started resumes with these. (Every new
+/// run records all its settings, [`RunConfig::resolve`].)
 fn unrecorded_recipe() -> [(&'static str, toml::Value); 2] {
     [
         ("vae_loss", toml::Value::String("paper".into())),
@@ -248,25 +246,18 @@ impl RunConfig {
         }
         // The precision is resolved once, here, and recorded in the run's config.toml; a resume
         // on a CPU without bf16 falls back to fp32 with a warning (bee::resolve_precision).
-        let bee = self
+        let mut bee = self
             .bee_config()
             .map_err(|e| FieldError::new("bee", format!("{e:#}")))?;
         let p = bee::resolve_precision(bee.precision, bee.device, bee::cpu_has_bf16());
         if let Some(w) = &p.warning {
             tracing::warn!("{w}");
         }
-        self.bee.insert(
-            "precision".into(),
-            toml::Value::String(p.precision.as_str().into()),
-        );
-        // The VAE recipe is recorded too, so that a later build's default never changes a run
-        // that resumes (the encoder ablation chose these; docs/results/encoder/README.md).
-        let recipe = toml::Table::try_from(&bee).expect("a BeeConfig serialises");
-        for k in RECORDED_RECIPE_KEYS {
-            if let Some(v) = recipe.get(k) {
-                self.bee.insert(k.to_string(), v.clone());
-            }
-        }
+        bee.precision = p.precision;
+        // Every setting is recorded, not only those the run changed, so a later build's
+        // defaults never change a run that resumes (the VAE recipe changed once:
+        // docs/results/encoder/README.md).
+        self.bee = recorded(&bee);
         if self.run_id.is_empty() {
             self.run_id = format!(
                 "{}-{}-{}-s{}",
@@ -278,6 +269,13 @@ impl RunConfig {
         }
         Ok(())
     }
+}
+
+/// `[bee]` as a run records it: every setting of `bee` but the method (a top-level key).
+fn recorded(bee: &BeeConfig) -> toml::Table {
+    let mut t = toml::Table::try_from(bee).expect("a BeeConfig serialises");
+    t.remove("method");
+    t
 }
 
 /// A wrong value in a run config, with the field it is in (`sim.image.width`, `bee`, …).
@@ -364,17 +362,28 @@ mod tests {
         assert_eq!(c.task, "explore the pink block");
     }
 
-    /// A new run records its VAE recipe; one an older build started (no such keys) resumes
-    /// with what that build ran, whatever today's default.
+    /// A new run records every setting it runs with; one an older build started (only the
+    /// keys it changed) resumes with the VAE recipe that build ran, whatever today's default.
     #[test]
-    fn the_vae_recipe_is_recorded_and_old_runs_keep_theirs() {
-        let mut c = RunConfig::from_toml("[bee]\nvae_loss = \"released\"").unwrap();
+    fn every_setting_is_recorded_and_old_runs_keep_their_recipe() {
+        let mut c =
+            RunConfig::from_toml("preset = \"tiny\"\n[bee]\nvae_loss = \"released\"").unwrap();
         c.resolve(0).unwrap();
         let stored = toml::to_string(&c).unwrap();
         let back = RunConfig::from_stored_toml(&stored).unwrap();
+        let all = toml::Table::try_from(BeeConfig::preset(Preset::Tiny)).unwrap();
+        for k in all.keys().filter(|k| *k != "method") {
+            assert!(back.bee.contains_key(k), "{k} is not recorded: {stored}");
+        }
+        assert!(!back.bee.contains_key("method"), "{stored}");
         assert_eq!(back.bee["vae_loss"].as_str(), Some("released"));
-        assert!(back.bee.contains_key("vae_init_sigma"), "{stored}");
-        assert_eq!(back.bee_config().unwrap(), c.bee_config().unwrap());
+        let p = back.bee["precision"].as_str().unwrap();
+        assert!(p == "fp32" || p == "bf16", "precision is resolved: {p}");
+        // The record alone is the config: the preset no longer matters to it.
+        let mut other = back.clone();
+        other.preset = Preset::Paper;
+        assert_eq!(other.bee_config().unwrap(), c.bee_config().unwrap());
+        assert_eq!(back.bee_config().unwrap().batch_size, 8);
         let old =
             RunConfig::from_stored_toml("domain = \"door\"\n[bee]\nprecision = \"fp32\"").unwrap();
         let b = old.bee_config().unwrap();
