@@ -8,6 +8,7 @@ use super::versions::{
     check_local_file, check_rel_path, parse_version, version_files, version_manifest,
 };
 use super::AppState;
+use crate::serve::storage::DownloadGuard;
 use axum::body::{Body, Bytes};
 use axum::extract::{Path, State};
 use axum::http::{header, StatusCode};
@@ -52,43 +53,74 @@ pub async fn file(
 ) -> Result<Response, ApiError> {
     check_rel_path(&rel)?;
     let from = range_start(&headers)?;
-    let downloads = st.downloads.clone();
-    let (mut reader, first, sha, len, guard) = blocking(move || {
-        // Hold the version before reading, so retention cannot remove it mid-download.
-        let id = parse_version(&v)?;
-        let guard = downloads.hold(&name, id);
-        let (m, _) = version_manifest(&st, &name, id)?;
-        if !version_files(&m).contains(&rel) {
-            return Err(ApiError::not_found(format!(
-                "version {id} of '{name}' has no file '{rel}' (its manifest lists them)"
-            )));
-        }
-        let store = st.manager.store().clone();
-        let vprefix = schema::layout::version(&schema::Dataset::prefix(&name), id);
-        check_local_file(store.as_ref(), &vprefix, &rel)?;
-        let key = schema::layout::version_file(&schema::Dataset::prefix(&name), id, &rel);
-        let len = store
-            .head(&key)?
-            .ok_or_else(|| ApiError::not_found(format!("no file '{rel}' in this version")))?
-            .size;
-        if let Some(n) = from.filter(|n| *n >= len && len > 0) {
-            return Err(ApiError::new(
-                StatusCode::RANGE_NOT_SATISFIABLE,
-                format!("'{rel}' has {len} bytes; the range starts at {n}"),
-            ));
-        }
-        let mut reader = StoreRanges::new(store, key, from.unwrap_or(0), len, CHUNK);
-        // The first chunk before any header, so that a store error is a clean error response.
-        let first = next_chunk(&mut reader)?;
-        Ok((
-            reader,
-            first,
-            m.file(&rel).map(|e| e.sha256.clone()),
-            len,
-            guard,
-        ))
+    let opened = blocking(move || open_file(&st, &name, &v, &rel, from)).await?;
+    let (len, sha) = (opened.len, opened.sha256.clone());
+    let mut resp = Response::new(stream_file(opened));
+    file_headers(&mut resp, from, len, sha.as_deref());
+    Ok(resp)
+}
+
+/// One version file, held against retention and open for reading from `from`, with its first
+/// chunk already read (so that a store error is a clean error response, before any header).
+struct OpenFile {
+    reader: StoreRanges,
+    first: Bytes,
+    sha256: Option<String>,
+    len: u64,
+    guard: DownloadGuard,
+}
+
+/// Finds `rel` in version `v` of `name` (blocking): holds the version first, then checks the
+/// manifest lists it, its local copy, its size against the range, and reads the first chunk.
+fn open_file(
+    st: &AppState,
+    name: &str,
+    v: &str,
+    rel: &str,
+    from: Option<u64>,
+) -> Result<OpenFile, ApiError> {
+    let id = parse_version(v)?;
+    let guard = st.downloads.hold(name, id);
+    let (m, _) = version_manifest(st, name, id)?;
+    if !version_files(&m).iter().any(|f| f == rel) {
+        return Err(ApiError::not_found(format!(
+            "version {id} of '{name}' has no file '{rel}' (its manifest lists them)"
+        )));
+    }
+    let store = st.manager.store().clone();
+    let prefix = schema::Dataset::prefix(name);
+    check_local_file(store.as_ref(), &schema::layout::version(&prefix, id), rel)?;
+    let key = schema::layout::version_file(&prefix, id, rel);
+    let len = store
+        .head(&key)?
+        .ok_or_else(|| ApiError::not_found(format!("no file '{rel}' in this version")))?
+        .size;
+    if let Some(n) = from.filter(|n| *n >= len && len > 0) {
+        return Err(ApiError::new(
+            StatusCode::RANGE_NOT_SATISFIABLE,
+            format!("'{rel}' has {len} bytes; the range starts at {n}"),
+        ));
+    }
+    let mut reader = StoreRanges::new(store, key, from.unwrap_or(0), len, CHUNK);
+    let first = next_chunk(&mut reader)?;
+    Ok(OpenFile {
+        reader,
+        first,
+        sha256: m.file(rel).map(|e| e.sha256.clone()),
+        len,
+        guard,
     })
-    .await?;
+}
+
+/// The file's bytes as a body, read on a blocking thread that holds the version until the
+/// last chunk is sent or the client goes away.
+fn stream_file(f: OpenFile) -> Body {
+    let OpenFile {
+        mut reader,
+        first,
+        guard,
+        ..
+    } = f;
     let (tx, mut rx) = tokio::sync::mpsc::channel::<Result<Bytes, std::io::Error>>(4);
     tokio::task::spawn_blocking(move || {
         let _held = guard;
@@ -110,8 +142,11 @@ pub async fn file(
             chunk = next_chunk(&mut reader);
         }
     });
-    let stream = futures_util::stream::poll_fn(move |cx| rx.poll_recv(cx));
-    let mut resp = Response::new(Body::from_stream(stream));
+    Body::from_stream(futures_util::stream::poll_fn(move |cx| rx.poll_recv(cx)))
+}
+
+/// Content type, length and range, and the sha256 as `X-Sha256` and `ETag`; 206 for a range.
+fn file_headers(resp: &mut Response, from: Option<u64>, len: u64, sha: Option<&str>) {
     let h = resp.headers_mut();
     h.insert(
         header::CONTENT_TYPE,
@@ -132,19 +167,17 @@ pub async fn file(
             h.insert(header::CONTENT_LENGTH, len.into());
         }
     }
-    if from.is_some_and(|n| n > 0) {
-        *resp.status_mut() = StatusCode::PARTIAL_CONTENT;
-    }
-    let h = resp.headers_mut();
     if let Some(sha) = sha {
-        if let Ok(v) = header::HeaderValue::from_str(&sha) {
-            h.insert("x-sha256", v.clone());
+        if let Ok(v) = header::HeaderValue::from_str(sha) {
+            h.insert("x-sha256", v);
         }
         if let Ok(v) = header::HeaderValue::from_str(&format!("\"{sha}\"")) {
             h.insert(header::ETAG, v);
         }
     }
-    Ok(resp)
+    if from.is_some_and(|n| n > 0) {
+        *resp.status_mut() = StatusCode::PARTIAL_CONTENT;
+    }
 }
 
 /// The start of a `Range: bytes=N-` request (the one form `beed pull` sends); `None` without a
