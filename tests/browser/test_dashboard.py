@@ -45,6 +45,8 @@ def browser():
         pytest.skip(msg)
     opts = webdriver.ChromeOptions()
     opts.binary_location = CHROMIUM
+    # The console, for CSP violations and script errors (test_hostile_text_is_shown_as_text).
+    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1280,1000"):
         opts.add_argument(a)
     d = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
@@ -246,3 +248,91 @@ def test_a_wrong_token_is_refused_and_the_right_one_accepted(tmp_path, browser, 
             pass
         proc.terminate()
         proc.wait(60)
+
+
+# Markup, quotes, an RTL override and a long tail: text that a page building DOM from strings
+# would run or mangle.
+HOSTILE = ("<script>alert(1)</script><img src=x onerror=alert(2)>\"'&amp;"
+           "\u202egnp.exe<b>bold</b>" + "x" * 10_000)
+
+
+def post_json(base, path, body):
+    import json
+    import urllib.error
+    import urllib.request
+    req = urllib.request.Request(base + path, data=json.dumps(body).encode(),
+                                 headers={"content-type": "application/json"})
+    try:
+        with urllib.request.urlopen(req) as r:
+            return r.status, json.loads(r.read())
+    except urllib.error.HTTPError as e:
+        return e.code, json.loads(e.read())
+
+
+def assert_nothing_ran(d):
+    """No alert opened, no element came from the hostile markup, no console error (a CSP
+    violation or a script error is logged at SEVERE; an HTTP error answer the page asked for,
+    such as the 422 of a refused form, is logged as a failed load and is expected)."""
+    with pytest.raises(NoAlertPresentException):
+        d.switch_to.alert.text
+    assert not d.find_elements(By.CSS_SELECTOR, "main img[src='x'], main b, main script")
+    severe = [e["message"] for e in d.get_log("browser") if e["level"] == "SEVERE"
+              and "favicon" not in e["message"] and "Failed to load resource" not in e["message"]]
+    assert not severe, severe
+
+
+def test_hostile_text_is_shown_as_text(tmp_path, browser, shots):
+    """Task text, an uploaded file's name and error messages that echo them carry markup,
+    quotes, an RTL mark and 10 kB: the page shows each as text, runs nothing, and keeps working."""
+    bad = tmp_path / ("<img src=x onerror=alert(3)>\"'\u202e.png")
+    bad.write_bytes(b"not a png at all")
+    proc, base = serve(tmp_path / "data")
+    d = browser
+    try:
+        code, body = post_json(base, "/v1/runs", {
+            "run_id": "hostile", "preset": "tiny", "method": "random", "episodes": 1,
+            "examples": 2, "task": HOSTILE})
+        assert code == 201, body
+        d.get(base + "/#/run/hostile")
+        wait(d, lambda d: "finished" in text_of(d, "#run-summary"), 120)
+        wait(d, lambda d: "alert(1)" in text_of(d, "#run-config"))
+        cfg = text_of(d, "#run-config")
+        assert "<script>alert(1)</script><img src=x onerror=alert(2)>" in cfg, cfg[:300]
+        assert "<b>bold</b>" in cfg
+        assert_nothing_ran(d)
+        shots(d, "hostile-run")
+
+        # An error that echoes the text: a run id the daemon refuses, typed into the form.
+        d.get(base + "/#/start")
+        wait(d, EC.presence_of_element_located((By.ID, "start-form")))
+        Select(d.find_element(By.ID, "f-preset")).select_by_value("tiny")
+        e = d.find_element(By.ID, "f-run_id")
+        e.clear()
+        e.send_keys(HOSTILE[:200])
+        d.find_element(By.ID, "start").click()
+        err = wait(d, lambda d: text_of(d, "#err-run_id") or None)
+        assert "<script>alert(1)</script>" in err and "letters, digits" in err, err
+        assert_nothing_ran(d)
+
+        # An uploaded file whose name is markup, refused with a message that names it.
+        e.clear()
+        e.send_keys("upload-ok")
+        d.find_element(By.ID, "f-files").send_keys(str(bad))
+        d.find_element(By.ID, "start").click()
+        err = wait(d, lambda d: text_of(d, "#err-file") or None)
+        assert "onerror=alert(3)" in err, err
+        assert_nothing_ran(d)
+        shots(d, "hostile-form")
+
+        # And the page still works: the runs list shows the hostile run, finished.
+        d.get(base + "/#/")
+        wait(d, lambda d: "hostile" in text_of(d, "main") and "finished" in text_of(d, "main"))
+        assert_nothing_ran(d)
+    finally:
+        try:
+            d.switch_to.alert.dismiss()
+        except NoAlertPresentException:
+            pass
+        proc.terminate()
+        proc.wait(60)
+
