@@ -275,3 +275,49 @@ fn tar_downloads_take_a_single_use_ticket_when_reads_need_the_token() {
     assert_eq!(a.get("/v1/runs/t").status, 200);
     assert_eq!(a.request("DELETE", "/v1/runs/t", None).status, 204);
 }
+
+/// A download ticket stops opening its tar once its lifetime is over (a test-only lifetime of
+/// 400 ms stands for the minute), and a fresh one still opens it.
+#[test]
+fn a_download_ticket_expires() {
+    let tmp = tempfile::tempdir().unwrap();
+    let tf = tmp.path().join("token");
+    std::fs::write(&tf, TOKEN).unwrap();
+    let cfg = tmp.path().join("daemon.toml");
+    std::fs::write(&cfg, "token_protects_reads = true\n").unwrap();
+    let data = tmp.path().join("data");
+    let d = Daemon::start_with(
+        data.as_os_str(),
+        &data,
+        &[("BEED_FAULT_TICKET_TTL_MS".into(), "400".into())],
+        &[
+            "--token-file",
+            tf.to_str().unwrap(),
+            "--config",
+            cfg.to_str().unwrap(),
+        ],
+    );
+    let a = d.client(Some(TOKEN));
+    assert_eq!(a.post_json("/v1/runs", &tiny_run("t", "ds", 1)).status, 201);
+    a.wait_run("t", 300, |v| v["status"] == "finished");
+    let v = a.get("/v1/datasets/ds").json()["current"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let ticket_path = format!("/v1/datasets/ds/versions/{v}/download-ticket");
+    let stale = a.post(&ticket_path).json()["url"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    std::thread::sleep(std::time::Duration::from_millis(900));
+    assert_eq!(
+        d.get(&stale).status,
+        401,
+        "an expired ticket opened the tar"
+    );
+    let fresh = a.post(&ticket_path).json()["url"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert_eq!(d.get(&fresh).status, 200, "a live ticket was refused");
+}

@@ -20,6 +20,15 @@ use subtle::ConstantTimeEq;
 /// How long a download ticket stays valid.
 pub const TICKET_TTL: Duration = Duration::from_secs(60);
 
+/// [`TICKET_TTL`], or (test-only) `BEED_FAULT_TICKET_TTL_MS=<ms>`, so that a test can watch a
+/// ticket expire without waiting a minute.
+pub fn ticket_ttl() -> Duration {
+    std::env::var("BEED_FAULT_TICKET_TTL_MS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .map_or(TICKET_TTL, Duration::from_millis)
+}
+
 /// Single-use download tickets: which version's tar each opens, and until when.
 #[derive(Debug, Default)]
 pub struct Tickets {
@@ -38,7 +47,7 @@ impl Tickets {
         m.retain(|_, (_, _, until)| *until > Instant::now());
         m.insert(
             t.clone(),
-            (name.to_string(), v, Instant::now() + TICKET_TTL),
+            (name.to_string(), v, Instant::now() + ticket_ttl()),
         );
         t
     }

@@ -174,7 +174,7 @@ pub async fn delete_version(
 }
 
 /// `POST /v1/datasets/{name}/versions/{v}/download-ticket`: a single-use ticket, valid for
-/// [`super::auth::TICKET_TTL`], that opens `GET …/{v}.tar?ticket=…` without the bearer
+/// [`super::auth::ticket_ttl`], that opens `GET …/{v}.tar?ticket=…` without the bearer
 /// header (a browser download cannot send one).
 pub async fn ticket(
     State(st): State<AppState>,
@@ -190,7 +190,7 @@ pub async fn ticket(
     let t = st.tickets.issue(&name, id);
     Ok(Json(serde_json::json!({
         "ticket": t,
-        "expires_in_s": super::auth::TICKET_TTL.as_secs(),
+        "expires_in_s": super::auth::ticket_ttl().as_secs(),
         "url": format!("/v1/datasets/{name}/versions/{id}.tar?ticket={t}"),
     }))
     .into_response())
