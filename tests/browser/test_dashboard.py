@@ -2,9 +2,10 @@
 /usr/bin/chromedriver, so nothing is downloaded), against a real `beed serve` on loopback.
 
 It opens the page, submits a bad form and sees the field's error, starts a tiny run from the
-form, sees progress arrive without a reload, stops the run, finds its dataset and version,
-deletes the run; and with a token configured, sees a wrong token refused and the right one
-accepted. A screenshot of each page goes to $BEED_SCREENSHOTS (default: the test's temporary
+form, sees progress arrive without a reload, stops the run, resumes it and stops it again
+abandoning the episode in flight, finds its dataset and version, deletes the run; with a
+token configured, sees a wrong token refused and the right one accepted; and shows hostile
+text (markup, quotes, RTL marks, 10 kB) as text without running any of it. A screenshot of each page goes to $BEED_SCREENSHOTS (default: the test's temporary
 folder). Needs the release `beed` (cargo build --release) or $BEED_BIN."""
 import os
 import re
@@ -159,6 +160,19 @@ def test_start_watch_stop_find_and_delete_a_run(tmp_path, browser, shots):
         accept_confirm(d)
         wait(d, lambda d: "stopped" in text_of(d, "#run-summary"), 120)
         assert d.execute_script("return window.__sameLoad") == "yes"
+
+        # Resume it from the page and see it collect again; then stop it now, abandoning the
+        # episode in flight (confirmed).
+        stopped_at = int(re.search(r"(\d+)/200 episodes", text_of(d, "#run-summary")).group(1))
+        wait(d, EC.element_to_be_clickable((By.ID, "resume"))).click()
+        wait(d, progressed(stopped_at + 2), 180)
+        assert "running" in text_of(d, "#run-summary"), text_of(d, "#run-summary")
+        wait(d, EC.element_to_be_clickable((By.ID, "stop-abandon"))).click()
+        accept_confirm(d)
+        wait(d, lambda d: "stopped" in text_of(d, "#run-summary"), 120)
+        assert d.find_element(By.ID, "resume").is_enabled()
+        assert d.execute_script("return window.__sameLoad") == "yes"
+        shots(d, "run-resumed-then-abandoned")
 
         # Its dataset and its new version are listed.
         d.find_element(By.LINK_TEXT, "Datasets").click()
