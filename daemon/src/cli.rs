@@ -3,6 +3,7 @@
 //! bodies. `main.rs` parses and dispatches; nothing else imports this module.
 
 use crate::collect::args::{CollectArgs, COLLECT_AFTER_HELP};
+use crate::tools::export::ExportArgs;
 use crate::tools::fake_bridge::FakeBridgeArgs;
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
@@ -87,6 +88,13 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Write one dataset version in another tool's format: `beed export minari SOURCE NAME[@vN] OUT`.
+    ///
+    /// The version is pulled and checked like `beed pull`, then written with Minari's own API
+    /// (a Python with minari 0.5 and gymnasium: --python, $BEED_PYTHON or the test venv). Each
+    /// episode keeps its T + 1 observations; load it with MINARI_DATASETS_PATH=OUT and
+    /// minari.load_dataset("beed/<domain>/<name>-v<N>").
+    Export(ExportArgs),
     /// Publish everything committed to a dataset (by any writer) as a new version, and print it.
     ///
     /// For launchers that run many `beed collect --worker` processes: after they end, one cut

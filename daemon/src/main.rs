@@ -26,6 +26,7 @@ fn main() -> ExitCode {
             quiet,
         } => tools::pull::command(&source, &dataset, &dir, token_file.as_deref(), quiet),
         Command::Verify { data_dir, dataset } => tools::verify::command(&data_dir, &dataset),
+        Command::Export(a) => tools::export::command(&a),
         Command::Cut { data_dir, dataset } => tools::cut::command(&data_dir, &dataset),
         Command::Doctor { out, robot } => {
             let robot = match robot

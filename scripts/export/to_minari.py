@@ -28,9 +28,14 @@ import os
 import re
 import sys
 
-import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
+try:
+    import numpy as np
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+except ImportError as e:
+    sys.exit(f"to_minari: {e}: this Python ({sys.executable}) lacks the exporter's packages; "
+             "install numpy, pyarrow, Pillow, gymnasium and minari==0.5.3, or use the test venv "
+             "of scripts/setup.sh --test")
 
 
 class ExportError(Exception):
@@ -134,8 +139,13 @@ def export(root, out, dataset_id=None):
     dataset_id = dataset_id or f"beed/{spec['domain']}/{name}-v{number}"
     os.makedirs(out, exist_ok=True)
     os.environ["MINARI_DATASETS_PATH"] = os.path.abspath(out)
-    import minari
-    from minari.data_collector import EpisodeBuffer
+    try:
+        import minari
+        from minari.data_collector import EpisodeBuffer
+    except ImportError as e:
+        raise ExportError(f"{e}: this Python ({sys.executable}) lacks minari; install "
+                          "minari==0.5.3 and gymnasium, or use the test venv of "
+                          "scripts/setup.sh --test")
     obs_space, act_space = spaces(spec)
     buffers = [EpisodeBuffer(id=e["id"], seed=e["seed"], observations=e["observations"],
                              actions=e["actions"], rewards=list(e["rewards"]),

@@ -93,3 +93,28 @@ def test_a_folder_that_is_not_a_version_is_refused(tmp_path):
     r = subprocess.run([sys.executable, EXPORT, str(tmp_path), str(tmp_path / "m")],
                        capture_output=True, text=True)
     assert r.returncode != 0 and "not a beed dataset version" in r.stderr, r.stderr
+
+
+def test_beed_export_minari_pulls_the_version_and_writes_it(tmp_path):
+    """The command a user runs: `beed export minari SOURCE NAME@vN OUT` pulls the version
+    (checked against its manifest), writes it, and leaves no staging folder behind; a missing
+    version and a Python without the packages are clear errors."""
+    data = tmp_path / "data"
+    version = collect(data)
+    v = os.path.basename(version)
+    out = tmp_path / "out"
+    r = subprocess.run([BEED, "export", "minari", str(data), f"mx@{v}", str(out),
+                        "--python", sys.executable], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert sorted(os.listdir(out)) == ["beed"], os.listdir(out)
+    os.environ["MINARI_DATASETS_PATH"] = str(out)
+    import minari
+    ds = minari.load_dataset(f"beed/drawer/mx-v{int(v[1:])}")
+    assert ds.total_episodes == 3
+    r = subprocess.run([BEED, "export", "minari", str(data), "mx@v99", str(tmp_path / "o2"),
+                        "--python", sys.executable], capture_output=True, text=True)
+    assert r.returncode != 0 and "no version v000099" in r.stderr, r.stderr
+    r = subprocess.run([BEED, "export", "minari", str(data), "mx", str(tmp_path / "o3"),
+                        "--python", "/usr/bin/python3"], capture_output=True, text=True)
+    assert r.returncode != 0 and "lacks" in r.stderr, r.stderr
+

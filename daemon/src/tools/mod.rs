@@ -8,6 +8,7 @@ pub mod bench;
 pub mod compare;
 pub mod cut;
 pub mod doctor;
+pub mod export;
 pub mod fake_bridge;
 pub mod pull;
 pub mod verify;
