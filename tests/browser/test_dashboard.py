@@ -62,6 +62,16 @@ def shots(tmp_path):
     return lambda d, name: d.save_screenshot(os.path.join(out, f"{name}.png"))
 
 
+def close(d, proc):
+    """Dismisses an alert a failed test may have left open, then stops the daemon."""
+    try:
+        d.switch_to.alert.dismiss()
+    except NoAlertPresentException:
+        pass
+    proc.terminate()
+    proc.wait(60)
+
+
 def wait(d, cond, secs=60):
     # The live lists re-render their rows on each progress event, so an element found a moment
     # ago can be stale by the time it is read: such a condition is tried again, not failed.
@@ -256,12 +266,7 @@ def test_a_wrong_token_is_refused_and_the_right_one_accepted(tmp_path, browser, 
         assert not d.find_element(By.ID, "token-form").is_displayed()
         wait(d, lambda d: text_of(d, "#live") == "live")
     finally:
-        try:
-            d.switch_to.alert.dismiss()
-        except NoAlertPresentException:
-            pass
-        proc.terminate()
-        proc.wait(60)
+        close(d, proc)
 
 
 # Markup, quotes, an RTL override and a long tail: text that a page building DOM from strings
@@ -343,10 +348,5 @@ def test_hostile_text_is_shown_as_text(tmp_path, browser, shots):
         wait(d, lambda d: "hostile" in text_of(d, "main") and "finished" in text_of(d, "main"))
         assert_nothing_ran(d)
     finally:
-        try:
-            d.switch_to.alert.dismiss()
-        except NoAlertPresentException:
-            pass
-        proc.terminate()
-        proc.wait(60)
+        close(d, proc)
 

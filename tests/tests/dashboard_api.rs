@@ -13,6 +13,22 @@ fn finished(d: &Daemon, run: &str) -> serde_json::Value {
     })
 }
 
+/// A daemon in `dir` whose token protects reads too, with extra environment `envs`.
+fn token_daemon(dir: &std::path::Path, envs: &[(String, String)]) -> Daemon {
+    let tf = dir.join("token");
+    std::fs::write(&tf, TOKEN).unwrap();
+    let cfg = dir.join("daemon.toml");
+    std::fs::write(&cfg, "token_protects_reads = true\n").unwrap();
+    let data = dir.join("data");
+    let args = [
+        "--token-file",
+        tf.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+    ];
+    Daemon::start_with(data.as_os_str(), &data, envs, &args)
+}
+
 fn png_size(bytes: &[u8]) -> (u32, u32) {
     let r = png::Decoder::new(std::io::Cursor::new(bytes))
         .read_info()
@@ -219,19 +235,7 @@ fn page_events_run_files_and_deletions() {
 #[test]
 fn tar_downloads_take_a_single_use_ticket_when_reads_need_the_token() {
     let tmp = tempfile::tempdir().unwrap();
-    let tf = tmp.path().join("token");
-    std::fs::write(&tf, TOKEN).unwrap();
-    let cfg = tmp.path().join("daemon.toml");
-    std::fs::write(&cfg, "token_protects_reads = true\n").unwrap();
-    let d = Daemon::start(
-        &tmp.path().join("data"),
-        &[
-            "--token-file",
-            tf.to_str().unwrap(),
-            "--config",
-            cfg.to_str().unwrap(),
-        ],
-    );
+    let d = token_daemon(tmp.path(), &[]);
     let a = d.client(Some(TOKEN));
     // The page is open; the API is not.
     assert_eq!(d.get("/").status, 200);
@@ -281,21 +285,9 @@ fn tar_downloads_take_a_single_use_ticket_when_reads_need_the_token() {
 #[test]
 fn a_download_ticket_expires() {
     let tmp = tempfile::tempdir().unwrap();
-    let tf = tmp.path().join("token");
-    std::fs::write(&tf, TOKEN).unwrap();
-    let cfg = tmp.path().join("daemon.toml");
-    std::fs::write(&cfg, "token_protects_reads = true\n").unwrap();
-    let data = tmp.path().join("data");
-    let d = Daemon::start_with(
-        data.as_os_str(),
-        &data,
+    let d = token_daemon(
+        tmp.path(),
         &[("BEED_FAULT_TICKET_TTL_MS".into(), "400".into())],
-        &[
-            "--token-file",
-            tf.to_str().unwrap(),
-            "--config",
-            cfg.to_str().unwrap(),
-        ],
     );
     let a = d.client(Some(TOKEN));
     assert_eq!(a.post_json("/v1/runs", &tiny_run("t", "ds", 1)).status, 201);
