@@ -11,6 +11,9 @@
 # DATA_DIR/bin-of/<run-id>), so an interrupted queue is restarted with the same command. When a
 # run finishes, its metrics.csv and config.toml are copied to
 # docs/results/interaction/DOMAIN/NAME-sSEED/ (commit them).
+# EPISODES=N collects N episodes instead of the domain config's 400, and RESULTS=DIR copies the
+# outputs to DIR/DOMAIN/NAME-sSEED/ instead of docs/results/interaction/ (issue 30's step-6 bf16
+# check: EPISODES=200 RESULTS=docs/results/precision/a10).
 # RECOLLECT=1 collects a committed run again (e.g. to rebuild a dataset that a lost machine held,
 # for downstream.sh): its outputs go to .../NAME-sSEED/recollected/, and same_metrics.py says
 # whether they match the committed metrics.csv.
@@ -24,10 +27,11 @@ need_bin() {
   echo "run.sh: no beed binary at $1: build it (cargo build --release -p daemon) or set BEED to its path" >&2
   exit 3
 }
+case ${RESULTS:-} in ""|/*) ;; *) RESULTS=$PWD/$RESULTS ;; esac
 mkdir -p "$D/configs" "$D/bin-of" "$D/bin" "$D/logs"
 for item in "$@"; do
   domain=${item%%/*}; rest=${item#*/}; name=${rest%-s*}; seed=${rest##*-s}
-  id="$domain-$name-s$seed"; out="$repo/docs/results/interaction/$domain/$name-s$seed"
+  id="$domain-$name-s$seed"; out="${RESULTS:-$repo/docs/results/interaction}/$domain/$name-s$seed"
   committed="$out"
   if [ "${RECOLLECT:-0}" = 1 ]; then
     [ -f "$out/metrics.csv" ] || { echo "RECOLLECT=1: $id has no committed metrics.csv in $out to check against" >&2; exit 2; }
@@ -63,7 +67,7 @@ for item in "$@"; do
     for line in "$bee" "$vae" "$recipe" "$crops" "$prec"; do if [ -n "$line" ]; then printf '%b\n' "$line" >> "$D/configs/$id.toml"; fi; done
     echo "$(date -u +%FT%TZ) $id: starting with $bin"
     "$bin" collect --data-dir "$D" --config "$D/configs/$id.toml" --method "$method" --seed "$seed" \
-      --dataset "$id" --run-id "$id" "${extra[@]}" >>"$D/logs/$id.log" 2>&1
+      --dataset "$id" --run-id "$id" ${EPISODES:+--episodes "$EPISODES"} "${extra[@]}" >>"$D/logs/$id.log" 2>&1
   fi
   status=$("$here/status.sh" "$D" "$id")
   if [ "$status" != finished ]; then echo "$id: ended '$status' (see $D/logs/$id.log)" >&2; exit 1; fi
