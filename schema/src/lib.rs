@@ -23,6 +23,7 @@ pub mod manifest;
 pub mod mcap;
 pub mod pull;
 pub mod reader;
+pub mod snapshot;
 pub mod spec;
 pub mod stats;
 pub mod store;
@@ -42,6 +43,7 @@ pub use manifest::{FileEntry, Manifest, Provenance, VersionId};
 pub use mcap::{CommitStamp, McapImage, RawEpisode};
 pub use reader::{DatasetReader, VersionSel, Window};
 pub use recover::ABANDONED_AFTER;
+pub use snapshot::{SnapshotId, SnapshotStatus, Snapshots};
 pub use spec::{EnvSpec, FeatureSpec, ImageSpec};
 pub use writer::{CommitInfo, CutInfo, Dataset, Writer, WriterInfo};
 
