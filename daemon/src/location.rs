@@ -69,6 +69,19 @@ impl DataDir {
         }
     }
 
+    /// The store datasets and model snapshots live in: the bucket, or the local folder.
+    pub fn store(&self) -> Arc<dyn Store> {
+        match self {
+            DataDir::Local(p) => Arc::new(schema::store::LocalStore::new(p)),
+            DataDir::Remote { store, .. } => store.clone(),
+        }
+    }
+
+    /// The model snapshots of run `run` in this location's store.
+    pub fn snapshots(&self, run: &str) -> Result<schema::Snapshots> {
+        Ok(schema::Snapshots::new(self.store(), run)?)
+    }
+
     /// Opens dataset `name` for writing.
     pub fn open_writer(
         &self,

@@ -94,6 +94,88 @@ fn every_method_on_every_domain_collects_a_dataset_that_verifies() {
     }
 }
 
+/// Every episode names the weights that acted in it: episode i those of the checkpoint after i
+/// episodes, by content id. Checked against an independent run stopped after 3 episodes, whose
+/// checkpoint must carry the id that episode 3 of the longer run names, and against
+/// `metrics.csv`; Random names none, and `verify`'s snapshot check accepts both.
+#[test]
+fn every_episode_names_the_checkpoint_that_acted() {
+    let data = tempfile::tempdir().unwrap();
+    let dd = DataDir::Local(data.path().to_path_buf());
+    let mut runs = Vec::new();
+    for (id, method, episodes) in [
+        ("long", "bee", 5),
+        ("short", "bee", 3),
+        ("rand", "random", 2),
+    ] {
+        let mut cfg = tiny("drawer", method, episodes);
+        cfg.run_id = id.into();
+        cfg.dataset = format!("d-{id}");
+        let run = RunDir::create(&dd, &cfg).unwrap();
+        collect::run(&dd, &run, &RunControl::default(), &mut |_| {}).unwrap();
+        runs.push((cfg, run));
+    }
+    let policies = |name: &str| -> Vec<Option<schema::PolicyRef>> {
+        let r = DatasetReader::open(data.path(), name, VersionSel::Current).unwrap();
+        r.episodes().iter().map(|e| e.meta.policy.clone()).collect()
+    };
+    let long = policies("d-long");
+    for (i, p) in long.iter().enumerate() {
+        let p = p.as_ref().expect("a bee episode names its model");
+        assert_eq!((p.run.as_str(), p.seq), ("long", i as u64));
+        assert_eq!(p.sha256.len(), 64);
+    }
+    let ids: std::collections::HashSet<_> =
+        long.iter().map(|p| &p.as_ref().unwrap().sha256).collect();
+    assert_eq!(
+        ids.len(),
+        5,
+        "training changes the weights every episode: {long:?}"
+    );
+    let short_ck = runs[1].1.checkpoint();
+    assert_eq!(
+        daemon::collect::policy::id_of(&short_ck).unwrap(),
+        long[3].as_ref().unwrap().sha256,
+        "the same seed trained on the same 3 episodes is the same snapshot"
+    );
+    let ids_of = |ps: &[Option<schema::PolicyRef>]| -> Vec<(u64, String)> {
+        ps.iter()
+            .map(|p| p.as_ref().map(|p| (p.seq, p.sha256.clone())).unwrap())
+            .collect()
+    };
+    assert_eq!(
+        ids_of(&policies("d-short")),
+        ids_of(&long[..3]),
+        "the same episodes name the same models"
+    );
+    assert!(
+        policies("d-rand").iter().all(Option::is_none),
+        "Random has no models"
+    );
+    // metrics.csv names the same snapshot per episode.
+    let mut rd = csv::Reader::from_path(runs[0].1.metrics_csv()).unwrap();
+    let h = rd.headers().unwrap().clone();
+    let (seq, sha) = (
+        h.iter().position(|c| c == "policy_seq").unwrap(),
+        h.iter().position(|c| c == "policy_sha256").unwrap(),
+    );
+    for (i, r) in rd.records().enumerate() {
+        let r = r.unwrap();
+        let p = long[i].as_ref().unwrap();
+        assert_eq!(
+            (&r[seq], &r[sha]),
+            (p.seq.to_string().as_str(), p.sha256.as_str())
+        );
+    }
+    // Named, not kept (a single-process run replaces its checkpoint), and said so.
+    let store = schema::store::LocalStore::new(data.path());
+    for name in ["d-long", "d-rand"] {
+        let v = schema::published::current(&store, name).unwrap().unwrap();
+        let problems = schema::verify::check_policies(&store, name, v);
+        assert!(problems.is_empty(), "{name}: {problems:?}");
+    }
+}
+
 /// Generated examples: the run trains on the generator's first k states, exactly those a
 /// run with no held-out set would get, and keeps the next 20 (saved, never the same images).
 #[test]

@@ -94,6 +94,7 @@ fn episode(s: &EnvSpec, k: u64, len: usize) -> Episode {
             interaction: Some(k.is_multiple_of(2)),
             truncation: None,
             start_unix_ns: 1_700_000_000_000_000_000,
+            policy: None,
         },
         steps,
         final_observation: None,

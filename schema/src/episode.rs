@@ -48,6 +48,32 @@ pub struct EpisodeMeta {
     pub truncation: Option<String>,
     /// Wall-clock start of the episode, nanoseconds since the Unix epoch (MCAP log times).
     pub start_unix_ns: u64,
+    /// The models that chose its actions and scored its rewards; `None` for methods without
+    /// models (Random) and for episodes stored before beed recorded it (schema < 1.3).
+    #[serde(default)]
+    pub policy: Option<PolicyRef>,
+}
+
+/// Which model snapshot acted in an episode (`schema::snapshot`): the run that trained it,
+/// how many episodes it had been trained on, and its content id.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PolicyRef {
+    /// The run whose snapshots hold it (the learner's, or the single-process run itself).
+    pub run: String,
+    /// Episodes its models had been trained on.
+    pub seq: u64,
+    /// Its id: the sha256 of its files' `sha256sum` listing.
+    pub sha256: String,
+}
+
+impl PolicyRef {
+    /// The snapshot this names.
+    pub fn snapshot(&self) -> crate::SnapshotId {
+        crate::SnapshotId {
+            seq: self.seq,
+            sha256: self.sha256.clone(),
+        }
+    }
 }
 
 /// The observation after an episode's last action (the `s'` of its last transition).

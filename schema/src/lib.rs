@@ -36,7 +36,7 @@ use log::{build, claim, cut, handle, recover};
 pub use log::{layout, published, retention};
 
 pub use claim::DEFAULT_LEASE;
-pub use episode::{Episode, EpisodeMeta, FinalObservation, Step};
+pub use episode::{Episode, EpisodeMeta, FinalObservation, PolicyRef, Step};
 pub use error::{Error, Result};
 pub use lerobot::EpisodeInfo;
 pub use manifest::{FileEntry, Manifest, Provenance, VersionId};
@@ -50,13 +50,15 @@ pub use writer::{CommitInfo, CutInfo, Dataset, Writer, WriterInfo};
 /// Semver of the on-disk format this build writes; it reads any version with the same major.
 /// 1.1 added the final observation of each episode (MCAP `/final/*`, `meta/final_observations/`).
 /// 1.2 assigns `episode_index` at the cut: raw MCAP files carry a commit stamp instead.
-pub const SCHEMA_VERSION: &str = "1.2.0";
+/// 1.3 names the model snapshot that acted in each episode (`policy_run`, `policy_seq`,
+/// `policy_sha256` in the MCAP metadata and the episodes table).
+pub const SCHEMA_VERSION: &str = "1.3.0";
 
 /// Major version of [`SCHEMA_VERSION`].
 pub const SCHEMA_MAJOR: u64 = 1;
 
 /// Minor version of [`SCHEMA_VERSION`].
-pub const SCHEMA_MINOR: u64 = 2;
+pub const SCHEMA_MINOR: u64 = 3;
 
 /// True when `found` (a semver already checked by [`check_schema_version`]) has this build's
 /// major and a higher minor: written by a newer build that only added optional data.
@@ -94,7 +96,8 @@ mod tests {
         assert!(!is_newer_minor(SCHEMA_VERSION));
         assert!(!is_newer_minor("1.0.0"));
         assert!(!is_newer_minor("1.1.0"));
-        assert!(is_newer_minor("1.3.0"));
+        assert!(!is_newer_minor("1.2.0"));
+        assert!(is_newer_minor("1.4.0"));
         assert!(!is_newer_minor("2.5.0"));
     }
 }

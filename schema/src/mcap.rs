@@ -296,6 +296,11 @@ fn meta_to_map(m: &EpisodeMeta, len: usize, c: &CommitStamp) -> BTreeMap<String,
     );
     put("truncation", m.truncation.clone().unwrap_or_default());
     put("start_unix_ns", m.start_unix_ns.to_string());
+    if let Some(p) = &m.policy {
+        put("policy_run", p.run.clone());
+        put("policy_seq", p.seq.to_string());
+        put("policy_sha256", p.sha256.clone());
+    }
     put("commit_unix_ms", c.unix_ms.to_string());
     put("commit_writer", c.writer.clone());
     put("commit_seq", c.seq.to_string());

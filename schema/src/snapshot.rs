@@ -141,6 +141,46 @@ pub fn policy_id<'a>(files: impl IntoIterator<Item = (&'a str, &'a str)>) -> Str
     sha256_hex(listing.as_bytes())
 }
 
+/// The key of `rest` under run `run`'s snapshots.
+fn key(run: &str, rest: &str) -> String {
+    format!("{MODELS}{run}/{rest}")
+}
+
+/// [`Snapshots::run_models`] on a borrowed store.
+fn run_models_in(store: &dyn Store, run: &str) -> Result<Option<RunModels>> {
+    let k = key(run, "RUN.json");
+    match store.get(&k)? {
+        None => Ok(None),
+        Some((b, _)) => serde_json::from_slice(&b)
+            .map(Some)
+            .map_err(|e| Error::corrupt(store.display_path(&k), e)),
+    }
+}
+
+/// [`Snapshots::status`] on a borrowed store (what `verify` holds).
+pub fn status_in(store: &dyn Store, run: &str, id: &SnapshotId) -> Result<SnapshotStatus> {
+    if store
+        .head(&key(run, &format!("{}/{SNAPSHOT_MANIFEST}", id.name())))?
+        .is_some()
+    {
+        return Ok(SnapshotStatus::Present);
+    }
+    let tomb = key(run, &format!("pruned/{}.json", id.name()));
+    if let Some((b, _)) = store.get(&tomb)? {
+        let m: SnapshotManifest =
+            serde_json::from_slice(&b).map_err(|e| Error::corrupt(store.display_path(&tomb), e))?;
+        if m.id == *id {
+            return Ok(SnapshotStatus::Pruned(
+                m.pruned.map(|p| p.reason).unwrap_or_default(),
+            ));
+        }
+    }
+    if run_models_in(store, run)?.is_some_and(|r| r.kind == "checkpoint") {
+        return Ok(SnapshotStatus::NotKept);
+    }
+    Ok(SnapshotStatus::Missing)
+}
+
 fn now_unix() -> u64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -177,7 +217,7 @@ impl Snapshots {
     }
 
     fn key(&self, rest: &str) -> String {
-        format!("{MODELS}{}/{rest}", self.run)
+        key(&self.run, rest)
     }
 
     fn path(&self, rest: &str) -> std::path::PathBuf {
@@ -193,12 +233,7 @@ impl Snapshots {
 
     /// What the run recorded in `RUN.json` (`None`: nothing yet).
     pub fn run_models(&self) -> Result<Option<RunModels>> {
-        match self.store.get(&self.key("RUN.json"))? {
-            None => Ok(None),
-            Some((b, _)) => serde_json::from_slice(&b)
-                .map(Some)
-                .map_err(|e| Error::corrupt(self.path("RUN.json"), e)),
-        }
+        run_models_in(self.store.as_ref(), &self.run)
     }
 
     /// Publishes the regular files of `dir` as the snapshot trained on `seq` episodes: every
@@ -385,23 +420,7 @@ impl Snapshots {
 
     /// Where snapshot `id` stands: present, pruned on purpose, not kept by design, or lost.
     pub fn status(&self, id: &SnapshotId) -> Result<SnapshotStatus> {
-        let rel = format!("{}/{SNAPSHOT_MANIFEST}", id.name());
-        if self.store.head(&self.key(&rel))?.is_some() {
-            return Ok(SnapshotStatus::Present);
-        }
-        let tomb = format!("pruned/{}.json", id.name());
-        if let Some((b, _)) = self.store.get(&self.key(&tomb))? {
-            let m: SnapshotManifest =
-                serde_json::from_slice(&b).map_err(|e| Error::corrupt(self.path(&tomb), e))?;
-            if m.id == *id {
-                let reason = m.pruned.map(|p| p.reason).unwrap_or_default();
-                return Ok(SnapshotStatus::Pruned(reason));
-            }
-        }
-        if self.run_models()?.is_some_and(|r| r.kind == "checkpoint") {
-            return Ok(SnapshotStatus::NotKept);
-        }
-        Ok(SnapshotStatus::Missing)
+        status_in(self.store.as_ref(), &self.run, id)
     }
 
     /// Removes every snapshot but `LATEST` (and any newer), the newest `keep`, and those whose

@@ -60,6 +60,36 @@ impl<'a> Cols<'a> {
         Ok((!a.is_null(i)).then(|| a.value(i).to_string()))
     }
 
+    /// Whether the table has column `name` (columns added in later minor versions).
+    fn has(&self, name: &str) -> bool {
+        self.batch.column_by_name(name).is_some()
+    }
+
+    /// The policy columns of row `i` (schema 1.3): all three or none.
+    fn policy(&self, i: usize) -> Result<Option<crate::PolicyRef>> {
+        if !self.has("policy_sha256") {
+            return Ok(None);
+        }
+        let seq = self.get::<Int64Array>("policy_seq")?;
+        match (
+            self.string("policy_run", i)?,
+            self.string("policy_sha256", i)?,
+        ) {
+            (None, None) if seq.is_null(i) => Ok(None),
+            (Some(run), Some(sha256)) if !seq.is_null(i) => Ok(Some(crate::PolicyRef {
+                run,
+                seq: self.u64("policy_seq", i)?,
+                sha256,
+            })),
+            _ => Err(Error::corrupt(
+                self.path,
+                format!(
+                    "row {i}: policy_run, policy_seq and policy_sha256 must be all set or all null"
+                ),
+            )),
+        }
+    }
+
     fn req_string(&self, name: &str, i: usize) -> Result<String> {
         self.string(name, i)?
             .ok_or_else(|| Error::corrupt(self.path, format!("column {name:?} row {i} is null")))
@@ -142,6 +172,7 @@ pub(crate) fn read_episodes(
                     interaction: (!inter.is_null(i)).then(|| inter.value(i)),
                     truncation: c.string("truncation", i)?,
                     start_unix_ns: start.value(i),
+                    policy: c.policy(i)?,
                 },
                 stats,
             };
@@ -249,6 +280,22 @@ pub(crate) fn write_episodes(path: &Path, rows: &[EpisodeInfo], tasks: &[String]
                     .map(|r| r.meta.start_unix_ns)
                     .collect::<Vec<_>>(),
             )),
+        ),
+        (
+            "policy_run".into(),
+            strcol(&|r| r.meta.policy.as_ref().map(|p| p.run.clone())),
+        ),
+        (
+            "policy_seq".into(),
+            Arc::new(Int64Array::from(
+                rows.iter()
+                    .map(|r| r.meta.policy.as_ref().map(|p| p.seq as i64))
+                    .collect::<Vec<_>>(),
+            )),
+        ),
+        (
+            "policy_sha256".into(),
+            strcol(&|r| r.meta.policy.as_ref().map(|p| p.sha256.clone())),
         ),
     ];
     debug_assert!(META_COLS.iter().all(|c| cols.iter().any(|(k, _)| k == c)));

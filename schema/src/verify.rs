@@ -90,3 +90,66 @@ pub fn check_version(store: &dyn Store, name: &str, v: VersionId) -> VersionChec
     }
     c
 }
+
+/// Every model snapshot the episodes of version `v` of dataset `name` name must be in the
+/// store, or have been pruned on purpose, or belong to a run that keeps none
+/// (`schema::snapshot`): one line per snapshot that is not, with the episodes that name it.
+/// Call it on a version [`check_version`] passed.
+pub fn check_policies(store: &dyn Store, name: &str, v: VersionId) -> Vec<String> {
+    let prefix = crate::Dataset::prefix(name);
+    let vprefix = crate::layout::version(&prefix, v);
+    let m = match crate::published::manifest_files(store, &prefix, v).and_then(|f| {
+        let (m, sha) = f.ok_or_else(|| crate::Error::Missing {
+            path: store.display_path(&crate::layout::version_file(&prefix, v, MANIFEST)),
+        })?;
+        Manifest::parse(
+            &store.display_path(&crate::layout::version_file(&prefix, v, MANIFEST)),
+            &m,
+            &sha,
+        )
+    }) {
+        Ok(m) => m,
+        Err(e) => return vec![format!("manifest: {e}")],
+    };
+    let fetch = |rel: &str| -> Result<Vec<u8>> {
+        let key = format!("{vprefix}/{rel}");
+        store
+            .get(&key)?
+            .map(|(b, _)| b)
+            .ok_or_else(|| crate::Error::Missing {
+                path: store.display_path(&key),
+            })
+    };
+    let label = |rel: &str| store.display_path(&format!("{vprefix}/{rel}"));
+    let rows = match crate::published::load(&fetch, &label, m) {
+        Ok(p) => p.rows,
+        Err(e) => return vec![format!("episodes table: {e}")],
+    };
+    let mut named: std::collections::BTreeMap<(String, crate::SnapshotId), Vec<u64>> =
+        Default::default();
+    for r in &rows {
+        if let Some(p) = &r.meta.policy {
+            named
+                .entry((p.run.clone(), p.snapshot()))
+                .or_default()
+                .push(r.episode_index);
+        }
+    }
+    let mut out = Vec::new();
+    for ((run, id), episodes) in named {
+        let status = crate::snapshot::status_in(store, &run, &id);
+        let why = match status {
+            Ok(crate::SnapshotStatus::Missing) => {
+                "missing: neither kept nor pruned on purpose".to_string()
+            }
+            Ok(_) => continue,
+            Err(e) => e.to_string(),
+        };
+        let first = episodes[0];
+        out.push(format!(
+            "model snapshot {id} of run {run} (named by {} episode(s), the first {first}): {why}",
+            episodes.len()
+        ));
+    }
+    out
+}

@@ -159,11 +159,25 @@ fn downgrade_to_schema_1_0(dir: &Path) {
     let replace = |p: &Path| {
         let b = std::fs::read(p).unwrap();
         let (from, to) = (new.as_bytes(), old.as_bytes());
-        let at = b.windows(from.len()).position(|w| w == from);
-        let at = at.unwrap_or_else(|| panic!("{} names no schema version", p.display()));
+        // Only the version that follows a `schema_version` key: pixel bytes can spell
+        // "1.3.0" by chance.
+        let key = b"schema_version";
+        let named = |b: &[u8], i: usize| {
+            b[i.saturating_sub(key.len() + 8)..i]
+                .windows(key.len())
+                .any(|w| w == key)
+        };
+        let at: Vec<usize> = (0..b.len().saturating_sub(from.len()))
+            .filter(|&i| &b[i..i + from.len()] == from && named(&b, i))
+            .collect();
+        assert_eq!(
+            at.len(),
+            1,
+            "{} should name its schema version once",
+            p.display()
+        );
         let mut b = b;
-        b[at..at + to.len()].copy_from_slice(to);
-        assert!(!b.windows(from.len()).any(|w| w == from), "{}", p.display());
+        b[at[0]..at[0] + to.len()].copy_from_slice(to);
         std::fs::write(p, b).unwrap();
     };
     replace(&dir.join("dataset.json"));

@@ -4,10 +4,13 @@
 //! unfinished publish is invisible, damage is named, and pruning keeps what it must and leaves
 //! a tombstone.
 
+mod common;
+
+use common::{episode, spec, writer};
 use s3test::Weed;
 use schema::snapshot::{policy_id, RunModels};
 use schema::store::{LocalStore, S3Store, Store};
-use schema::{Error, SnapshotId, SnapshotStatus, Snapshots};
+use schema::{Dataset, Error, PolicyRef, Provenance, SnapshotId, SnapshotStatus, Snapshots};
 use sha2::{Digest, Sha256};
 use std::collections::HashSet;
 use std::path::Path;
@@ -243,4 +246,58 @@ fn a_single_process_run_names_snapshots_it_does_not_keep() {
         .unwrap();
     assert_eq!(snaps.status(&id).unwrap(), SnapshotStatus::NotKept);
     assert!(Snapshots::new(local(tmp.path()), "../up").is_err());
+}
+
+#[test]
+fn verify_names_each_snapshot_that_episodes_name_and_the_store_lost() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("data");
+    let store = local(&root);
+    let learner = Snapshots::new(store.clone(), "learner").unwrap();
+    let kept = learner.publish(1, &model_dir(tmp.path(), 1)).unwrap().0;
+    let gone = learner.publish(2, &model_dir(tmp.path(), 2)).unwrap().0;
+    learner.publish(3, &model_dir(tmp.path(), 3)).unwrap();
+    learner.prune(1, &[kept.sha256.clone()].into()).unwrap();
+    Snapshots::new(store.clone(), "solo")
+        .unwrap()
+        .set_run_models(&RunModels {
+            kind: "checkpoint".into(),
+            keep_snapshots: 0,
+        })
+        .unwrap();
+    let lost = SnapshotId {
+        seq: 9,
+        sha256: "12".repeat(32),
+    };
+    let names = [
+        ("learner", &kept),
+        ("learner", &gone),
+        ("solo", &lost),
+        ("learner", &lost),
+        ("learner", &lost),
+    ];
+    let s = spec();
+    let mut w = Dataset::create_or_open(&root, "d", &s, writer()).unwrap();
+    for (k, (run, id)) in names.iter().enumerate() {
+        let mut e = episode(&s, k as u64, 5);
+        e.meta.policy = Some(PolicyRef {
+            run: run.to_string(),
+            seq: id.seq,
+            sha256: id.sha256.clone(),
+        });
+        w.commit_episode(&e).unwrap();
+    }
+    let v = w.cut_version(Provenance::default()).unwrap().version;
+    assert!(schema::verify::check_version(store.as_ref(), "d", v)
+        .problems
+        .is_empty());
+    let problems = schema::verify::check_policies(store.as_ref(), "d", v);
+    assert_eq!(problems.len(), 1, "{problems:?}");
+    assert!(
+        problems[0].contains(&format!("{lost} of run learner"))
+            && problems[0].contains("2 episode(s)")
+            && problems[0].contains("missing"),
+        "{}",
+        problems[0]
+    );
 }

@@ -45,6 +45,8 @@ pub struct EpisodeIdentity<'a> {
     pub index: u64,
     /// Env reset seed.
     pub seed: u64,
+    /// The model snapshot that acts (`None` for Random).
+    pub policy: Option<schema::PolicyRef>,
 }
 
 /// The uuid of episode `index` of run `run_id`: derived, so a re-committed episode is stored
@@ -177,6 +179,7 @@ pub fn collect(
             .as_ref()
             .map(|why| format!("paused after {} of {length} steps: {why}", steps.len())),
         start_unix_ns,
+        policy: id.policy.clone(),
     };
     Ok(Some(Collected {
         episode: Episode {

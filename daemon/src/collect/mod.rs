@@ -14,6 +14,7 @@ pub mod episode;
 pub mod examples;
 mod faults;
 pub mod metrics;
+pub mod policy;
 mod resume;
 mod session;
 pub mod strip;

@@ -34,6 +34,8 @@ pub(super) struct Session<'a> {
     replay: Replay,
     rows: Vec<EpisodeRow>,
     config_json: serde_json::Value,
+    /// The weights the next episode acts with (`None` for Random).
+    policy: Option<schema::PolicyRef>,
     /// The first episode this session collects.
     pub start: usize,
 }
@@ -92,6 +94,24 @@ impl<'a> Session<'a> {
         let restored =
             super::resume::restore(data, run, cfg, &mut writer, &mut explorer, state, replay)?;
         let config_json = serde_json::to_value(cfg)?;
+        let policy = if cfg.method.learns() {
+            // Its episodes name the run's own checkpoints, which it replaces as it goes: say
+            // so in the store, so that `beed verify` tells "not kept" from "lost".
+            data.snapshots(&cfg.run_id)?
+                .set_run_models(&schema::snapshot::RunModels {
+                    kind: "checkpoint".into(),
+                    keep_snapshots: 0,
+                })
+                .context("recording the run's model snapshots")?;
+            checkpoint::prepare(run, restored.start, |d| Ok(explorer.save(d)?))?;
+            Some(schema::PolicyRef {
+                run: cfg.run_id.clone(),
+                seq: restored.start as u64,
+                sha256: super::policy::id_of(&checkpoint::staging(run))?,
+            })
+        } else {
+            None
+        };
         state.status = RunStatus::Running;
         state.episodes_done = restored.start;
         state.error = None;
@@ -107,6 +127,7 @@ impl<'a> Session<'a> {
             replay: restored.replay,
             rows: restored.rows,
             config_json,
+            policy,
             start: restored.start,
         })
     }
@@ -134,6 +155,7 @@ impl<'a> Session<'a> {
             task: &cfg.task,
             index: i as u64,
             seed: cfg.seed.wrapping_add(i as u64),
+            policy: self.policy.clone(),
         };
         let c = match episode::collect(
             &mut self.env,
@@ -192,6 +214,14 @@ impl<'a> Session<'a> {
         let tk = Instant::now();
         let explorer = &self.explorer;
         checkpoint::prepare(run, i + 1, |d| Ok(explorer.save(d)?))?;
+        let acted = self.policy.take();
+        if acted.is_some() {
+            self.policy = Some(schema::PolicyRef {
+                run: cfg.run_id.clone(),
+                seq: (i + 1) as u64,
+                sha256: super::policy::id_of(&checkpoint::staging(run))?,
+            });
+        }
         let checkpoint_s = tk.elapsed().as_secs_f64();
         let mut row = EpisodeRow {
             interaction: c.interaction.map(u8::from),
@@ -202,6 +232,8 @@ impl<'a> Session<'a> {
             train_s,
             commit_s,
             checkpoint_s,
+            policy_seq: acted.as_ref().map(|p| p.seq),
+            policy_sha256: acted.map(|p| p.sha256),
             ..EpisodeRow::trained(i, mean_reward, &stats)
         };
         self.rows.push(row.clone());

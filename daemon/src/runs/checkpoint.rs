@@ -22,6 +22,11 @@ fn episodes_of(dir: &Path) -> Option<usize> {
         .map(|v| v as usize)
 }
 
+/// The folder [`prepare`] writes, until [`publish`] swaps it in.
+pub fn staging(run: &RunDir) -> PathBuf {
+    run.checkpoint().with_extension("tmp")
+}
+
 /// Writes the checkpoint after `episodes_done` episodes to `checkpoint.tmp` with `save` (which
 /// writes the models' files into the folder it is given), fsynced; nothing refers to it until
 /// [`publish`].
@@ -30,7 +35,7 @@ pub fn prepare(
     episodes_done: usize,
     save: impl FnOnce(&Path) -> Result<()>,
 ) -> Result<()> {
-    let tmp = run.checkpoint().with_extension("tmp");
+    let tmp = staging(run);
     let _ = fs::remove_dir_all(&tmp);
     save(&tmp)?;
     let meta = serde_json::json!({ "episodes_done": episodes_done });

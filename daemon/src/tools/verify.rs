@@ -1,5 +1,6 @@
 //! `beed verify`: checks one version of a dataset, or every published version, against its
-//! manifest, in a local folder or a bucket (the checks are `schema::verify`).
+//! manifest, in a local folder or a bucket, and that every model snapshot its episodes name is
+//! there or was not kept on purpose (the checks are `schema::verify`).
 
 use anyhow::{Context, Result};
 use schema::manifest::VersionId;
@@ -24,7 +25,13 @@ pub fn verify(
     };
     Ok(versions
         .into_iter()
-        .map(|v| schema::verify::check_version(store.as_ref(), name, v))
+        .map(|v| {
+            let mut c = schema::verify::check_version(store.as_ref(), name, v);
+            if c.problems.is_empty() {
+                c.problems = schema::verify::check_policies(store.as_ref(), name, v);
+            }
+            c
+        })
         .collect())
 }
 

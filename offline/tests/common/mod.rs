@@ -119,6 +119,7 @@ pub fn episode(k: u64, len: usize, seed: u64) -> Episode {
             interaction: None,
             truncation: None,
             start_unix_ns: 0,
+            policy: None,
         },
         steps,
         final_observation: None,

@@ -176,6 +176,24 @@ pub fn read_episode_bytes(path: &Path, bytes: &[u8]) -> Result<RawEpisode> {
         }
     };
     let truncation = Some(get("truncation")?).filter(|s| !s.is_empty());
+    // Files of schema < 1.3 name no policy; one key without the others is damage.
+    let policy = match (
+        md.get("policy_run"),
+        md.get("policy_seq"),
+        md.get("policy_sha256"),
+    ) {
+        (None, None, None) => None,
+        (Some(run), Some(_), Some(sha)) => Some(crate::PolicyRef {
+            run: run.clone(),
+            seq: num("policy_seq")?,
+            sha256: sha.clone(),
+        }),
+        _ => {
+            return Err(bad(format!(
+            "{EPISODE_MD} metadata has some of policy_run, policy_seq, policy_sha256 but not all"
+        )))
+        }
+    };
     let meta = EpisodeMeta {
         uuid: get("uuid")?
             .parse()
@@ -189,6 +207,7 @@ pub fn read_episode_bytes(path: &Path, bytes: &[u8]) -> Result<RawEpisode> {
         interaction,
         truncation,
         start_unix_ns: num("start_unix_ns")?,
+        policy,
     };
     if steps.len() != length || images.len() != length {
         return Err(bad(format!(
@@ -320,6 +339,7 @@ mod tests {
                 interaction: None,
                 truncation: None,
                 start_unix_ns: 0,
+                policy: None,
             },
             steps: vec![step(0), step(1)],
             final_observation: Some(FinalObservation {

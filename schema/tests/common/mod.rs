@@ -112,6 +112,12 @@ pub fn episode(spec: &EnvSpec, k: u64, len: usize) -> Episode {
             },
             truncation: (k % 4 == 3).then(|| "time limit".to_string()),
             start_unix_ns: 1_700_000_000_000_000_000 + k * 1_000_000_000,
+            // Every other episode names a snapshot, so both kinds round-trip.
+            policy: (k % 2 == 1).then(|| schema::PolicyRef {
+                run: "learner-0".into(),
+                seq: k,
+                sha256: format!("{k:064x}"),
+            }),
         },
         steps,
         final_observation,
