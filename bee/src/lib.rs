@@ -20,5 +20,7 @@ pub use device::{
     cpu_description, cpu_has_bf16, ensure_bounded_omp_spin, resolve_precision, select_device,
     set_torch_threads, DeviceError, DeviceKind, Precision, ResolvedPrecision, OMP_SPIN_COUNT,
 };
-pub use explore::{EncoderHealth, Explorer, ExplorerError, ProbeHealth, TrainStats};
+pub use explore::{
+    is_policy_file, Contents, EncoderHealth, Explorer, ExplorerError, ProbeHealth, TrainStats,
+};
 pub use replay::{EpisodeData, Replay};

@@ -141,6 +141,80 @@ fn training_after_a_restore_matches_training_after_planning() {
     }
 }
 
+/// A policy (the variables alone) is exactly the weight files of a checkpoint, and an explorer
+/// that loads only it plans and scores like the one that wrote it: what a collector acting
+/// with a learner's snapshot needs.
+#[test]
+fn a_saved_policy_is_the_checkpoints_weights_and_acts_the_same() {
+    let _g = TORCH_RNG.lock().unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+    let mut replay = Replay::new(500, FL, 5);
+    for _ in 0..3 {
+        replay.push(episode(&mut rng, 12));
+    }
+    for method in [Method::Bee, Method::Disagreement, Method::Smm] {
+        let cfg = BeeConfig {
+            method,
+            warmup_episodes: 0,
+            ..BeeConfig::preset(Preset::Tiny)
+        };
+        let mut ex = Explorer::new(cfg.clone(), (64, 64), 5, examples(), 7).unwrap();
+        ex.train(&replay, 3);
+        let (ck, pol) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        ex.save(ck.path()).unwrap();
+        ex.save_policy(pol.path()).unwrap();
+        let names = |d: &std::path::Path| {
+            let mut v: Vec<String> = std::fs::read_dir(d)
+                .unwrap()
+                .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .collect();
+            v.sort();
+            v
+        };
+        let weights: Vec<String> = names(ck.path())
+            .into_iter()
+            .filter(|n| bee::is_policy_file(n))
+            .collect();
+        assert_eq!(names(pol.path()), weights, "{method:?}");
+        assert!(
+            weights.iter().any(|n| n == "vae.safetensors"),
+            "{weights:?}"
+        );
+        for n in &weights {
+            assert_eq!(
+                std::fs::read(ck.path().join(n)).unwrap(),
+                std::fs::read(pol.path().join(n)).unwrap(),
+                "{method:?}: {n}"
+            );
+        }
+        // The same seed (planning and SMM's sampled densities draw from it), so before the
+        // load the actor holds the untrained initial weights: only the policy can make it act
+        // like the trained explorer.
+        let mut actor = Explorer::new(cfg, (64, 64), 5, examples(), 7).unwrap();
+        let f0 = frame(30, 22);
+        actor.begin_episode(4);
+        let untrained = actor.plan(&f0, 4);
+        actor.load_policy(pol.path()).unwrap();
+        let ep = episode(&mut rng, 6);
+        let mut outcome = |x: &mut Explorer| {
+            x.begin_episode(4);
+            let plan = x.plan(&f0, 4);
+            (plan, x.transition_rewards(&ep.frames, &ep.actions))
+        };
+        let want = outcome(&mut ex);
+        assert_ne!(want.0, untrained, "{method:?}: training changed nothing");
+        assert_eq!(
+            want,
+            outcome(&mut actor),
+            "{method:?}: the policy acts differently"
+        );
+        // A missing weight file is an error that names the folder, not a silent default.
+        std::fs::remove_file(pol.path().join("vae.safetensors")).unwrap();
+        let err = actor.load_policy(pol.path()).unwrap_err().to_string();
+        assert!(err.contains(&pol.path().display().to_string()), "{err}");
+    }
+}
+
 #[test]
 fn bad_settings_are_refused_with_reasons() {
     let _g = TORCH_RNG.lock().unwrap();

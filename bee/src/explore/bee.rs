@@ -1,7 +1,7 @@
 //! BEE's reward: relevance discriminators on the latent, trained to tell example states (1)
 //! from the agent's states (0); the reward is their aggregate (max by default) probability.
 
-use super::{load_trained, save_trained, RewardModel, UpdateCtx};
+use super::{load_trained, save_trained, Contents, RewardModel, UpdateCtx};
 use crate::augment::mixup_lambda;
 use crate::config::{BeeConfig, DiscriminatorLoss, RELEASED_MIXUP_WEIGHT};
 use crate::models::discriminator::{bce, mixup_bce, released_loss, Discriminator, EnsembleReward};
@@ -115,16 +115,16 @@ impl RewardModel for BeeReward {
     fn update_per_episode(&mut self, ctx: &mut UpdateCtx) -> Option<f64> {
         self.step(ctx)
     }
-    fn save(&self, dir: &Path) -> Result<(), tch::TchError> {
+    fn save(&self, dir: &Path, what: Contents) -> Result<(), tch::TchError> {
         for (i, m) in self.members.iter().enumerate() {
-            save_trained(m, &dir.join(format!("discriminator{i}")))?;
+            save_trained(m, &dir.join(format!("discriminator{i}")), what)?;
         }
         Ok(())
     }
-    fn load(&mut self, dir: &Path) -> Result<(), tch::TchError> {
+    fn load(&mut self, dir: &Path, what: Contents) -> Result<(), tch::TchError> {
         self.stack = None;
         for (i, m) in self.members.iter_mut().enumerate() {
-            load_trained(m, &dir.join(format!("discriminator{i}")))?;
+            load_trained(m, &dir.join(format!("discriminator{i}")), what)?;
         }
         Ok(())
     }

@@ -2,7 +2,7 @@
 //! latents across the world model's ensemble of dynamics models; the ensemble trains with the
 //! world model, so there is nothing else to train or save here.
 
-use super::RewardModel;
+use super::{Contents, RewardModel};
 use crate::models::dynamics::ensemble_variance;
 use std::path::Path;
 use tch::{Kind, Tensor};
@@ -21,10 +21,10 @@ impl RewardModel for DisagreementReward {
         // [K, T, L] -> [K, 1, T, L] so ensemble_variance gives [1, T].
         ensemble_variance(&one_step.unsqueeze(1)).squeeze_dim(0)
     }
-    fn save(&self, _dir: &Path) -> Result<(), tch::TchError> {
+    fn save(&self, _dir: &Path, _what: Contents) -> Result<(), tch::TchError> {
         Ok(())
     }
-    fn load(&mut self, _dir: &Path) -> Result<(), tch::TchError> {
+    fn load(&mut self, _dir: &Path, _what: Contents) -> Result<(), tch::TchError> {
         Ok(())
     }
 }

@@ -62,11 +62,11 @@ pub trait RewardModel {
         None
     }
 
-    /// Saves the model's variables and optimizer state under `dir`.
-    fn save(&self, dir: &Path) -> Result<(), tch::TchError>;
+    /// Saves the model's variables (and, for a checkpoint, its optimizer state) under `dir`.
+    fn save(&self, dir: &Path, what: Contents) -> Result<(), tch::TchError>;
 
-    /// Restores what [`RewardModel::save`] wrote.
-    fn load(&mut self, dir: &Path) -> Result<(), tch::TchError>;
+    /// Restores what [`RewardModel::save`] wrote with the same `what`.
+    fn load(&mut self, dir: &Path, what: Contents) -> Result<(), tch::TchError>;
 }
 
 /// What a reward model may use while it trains.
@@ -158,6 +158,26 @@ impl From<&EncoderReport> for ProbeHealth {
         }
     }
 }
+
+/// What a saved explorer holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Contents {
+    /// A checkpoint: every network's variables, optimizer state and the probe set, so that
+    /// training goes on exactly (a resumed run, a learner).
+    Checkpoint,
+    /// A policy: the variables alone, what planning and scoring read (a model snapshot that a
+    /// collector acts with and an episode names).
+    Policy,
+}
+
+/// Whether checkpoint file `name` is part of the policy ([`Contents::Policy`]): the networks'
+/// variables, not their optimizer state or the probe set.
+pub fn is_policy_file(name: &str) -> bool {
+    name.ends_with(".safetensors") && !name.ends_with(".adam.safetensors") && name != PROBE_FILE
+}
+
+/// The probe set's file in a checkpoint.
+const PROBE_FILE: &str = "probe.safetensors";
 
 /// Probe examples: the first this many of the run's examples.
 const PROBE_EXAMPLES: usize = 50;
@@ -474,40 +494,64 @@ impl Explorer {
         }
     }
 
-    /// Writes every model's variables and optimizer state into `dir` (created if needed).
+    /// Writes every model's variables and optimizer state, and the probe set, into `dir`
+    /// (created if needed): a checkpoint.
     pub fn save(&self, dir: &Path) -> Result<(), ExplorerError> {
+        self.save_contents(dir, Contents::Checkpoint)
+    }
+
+    /// Writes the variables alone into `dir` (created if needed): the policy a model snapshot
+    /// holds, exactly the [`is_policy_file`] files of a checkpoint.
+    pub fn save_policy(&self, dir: &Path) -> Result<(), ExplorerError> {
+        self.save_contents(dir, Contents::Policy)
+    }
+
+    fn save_contents(&self, dir: &Path, what: Contents) -> Result<(), ExplorerError> {
         let ck = |path: &Path, source| ExplorerError::Checkpoint {
             path: path.display().to_string(),
             source,
         };
         std::fs::create_dir_all(dir).map_err(|e| ck(dir, tch::TchError::Io(e)))?;
-        save_trained(&self.world.image.vae, &dir.join("vae")).map_err(|e| ck(dir, e))?;
+        save_trained(&self.world.image.vae, &dir.join("vae"), what).map_err(|e| ck(dir, e))?;
         for (i, d) in self.world.dynamics.iter().enumerate() {
-            save_trained(d, &dir.join(format!("dynamics{i}"))).map_err(|e| ck(dir, e))?;
+            save_trained(d, &dir.join(format!("dynamics{i}")), what).map_err(|e| ck(dir, e))?;
         }
-        let counts = [self.probe.n_examples as i64, self.probe.n_frames as i64];
-        let probe = [
-            ("bytes".to_string(), Tensor::from_slice(&self.probe.bytes)),
-            ("counts".to_string(), Tensor::from_slice(&counts)),
-        ];
-        Tensor::write_safetensors(&probe, dir.join("probe.safetensors")).map_err(|e| ck(dir, e))?;
-        self.reward.save(dir).map_err(|e| ck(dir, e))
+        if what == Contents::Checkpoint {
+            let counts = [self.probe.n_examples as i64, self.probe.n_frames as i64];
+            let probe = [
+                ("bytes".to_string(), Tensor::from_slice(&self.probe.bytes)),
+                ("counts".to_string(), Tensor::from_slice(&counts)),
+            ];
+            Tensor::write_safetensors(&probe, dir.join(PROBE_FILE)).map_err(|e| ck(dir, e))?;
+        }
+        self.reward.save(dir, what).map_err(|e| ck(dir, e))
     }
 
     /// Restores a checkpoint written by [`Explorer::save`] with the same settings.
     pub fn load(&mut self, dir: &Path) -> Result<(), ExplorerError> {
+        self.load_contents(dir, Contents::Checkpoint)
+    }
+
+    /// Loads the variables of a policy ([`Explorer::save_policy`], or a checkpoint) written
+    /// with the same settings, for acting: the optimizer state and the probe set stay as they
+    /// are, so an explorer that trains should load a checkpoint instead.
+    pub fn load_policy(&mut self, dir: &Path) -> Result<(), ExplorerError> {
+        self.load_contents(dir, Contents::Policy)
+    }
+
+    fn load_contents(&mut self, dir: &Path, what: Contents) -> Result<(), ExplorerError> {
         let ck = |source| ExplorerError::Checkpoint {
             path: dir.display().to_string(),
             source,
         };
         self.plan_models = None;
-        load_trained(&mut self.world.image.vae, &dir.join("vae")).map_err(ck)?;
+        load_trained(&mut self.world.image.vae, &dir.join("vae"), what).map_err(ck)?;
         for (i, d) in self.world.dynamics.iter_mut().enumerate() {
-            load_trained(d, &dir.join(format!("dynamics{i}"))).map_err(ck)?;
+            load_trained(d, &dir.join(format!("dynamics{i}")), what).map_err(ck)?;
         }
         // Checkpoints of older builds have no probe set: the examples alone stay the probe.
-        let probe = dir.join("probe.safetensors");
-        if probe.exists() {
+        let probe = dir.join(PROBE_FILE);
+        if what == Contents::Checkpoint && probe.exists() {
             let t: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(&probe)
                 .map_err(ck)?
                 .into_iter()
@@ -527,7 +571,7 @@ impl Explorer {
                 n_frames: counts[1] as usize,
             };
         }
-        self.reward.load(dir).map_err(ck)
+        self.reward.load(dir, what).map_err(ck)
     }
 
     /// The settings, with `precision` resolved to what runs here.
@@ -551,11 +595,18 @@ impl Explorer {
     }
 }
 
-/// Saves a network's variables (`<stem>.safetensors`) and optimizer state
-/// (`<stem>.adam.safetensors`). Both are safetensors, written in Rust: libtorch's zip writer
-/// (`.ot`) aborts the process when a write fails (its destructor throws on a full disk).
-pub fn save_trained<M>(t: &crate::world::Trained<M>, stem: &Path) -> Result<(), tch::TchError> {
+/// Saves a network's variables (`<stem>.safetensors`) and, for a checkpoint, its optimizer
+/// state (`<stem>.adam.safetensors`). Both are safetensors, written in Rust: libtorch's zip
+/// writer (`.ot`) aborts the process when a write fails (its destructor throws on a full disk).
+pub fn save_trained<M>(
+    t: &crate::world::Trained<M>,
+    stem: &Path,
+    what: Contents,
+) -> Result<(), tch::TchError> {
     t.vs.save(stem.with_extension("safetensors"))?;
+    if what == Contents::Policy {
+        return Ok(());
+    }
     let state: Vec<(String, Tensor)> = t
         .opt
         .state()
@@ -567,8 +618,15 @@ pub fn save_trained<M>(t: &crate::world::Trained<M>, stem: &Path) -> Result<(), 
 
 /// Restores what [`save_trained`] wrote (or, from checkpoints of older builds, the optimizer
 /// state in `<stem>.adam.ot`).
-pub fn load_trained<M>(t: &mut crate::world::Trained<M>, stem: &Path) -> Result<(), tch::TchError> {
+pub fn load_trained<M>(
+    t: &mut crate::world::Trained<M>,
+    stem: &Path,
+    what: Contents,
+) -> Result<(), tch::TchError> {
     t.vs.load(stem.with_extension("safetensors"))?;
+    if what == Contents::Policy {
+        return Ok(());
+    }
     let st = stem.with_extension("adam.safetensors");
     let state = match st.exists() {
         true => Tensor::read_safetensors(st)?,

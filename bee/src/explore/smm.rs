@@ -7,7 +7,7 @@
 //! and its reward is `1000 · SE_goal − SE_density` (summed squared reconstruction errors on a
 //! sampled code), the paper's formula with the sign inverted.
 
-use super::{load_trained, save_trained, RewardModel, UpdateCtx};
+use super::{load_trained, save_trained, Contents, RewardModel, UpdateCtx};
 use crate::config::{BeeConfig, LatentInput, SmmVariant};
 use crate::models::smm::LatentVae;
 use crate::world::Trained;
@@ -89,12 +89,12 @@ impl RewardModel for SmmReward {
         }
         Some(total / 2.0)
     }
-    fn save(&self, dir: &Path) -> Result<(), tch::TchError> {
-        save_trained(&self.agent, &dir.join("smm_agent"))?;
-        save_trained(&self.examples, &dir.join("smm_examples"))
+    fn save(&self, dir: &Path, what: Contents) -> Result<(), tch::TchError> {
+        save_trained(&self.agent, &dir.join("smm_agent"), what)?;
+        save_trained(&self.examples, &dir.join("smm_examples"), what)
     }
-    fn load(&mut self, dir: &Path) -> Result<(), tch::TchError> {
-        load_trained(&mut self.agent, &dir.join("smm_agent"))?;
-        load_trained(&mut self.examples, &dir.join("smm_examples"))
+    fn load(&mut self, dir: &Path, what: Contents) -> Result<(), tch::TchError> {
+        load_trained(&mut self.agent, &dir.join("smm_agent"), what)?;
+        load_trained(&mut self.examples, &dir.join("smm_examples"), what)
     }
 }
