@@ -196,7 +196,7 @@ fn a_saved_policy_is_the_checkpoints_weights_and_acts_the_same() {
         let untrained = actor.plan(&f0, 4);
         actor.load_policy(pol.path()).unwrap();
         let ep = episode(&mut rng, 6);
-        let mut outcome = |x: &mut Explorer| {
+        let outcome = |x: &mut Explorer| {
             x.begin_episode(4);
             let plan = x.plan(&f0, 4);
             (plan, x.transition_rewards(&ep.frames, &ep.actions))
