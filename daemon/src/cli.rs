@@ -32,6 +32,17 @@ pub enum Command {
     /// continues a stopped or interrupted run.
     #[command(after_help = COLLECT_AFTER_HELP)]
     Collect(Box<CollectArgs>),
+    /// Train one method's models for collectors that act with them: follow a dataset, train on
+    /// every episode committed to it, publish the weights after each as a model snapshot.
+    ///
+    /// Takes `beed collect`'s flags and run.toml (method, [bee] settings, seed, dataset;
+    /// --episodes is how many episodes to train on in total). Its collectors run
+    /// `beed collect --learner <this run id>` with the same settings. Snapshots go to
+    /// DATA_DIR/models/<run-id>/, its checkpoint and metrics.csv (the losses) to
+    /// DATA_DIR/runs/<run-id>/. Ctrl-C stops after the episode in training; `--resume <run-id>`
+    /// continues.
+    #[command(after_help = COLLECT_AFTER_HELP)]
+    Learn(Box<CollectArgs>),
     /// Check the installation: libtorch (and CUDA), headless MuJoCo rendering, versions, paths.
     ///
     /// Every failed check prints how to fix it; the exit code is non-zero if any check failed.

@@ -6,6 +6,7 @@
 
 pub mod cli;
 pub mod collect;
+pub mod learn;
 pub mod location;
 pub mod runs;
 pub mod serve;

@@ -42,6 +42,7 @@ fn main() -> ExitCode {
             return tools::doctor::run(&out, robot.as_ref());
         }
         Command::Collect(a) => daemon::collect::cli::command(*a),
+        Command::Learn(a) => daemon::learn::command(*a),
         Command::Serve(a) => daemon::serve::server::serve(daemon::serve::server::ServeOptions {
             data_dir: a.data_dir,
             listen: a.listen,

@@ -113,8 +113,9 @@ pub struct RunModels {
     /// run, whose episodes name its own checkpoint, which it replaces after every episode
     /// (so no snapshot of it is kept here, on purpose).
     pub kind: String,
-    /// How many of the newest snapshots pruning keeps (besides those episodes name).
-    pub keep_snapshots: usize,
+    /// How many of the newest snapshots pruning keeps (besides those episodes name); `None`:
+    /// every one is kept.
+    pub keep_snapshots: Option<usize>,
 }
 
 /// Where a named snapshot stands.

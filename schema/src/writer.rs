@@ -230,6 +230,23 @@ impl Writer {
             .collect())
     }
 
+    /// The uuids of every committed episode (by any writer), published or not, unordered.
+    pub fn committed_uuids(&self) -> Result<Vec<Uuid>> {
+        self.raw_uuids()
+    }
+
+    /// Reads committed episode `uuid` back from its raw MCAP file, with its commit stamp (what
+    /// a learner that follows the dataset trains on).
+    pub fn read_committed(&self, uuid: &Uuid) -> Result<mcap::RawEpisode> {
+        let key = crate::layout::raw(&self.prefix, &mcap::raw_name(uuid));
+        let path = self.store.display_path(&key);
+        let (bytes, _) = self
+            .store
+            .get(&key)?
+            .ok_or_else(|| Error::Missing { path: path.clone() })?;
+        mcap::read_episode_bytes(&path, &bytes)
+    }
+
     /// Episodes committed (by any writer), published or not.
     pub fn episode_count(&self) -> Result<u64> {
         Ok(self.raw_uuids()?.len() as u64)

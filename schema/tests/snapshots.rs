@@ -241,7 +241,7 @@ fn a_single_process_run_names_snapshots_it_does_not_keep() {
     snaps
         .set_run_models(&RunModels {
             kind: "checkpoint".into(),
-            keep_snapshots: 0,
+            keep_snapshots: None,
         })
         .unwrap();
     assert_eq!(snaps.status(&id).unwrap(), SnapshotStatus::NotKept);
@@ -262,7 +262,7 @@ fn verify_names_each_snapshot_that_episodes_name_and_the_store_lost() {
         .unwrap()
         .set_run_models(&RunModels {
             kind: "checkpoint".into(),
-            keep_snapshots: 0,
+            keep_snapshots: None,
         })
         .unwrap();
     let lost = SnapshotId {

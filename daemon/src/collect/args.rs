@@ -92,6 +92,14 @@ pub struct CollectArgs {
     /// Run id (default: <unix time>-<domain>-<method>-s<seed>).
     #[arg(long)]
     pub run_id: Option<String>,
+    /// Act with the snapshots of this learner run (`beed learn --run-id RUN`, same dataset
+    /// and settings) and train nothing.
+    #[arg(long, value_name = "RUN")]
+    pub learner: Option<String>,
+    /// With --learner: wait before an episode while the newest snapshot is more than K
+    /// episodes behind the dataset (default 0, the paper's algorithm).
+    #[arg(long, value_name = "K")]
+    pub max_policy_lag: Option<usize>,
     /// Worker N of a job (a Ray task, a Kubernetes Indexed Job, a Slurm array): the run id is
     /// <run-id>-w<N>, the seed is --seed + N, --episodes is per worker, and started again with
     /// the same arguments it resumes that run instead of refusing it. `auto` reads

@@ -62,6 +62,12 @@ pub fn build_config(a: &CollectArgs) -> Result<RunConfig> {
     if let Some(p) = &a.robot {
         cfg.robot = Some(read_robot(p)?);
     }
+    if let Some(l) = &a.learner {
+        cfg.learner = Some(l.clone());
+    }
+    if let Some(k) = a.max_policy_lag {
+        cfg.max_policy_lag = k;
+    }
     cfg.resolve_example_set(a.data_dir.local_root())?;
     cfg.resolve(runs::now_unix())?;
     Ok(cfg)
@@ -147,9 +153,9 @@ fn worker_run(a: &CollectArgs, w: &str) -> Result<RunDir> {
     Ok(run)
 }
 
-/// Runs `beed collect`.
-pub fn command(a: CollectArgs) -> Result<()> {
-    let run = match (&a.resume, &a.worker) {
+/// The run the flags name: `--resume`'s, `--worker`'s (new or resumed), or a new one.
+pub fn open_run(a: &CollectArgs) -> Result<RunDir> {
+    Ok(match (&a.resume, &a.worker) {
         (Some(_), Some(_)) => anyhow::bail!("give --resume or --worker, not both"),
         (Some(id), None) => {
             let run = RunDir::in_data(&a.data_dir, id);
@@ -161,9 +167,14 @@ pub fn command(a: CollectArgs) -> Result<()> {
                 .with_context(|| format!("reading run '{id}' in {}", a.data_dir))?;
             run
         }
-        (None, Some(w)) => worker_run(&a, w)?,
-        (None, None) => RunDir::create(&a.data_dir, &build_config(&a)?)?,
-    };
+        (None, Some(w)) => worker_run(a, w)?,
+        (None, None) => RunDir::create(&a.data_dir, &build_config(a)?)?,
+    })
+}
+
+/// Runs `beed collect`.
+pub fn command(a: CollectArgs) -> Result<()> {
+    let run = open_run(&a)?;
     let cfg = run.config()?;
     let control = std::sync::Arc::new(RunControl::default());
     let c2 = control.clone();
@@ -250,7 +261,7 @@ fn disk_full(e: &anyhow::Error) -> bool {
 }
 
 /// Calls `f` on the first SIGINT/SIGTERM; a second one exits at once.
-fn ctrlc_stop(f: impl Fn() + Send + 'static) {
+pub(crate) fn ctrlc_stop(f: impl Fn() + Send + 'static) {
     let mut signals = signal_hook::iterator::Signals::new([
         signal_hook::consts::SIGINT,
         signal_hook::consts::SIGTERM,

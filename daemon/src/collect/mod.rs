@@ -16,7 +16,7 @@ mod faults;
 pub mod metrics;
 pub mod policy;
 mod resume;
-mod session;
+pub(crate) mod session;
 pub mod strip;
 
 use crate::location::DataDir;

@@ -40,6 +40,20 @@ pub(super) fn restore(
     replay: Replay,
 ) -> Result<Restored> {
     let is_robot = cfg.robot.is_some();
+    if cfg.learner.is_some() {
+        // A collector of a learner trains nothing: its checkpoint only counts its episodes,
+        // and its models come from the learner's snapshots.
+        let start = checkpoint::find(run).map_or(0, |(_, n)| n);
+        let rows = metrics::load_and_truncate(&run.metrics_csv(), start)?;
+        if run.metrics_csv().exists() {
+            run.push("metrics.csv")?;
+        }
+        return Ok(Restored {
+            start,
+            replay,
+            rows,
+        });
+    }
     let start = match checkpoint::find(run) {
         Some((dir, n)) => {
             explorer

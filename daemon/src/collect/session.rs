@@ -23,41 +23,27 @@ pub(super) enum Flow {
     Paused(String),
 }
 
-/// Everything a running run holds.
-pub(super) struct Session<'a> {
-    run: &'a RunDir,
-    cfg: &'a RunConfig,
-    state: &'a mut RunState,
-    env: backend::Backend,
-    writer: Writer,
-    explorer: Explorer,
-    replay: Replay,
-    rows: Vec<EpisodeRow>,
-    config_json: serde_json::Value,
-    /// The weights the next episode acts with (`None` for Random).
-    policy: Option<schema::PolicyRef>,
-    /// The first episode this session collects.
-    pub start: usize,
+/// The env and the models of a run, as a collector and a learner both build them.
+pub(crate) struct Models {
+    /// The env (sim or robot).
+    pub env: backend::Backend,
+    /// Its spec.
+    pub spec: schema::EnvSpec,
+    /// The explorer, with the run's examples (and held-out examples).
+    pub explorer: Explorer,
+    /// Torch intra-op threads in use.
+    pub threads: usize,
 }
 
-impl<'a> Session<'a> {
-    /// Opens the env, the dataset and the models, and restores the run where it stopped.
-    pub fn open(
-        data: &'a DataDir,
-        run: &'a RunDir,
-        cfg: &'a RunConfig,
-        state: &'a mut RunState,
-    ) -> Result<Self> {
+impl Models {
+    /// Opens the env, makes (or reloads) the run's examples and builds the explorer; a
+    /// precision warning goes into `state`.
+    pub fn open(run: &RunDir, cfg: &RunConfig, state: &mut RunState) -> Result<Self> {
         let bee_cfg = cfg.bee_config()?;
         let threads = bee::set_torch_threads(bee_cfg.torch_threads);
         let mut env = backend::Backend::open(&cfg.domain, &cfg.sim, cfg.robot.as_ref())?;
         let spec = env.env().spec();
         let (h, w) = (spec.image.height as usize, spec.image.width as usize);
-        let mut writer = data.open_writer(
-            &cfg.dataset,
-            &spec,
-            WriterInfo::new("beed", env!("CARGO_PKG_VERSION")),
-        )?;
         let ex = examples::for_run(
             &mut env,
             &run.examples(),
@@ -68,7 +54,6 @@ impl<'a> Session<'a> {
             cfg.example_style,
         )?;
         run.push_dir("examples")?;
-        let recent = bee_cfg.recent_episodes;
         let mut explorer = Explorer::new(
             bee_cfg,
             (h, w),
@@ -84,33 +69,103 @@ impl<'a> Session<'a> {
         if let Some(w) = &state.warning {
             tracing::warn!(run = %cfg.run_id, "{w}");
         }
+        Ok(Self {
+            env,
+            spec,
+            explorer,
+            threads,
+        })
+    }
+}
+
+/// A collector that acts with a learner's snapshots (`RunConfig::learner`) instead of training.
+struct Actor {
+    /// The learner's snapshots.
+    snaps: schema::Snapshots,
+    /// `max_policy_lag`.
+    lag: u64,
+    /// The snapshot the explorer holds.
+    loaded: Option<schema::SnapshotId>,
+}
+
+/// Everything a running run holds.
+pub(super) struct Session<'a> {
+    run: &'a RunDir,
+    cfg: &'a RunConfig,
+    state: &'a mut RunState,
+    env: backend::Backend,
+    writer: Writer,
+    explorer: Explorer,
+    replay: Replay,
+    rows: Vec<EpisodeRow>,
+    config_json: serde_json::Value,
+    /// The weights the next episode acts with (`None` for Random).
+    policy: Option<schema::PolicyRef>,
+    /// Set when the run acts with a learner's snapshots.
+    actor: Option<Actor>,
+    /// The first episode this session collects.
+    pub start: usize,
+}
+
+impl<'a> Session<'a> {
+    /// Opens the env, the dataset and the models, and restores the run where it stopped.
+    pub fn open(
+        data: &'a DataDir,
+        run: &'a RunDir,
+        cfg: &'a RunConfig,
+        state: &'a mut RunState,
+    ) -> Result<Self> {
+        let Models {
+            env,
+            spec,
+            mut explorer,
+            threads,
+        } = Models::open(run, cfg, state)?;
+        let mut writer = data.open_writer(
+            &cfg.dataset,
+            &spec,
+            WriterInfo::new("beed", env!("CARGO_PKG_VERSION")),
+        )?;
         tracing::info!(
             run = %cfg.run_id,
             precision = explorer.precision().as_str(),
             threads,
             "models ready"
         );
+        let (h, w) = (spec.image.height as usize, spec.image.width as usize);
+        let recent = explorer.config().recent_episodes;
         let replay = Replay::new(recent, h * w * 3, spec.action_dim());
         let restored =
             super::resume::restore(data, run, cfg, &mut writer, &mut explorer, state, replay)?;
         let config_json = serde_json::to_value(cfg)?;
         let policy = if cfg.method.learns() {
-            // Its episodes name the run's own checkpoints, which it replaces as it goes: say
-            // so in the store, so that `beed verify` tells "not kept" from "lost".
+            // Its episodes name its own weights (a learner's, for a collector that acts with
+            // them, once it has them), which it does not keep: say so in the store, so that
+            // `beed verify` tells "not kept" from "lost".
             data.snapshots(&cfg.run_id)?
                 .set_run_models(&schema::snapshot::RunModels {
                     kind: "checkpoint".into(),
-                    keep_snapshots: 0,
+                    keep_snapshots: None,
                 })
                 .context("recording the run's model snapshots")?;
-            checkpoint::prepare(run, restored.start, |d| Ok(explorer.save(d)?))?;
+            let dir = run.policy_dir();
+            let _ = std::fs::remove_dir_all(&dir);
+            explorer.save_policy(&dir)?;
             Some(schema::PolicyRef {
                 run: cfg.run_id.clone(),
                 seq: restored.start as u64,
-                sha256: super::policy::id_of(&checkpoint::staging(run))?,
+                sha256: super::policy::id_of(&dir)?,
             })
         } else {
             None
+        };
+        let actor = match &cfg.learner {
+            Some(l) => Some(Actor {
+                snaps: data.snapshots(l)?,
+                lag: cfg.max_policy_lag as u64,
+                loaded: None,
+            }),
+            None => None,
         };
         state.status = RunStatus::Running;
         state.episodes_done = restored.start;
@@ -128,6 +183,7 @@ impl<'a> Session<'a> {
             rows: restored.rows,
             config_json,
             policy,
+            actor,
             start: restored.start,
         })
     }
@@ -148,6 +204,9 @@ impl<'a> Session<'a> {
         control
             .preflight()
             .map_err(|e| anyhow!("before episode {i}: {e}"))?;
+        if let Some(m) = self.sync_policy(i, control)? {
+            return Ok(Flow::Stop(m));
+        }
         self.explorer.begin_episode(i as u64);
         let id = episode::EpisodeIdentity {
             run_id: &cfg.run_id,
@@ -204,25 +263,32 @@ impl<'a> Session<'a> {
             self.state.episodes_done = i + 1;
             return Ok(Flow::Paused(why));
         }
-        self.replay.push(EpisodeData {
-            frames: c.frames,
-            actions: c.actions,
-        });
-        let tt = Instant::now();
-        let stats = self.explorer.train(&self.replay, i + 1);
-        let train_s = tt.elapsed().as_secs_f64();
-        let tk = Instant::now();
-        let explorer = &self.explorer;
-        checkpoint::prepare(run, i + 1, |d| Ok(explorer.save(d)?))?;
-        let acted = self.policy.take();
-        if acted.is_some() {
-            self.policy = Some(schema::PolicyRef {
-                run: cfg.run_id.clone(),
-                seq: (i + 1) as u64,
-                sha256: super::policy::id_of(&checkpoint::staging(run))?,
+        let acted = self.policy.clone();
+        let (stats, train_s, checkpoint_s) = if self.actor.is_some() {
+            // The learner trains; this checkpoint only counts the episode.
+            let tk = Instant::now();
+            checkpoint::prepare(run, i + 1, |d| Ok(std::fs::create_dir_all(d)?))?;
+            (bee::TrainStats::default(), 0.0, tk.elapsed().as_secs_f64())
+        } else {
+            self.replay.push(EpisodeData {
+                frames: c.frames,
+                actions: c.actions,
             });
-        }
-        let checkpoint_s = tk.elapsed().as_secs_f64();
+            let tt = Instant::now();
+            let stats = self.explorer.train(&self.replay, i + 1);
+            let train_s = tt.elapsed().as_secs_f64();
+            let tk = Instant::now();
+            let explorer = &self.explorer;
+            checkpoint::prepare(run, i + 1, |d| Ok(explorer.save(d)?))?;
+            if acted.is_some() {
+                self.policy = Some(schema::PolicyRef {
+                    run: cfg.run_id.clone(),
+                    seq: (i + 1) as u64,
+                    sha256: super::policy::id_of(&checkpoint::staging(run))?,
+                });
+            }
+            (stats, train_s, tk.elapsed().as_secs_f64())
+        };
         let mut row = EpisodeRow {
             interaction: c.interaction.map(u8::from),
             moved_released: c.moved_released.map(u8::from),
@@ -257,6 +323,54 @@ impl<'a> Session<'a> {
         run.save_state(self.state)?;
         on_event(&RunEvent::Episode(Box::new(row)));
         Ok(Flow::Next)
+    }
+
+    /// For a collector of a learner: waits until the learner's newest snapshot is at most
+    /// `max_policy_lag` episodes behind what the dataset has committed, then loads it if it is
+    /// new. A warm-up episode (random actions) does not wait for a first snapshot: it is scored
+    /// by the run's own initial weights, and names them. Returns the stop asked for meanwhile.
+    fn sync_policy(&mut self, i: usize, control: &RunControl) -> Result<Option<StopMode>> {
+        let Some(actor) = &mut self.actor else {
+            return Ok(None);
+        };
+        let mut waited = false;
+        loop {
+            let committed = self.writer.episode_count()?;
+            let latest = actor.snaps.latest()?;
+            let fresh = match &latest {
+                Some(l) => l.seq + actor.lag >= committed,
+                None => self.explorer.is_warmup(i),
+            };
+            if fresh {
+                if let Some(l) = latest.filter(|l| actor.loaded.as_ref() != Some(l)) {
+                    let dir = self.run.policy_dir();
+                    let _ = std::fs::remove_dir_all(&dir);
+                    actor.snaps.fetch(&l, &dir)?;
+                    self.explorer.load_policy(&dir).with_context(|| {
+                        format!("loading snapshot {l} of learner {}", actor.snaps.run())
+                    })?;
+                    self.policy = Some(schema::PolicyRef {
+                        run: actor.snaps.run().to_string(),
+                        seq: l.seq,
+                        sha256: l.sha256.clone(),
+                    });
+                    actor.loaded = Some(l);
+                }
+                return Ok(None);
+            }
+            if let Some(m) = control.mode() {
+                return Ok(Some(m));
+            }
+            if !waited {
+                tracing::info!(
+                    run = %self.cfg.run_id, episode = i, committed,
+                    snapshot = ?latest.map(|l| l.seq),
+                    "waiting for learner {}'s snapshot", actor.snaps.run()
+                );
+                waited = true;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
     }
 
     /// Each health warning goes to the log once, when it first holds, and stays in state.json.

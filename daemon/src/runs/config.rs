@@ -77,6 +77,13 @@ pub struct RunConfig {
     /// A real robot instead of the sim (`beed collect --robot panda.toml`): the domain becomes
     /// `panda` and example photos are required.
     pub robot: Option<RobotConfig>,
+    /// Act with the model snapshots that the learner run of this id publishes (`beed learn`)
+    /// and train nothing: one collector of a one-learner, many-collector job.
+    pub learner: Option<String>,
+    /// With `learner`: before each episode, wait while the newest snapshot is more than this
+    /// many episodes behind what the dataset has committed (0: the paper's algorithm, every
+    /// episode chosen by models trained on every episode before it).
+    pub max_policy_lag: usize,
 }
 
 impl Default for RunConfig {
@@ -99,6 +106,8 @@ impl Default for RunConfig {
             sim: SimConfig::default(),
             bee: toml::Table::new(),
             robot: None,
+            learner: None,
+            max_policy_lag: 0,
         }
     }
 }
@@ -199,7 +208,12 @@ impl RunConfig {
             sim::check_domain(&self.domain)
                 .map_err(|e| FieldError::new("domain", e.to_string()))?;
         }
-        for (f, v) in [("run_id", &self.run_id), ("dataset", &self.dataset)] {
+        let learner = self.learner.as_deref().unwrap_or_default();
+        for (f, v) in [
+            ("run_id", &self.run_id),
+            ("dataset", &self.dataset),
+            ("learner", &learner.to_string()),
+        ] {
             if !v.is_empty() && !crate::runs::valid_name(v) {
                 return Err(FieldError::new(
                     f,

@@ -244,6 +244,11 @@ impl RunDir {
         self.path.join("checkpoint")
     }
 
+    /// Where the run keeps the policy files it acts with or publishes (a scratch folder).
+    pub fn policy_dir(&self) -> PathBuf {
+        self.path.join("policy")
+    }
+
     /// Per-episode metrics.
     pub fn metrics_csv(&self) -> PathBuf {
         self.path.join("metrics.csv")
