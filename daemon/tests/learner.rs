@@ -172,3 +172,86 @@ fn one_learner_and_one_collector_at_lag_0_are_beed_collect_split_in_two() {
         );
     }
 }
+
+/// Two collectors and a learner with `max_policy_lag = 1`: no episode starts with a snapshot
+/// more than one committed episode behind (`policy_lag` in each collector's `metrics.csv`),
+/// which the dataset's own order bounds too; every episode is stored once and names a
+/// snapshot the store holds.
+#[test]
+fn no_collector_acts_with_a_snapshot_older_than_max_policy_lag() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = config(tmp.path());
+    let data = tmp.path().join("data");
+    let per_worker = 3;
+    let workers: Vec<_> = (0..2)
+        .map(|w| {
+            beed(
+                "collect",
+                &data,
+                &cfg,
+                &[
+                    "--run-id",
+                    "c",
+                    "--worker",
+                    &w.to_string(),
+                    "--episodes",
+                    &per_worker.to_string(),
+                    "--learner",
+                    "l",
+                    "--max-policy-lag",
+                    "1",
+                ],
+            )
+        })
+        .collect();
+    let learner = beed("learn", &data, &cfg, &["--run-id", "l", "--episodes", "6"]);
+    for (w, c) in workers.into_iter().enumerate() {
+        finish(c, &format!("collector {w}"));
+    }
+    finish(learner, "beed learn");
+    let mut lags = Vec::new();
+    for w in ["c-w0", "c-w1"] {
+        for row in columns(&data, w, &["policy_lag", "policy_seq"]) {
+            if let Ok(lag) = row[0].parse::<u64>() {
+                assert!(
+                    lag <= 1,
+                    "{w}: an episode started {lag} episodes behind: {row:?}"
+                );
+                lags.push(lag);
+            }
+        }
+    }
+    assert!(
+        lags.len() >= 4,
+        "most episodes act with a learner's snapshot: {lags:?}"
+    );
+    let r = DatasetReader::open(&data, "d", VersionSel::Current).unwrap();
+    r.verify().unwrap();
+    assert_eq!(
+        r.episodes().len(),
+        2 * per_worker,
+        "every episode stored once"
+    );
+    let uuids: std::collections::HashSet<_> = r.episodes().iter().map(|e| e.meta.uuid).collect();
+    assert_eq!(uuids.len(), 2 * per_worker);
+    let store = schema::store::LocalStore::new(&data);
+    for e in r.episodes() {
+        let p = e
+            .meta
+            .policy
+            .as_ref()
+            .expect("every episode names its model");
+        if p.run == "l" {
+            // Committed in this order, so at most `episode_index` episodes were committed when
+            // it started; the other collector may have committed one meanwhile.
+            assert!(
+                e.episode_index <= p.seq + 1 + 1,
+                "episode {} acted with snapshot {}",
+                e.episode_index,
+                p.seq
+            );
+        }
+    }
+    let v = schema::published::current(&store, "d").unwrap().unwrap();
+    assert!(schema::verify::check_policies(&store, "d", v).is_empty());
+}

@@ -102,6 +102,10 @@ pub struct EpisodeRow {
     /// That snapshot's content id (`policy_sha256` of the episodes table).
     #[serde(default)]
     pub policy_sha256: Option<String>,
+    /// For a collector of a learner: how many episodes the dataset had committed beyond that
+    /// snapshot's `policy_seq` when the episode started (at most `max_policy_lag`).
+    #[serde(default)]
+    pub policy_lag: Option<u64>,
 }
 
 impl EpisodeRow {
@@ -149,7 +153,7 @@ impl EpisodeRow {
     }
 }
 
-const HEADER: &str = "episode,interaction,progress_m,mean_reward,vae_loss,dynamics_loss,reward_loss,horizon,plan_s,step_s,train_s,commit_s,checkpoint_s,interaction_rate_100,encoder_active,latent_spread,ch_enc0,ch_enc1,ch_enc2,ch_enc3,ch_enc4,ch_enc5,ch_enc6,ch_enc7,ch_fc1,probe_element_min,posterior_sigma,example_spread,frame_spread,encoder_alive,moved_released,relevance_auc,policy_seq,policy_sha256";
+const HEADER: &str = "episode,interaction,progress_m,mean_reward,vae_loss,dynamics_loss,reward_loss,horizon,plan_s,step_s,train_s,commit_s,checkpoint_s,interaction_rate_100,encoder_active,latent_spread,ch_enc0,ch_enc1,ch_enc2,ch_enc3,ch_enc4,ch_enc5,ch_enc6,ch_enc7,ch_fc1,probe_element_min,posterior_sigma,example_spread,frame_spread,encoder_alive,moved_released,relevance_auc,policy_seq,policy_sha256,policy_lag";
 
 /// Reads the rows with `episode < keep` and rewrites the file with only those (a crash between
 /// appending a row and checkpointing leaves rows the resumed run will write again).

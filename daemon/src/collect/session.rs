@@ -83,9 +83,11 @@ struct Actor {
     /// The learner's snapshots.
     snaps: schema::Snapshots,
     /// `max_policy_lag`.
-    lag: u64,
+    max_lag: u64,
     /// The snapshot the explorer holds.
     loaded: Option<schema::SnapshotId>,
+    /// Episodes committed beyond it when the current episode started.
+    lag: Option<u64>,
 }
 
 /// Everything a running run holds.
@@ -162,8 +164,9 @@ impl<'a> Session<'a> {
         let actor = match &cfg.learner {
             Some(l) => Some(Actor {
                 snaps: data.snapshots(l)?,
-                lag: cfg.max_policy_lag as u64,
+                max_lag: cfg.max_policy_lag as u64,
                 loaded: None,
+                lag: None,
             }),
             None => None,
         };
@@ -300,6 +303,7 @@ impl<'a> Session<'a> {
             checkpoint_s,
             policy_seq: acted.as_ref().map(|p| p.seq),
             policy_sha256: acted.map(|p| p.sha256),
+            policy_lag: self.actor.as_ref().and_then(|a| a.lag),
             ..EpisodeRow::trained(i, mean_reward, &stats)
         };
         self.rows.push(row.clone());
@@ -338,10 +342,11 @@ impl<'a> Session<'a> {
             let committed = self.writer.episode_count()?;
             let latest = actor.snaps.latest()?;
             let fresh = match &latest {
-                Some(l) => l.seq + actor.lag >= committed,
+                Some(l) => l.seq + actor.max_lag >= committed,
                 None => self.explorer.is_warmup(i),
             };
             if fresh {
+                actor.lag = latest.as_ref().map(|l| committed.saturating_sub(l.seq));
                 if let Some(l) = latest.filter(|l| actor.loaded.as_ref() != Some(l)) {
                     let dir = self.run.policy_dir();
                     let _ = std::fs::remove_dir_all(&dir);
