@@ -93,8 +93,28 @@ fn dataset(data: &Path) -> Vec<String> {
         .collect()
 }
 
+/// Episodes the learner run `l` in `data` has trained on.
+fn trained(data: &Path) -> usize {
+    std::fs::read_to_string(data.join("runs/l/state.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v["episodes_done"].as_u64())
+        .unwrap_or(0) as usize
+}
+
 #[test]
 fn one_learner_and_one_collector_at_lag_0_are_beed_collect_split_in_two() {
+    split_in_two(false);
+}
+
+/// The same, with the learner killed with `kill -9` after its second episode and resumed: the
+/// collector waits for it, and the result is still `beed collect`'s, bit for bit.
+#[test]
+fn a_learner_killed_with_sigkill_resumes_and_changes_nothing() {
+    split_in_two(true);
+}
+
+fn split_in_two(kill_learner: bool) {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = config(tmp.path());
     let (one, split) = (tmp.path().join("one"), tmp.path().join("split"));
@@ -109,7 +129,31 @@ fn one_learner_and_one_collector_at_lag_0_are_beed_collect_split_in_two() {
         &cfg,
         &["--run-id", "c", "--learner", "l"],
     );
-    let learner = beed("learn", &split, &cfg, &["--run-id", "l"]);
+    let mut learner = beed("learn", &split, &cfg, &["--run-id", "l"]);
+    if kill_learner {
+        let t0 = std::time::Instant::now();
+        while trained(&split) < 2 {
+            assert!(
+                learner.try_wait().unwrap().is_none(),
+                "the learner ended early"
+            );
+            assert!(t0.elapsed().as_secs() < 300, "the learner made no progress");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        learner.kill().unwrap(); // SIGKILL
+        learner.wait().unwrap();
+        assert!(
+            trained(&split) < EPISODES,
+            "killed too late to test anything"
+        );
+        learner = Command::new(env!("CARGO_BIN_EXE_beed"))
+            .args(["learn", "--resume", "l", "--data-dir"])
+            .arg(&split)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+    }
     finish(actor, "beed collect --learner");
     finish(learner, "beed learn");
 
