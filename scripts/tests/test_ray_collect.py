@@ -85,3 +85,32 @@ def test_a_killed_worker_is_retried_and_the_dataset_is_exact(tmp_path):
     assert (state["status"], state["episodes_done"]) == ("finished", EPISODES)
     verify = subprocess.run([BEED, "verify", str(data), "ray-ds"], capture_output=True, text=True)
     assert verify.returncode == 0, verify.stdout + verify.stderr
+
+
+def test_one_learner_and_two_workers_make_one_agent(tmp_path):
+    """--learner: one `beed learn` task trains for both workers, which act with its snapshots;
+    every episode names the learner's snapshot (or, in warm-up before its first one, the
+    worker's own initial weights), and the learner trained on every episode."""
+    data = tmp_path / "data"
+    rc = ray_collect.main([
+        "--workers", "2", "--data-dir", str(data), "--dataset", "ray-l", "--run-id", "rayl",
+        "--episodes", "2", "--learner", "--max-policy-lag", "1", "--beed", BEED, "--",
+        "--domain", "drawer", "--preset", "tiny", "--method", "bee", "--episode-length", "8",
+        "--examples", "4",
+    ])
+    assert rc == 0
+    ds = data / "datasets" / "ray-l"
+    current = (ds / "CURRENT").read_text().strip()
+    eps = pq.read_table(ds / "versions" / current / "meta/episodes/chunk-000/file-000.parquet").to_pylist()
+    assert sorted((e["run_id"], e["run_episode_index"]) for e in eps) == [
+        ("rayl-w0", 0), ("rayl-w0", 1), ("rayl-w1", 0), ("rayl-w1", 1)]
+    learner = ray_collect.learner_id(ray_collect.parse(["--workers", "2", "--data-dir", "d",
+        "--dataset", "x", "--run-id", "rayl", "--episodes", "2"]))
+    for e in eps:
+        assert e["policy_sha256"] and len(e["policy_sha256"]) == 64, e
+        assert e["policy_run"] == learner or (e["run_episode_index"] == 0 and e["policy_run"] == e["run_id"]), e
+    assert any(e["policy_run"] == learner for e in eps)
+    state = json.loads((data / "runs" / learner / "state.json").read_text())
+    assert (state["status"], state["episodes_done"]) == ("finished", 4)
+    verify = subprocess.run([BEED, "verify", str(data), "ray-l"], capture_output=True, text=True)
+    assert verify.returncode == 0, verify.stdout + verify.stderr
