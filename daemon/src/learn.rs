@@ -61,14 +61,18 @@ fn learn(
     on_row: &mut dyn FnMut(&EpisodeRow),
     state: &mut RunState,
 ) -> Result<()> {
-    let Models {
-        spec, mut explorer, ..
-    } = Models::open(run, cfg, state)?;
-    let writer = data.open_writer(
-        &cfg.dataset,
-        &spec,
-        WriterInfo::new("beed-learn", env!("CARGO_PKG_VERSION")),
-    )?;
+    let (
+        Models {
+            spec, mut explorer, ..
+        },
+        writer,
+    ) = Models::open(run, cfg, state, |spec| {
+        data.open_writer(
+            &cfg.dataset,
+            spec,
+            WriterInfo::new("beed-learn", env!("CARGO_PKG_VERSION")),
+        )
+    })?;
     let snaps = data.snapshots(&cfg.run_id)?;
     snaps.set_run_models(&schema::snapshot::RunModels {
         kind: "learner".into(),

@@ -100,6 +100,8 @@ fn every_method_on_every_domain_collects_a_dataset_that_verifies() {
 /// `metrics.csv`; Random names none, and `verify`'s snapshot check accepts both.
 #[test]
 fn every_episode_names_the_checkpoint_that_acted() {
+    // Separate processes: libtorch's generator is global, and the other tests of this binary
+    // run beside this one.
     let data = tempfile::tempdir().unwrap();
     let dd = DataDir::Local(data.path().to_path_buf());
     let mut runs = Vec::new();
@@ -108,12 +110,30 @@ fn every_episode_names_the_checkpoint_that_acted() {
         ("short", "bee", 3),
         ("rand", "random", 2),
     ] {
-        let mut cfg = tiny("drawer", method, episodes);
-        cfg.run_id = id.into();
-        cfg.dataset = format!("d-{id}");
-        let run = RunDir::create(&dd, &cfg).unwrap();
-        collect::run(&dd, &run, &RunControl::default(), &mut |_| {}).unwrap();
-        runs.push((cfg, run));
+        let out = beed(data.path())
+            .args([
+                "--domain",
+                "drawer",
+                "--preset",
+                "tiny",
+                "--episode-length",
+                "12",
+            ])
+            .args(["--examples", "6", "--method", method, "--run-id", id])
+            .args([
+                "--dataset",
+                &format!("d-{id}"),
+                "--episodes",
+                &episodes.to_string(),
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        runs.push(((), RunDir::in_data(&dd, id)));
     }
     let policies = |name: &str| -> Vec<Option<schema::PolicyRef>> {
         let r = DatasetReader::open(data.path(), name, VersionSel::Current).unwrap();

@@ -36,13 +36,20 @@ pub(crate) struct Models {
 }
 
 impl Models {
-    /// Opens the env, makes (or reloads) the run's examples and builds the explorer; a
-    /// precision warning goes into `state`.
-    pub fn open(run: &RunDir, cfg: &RunConfig, state: &mut RunState) -> Result<Self> {
+    /// Opens the env, calls `with_spec` on its spec (e.g. to open the dataset, whose spec
+    /// check must come before any model error), makes (or reloads) the run's examples and
+    /// builds the explorer; a precision warning goes into `state`.
+    pub fn open<T>(
+        run: &RunDir,
+        cfg: &RunConfig,
+        state: &mut RunState,
+        with_spec: impl FnOnce(&schema::EnvSpec) -> Result<T>,
+    ) -> Result<(Self, T)> {
         let bee_cfg = cfg.bee_config()?;
         let threads = bee::set_torch_threads(bee_cfg.torch_threads);
         let mut env = backend::Backend::open(&cfg.domain, &cfg.sim, cfg.robot.as_ref())?;
         let spec = env.env().spec();
+        let t = with_spec(&spec)?;
         let (h, w) = (spec.image.height as usize, spec.image.width as usize);
         let ex = examples::for_run(
             &mut env,
@@ -69,12 +76,15 @@ impl Models {
         if let Some(w) = &state.warning {
             tracing::warn!(run = %cfg.run_id, "{w}");
         }
-        Ok(Self {
-            env,
-            spec,
-            explorer,
-            threads,
-        })
+        Ok((
+            Self {
+                env,
+                spec,
+                explorer,
+                threads,
+            },
+            t,
+        ))
     }
 }
 
@@ -117,17 +127,21 @@ impl<'a> Session<'a> {
         cfg: &'a RunConfig,
         state: &'a mut RunState,
     ) -> Result<Self> {
-        let Models {
-            env,
-            spec,
-            mut explorer,
-            threads,
-        } = Models::open(run, cfg, state)?;
-        let mut writer = data.open_writer(
-            &cfg.dataset,
-            &spec,
-            WriterInfo::new("beed", env!("CARGO_PKG_VERSION")),
-        )?;
+        let (
+            Models {
+                env,
+                spec,
+                mut explorer,
+                threads,
+            },
+            mut writer,
+        ) = Models::open(run, cfg, state, |spec| {
+            data.open_writer(
+                &cfg.dataset,
+                spec,
+                WriterInfo::new("beed", env!("CARGO_PKG_VERSION")),
+            )
+        })?;
         tracing::info!(
             run = %cfg.run_id,
             precision = explorer.precision().as_str(),
