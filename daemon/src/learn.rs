@@ -45,10 +45,7 @@ pub fn run(
     let mut state = run.state()?.unwrap_or_else(|| RunState::pending(&cfg));
     let out = learn(data, run, &cfg, control, on_row, &mut state);
     if let Err(e) = &out {
-        state.status = RunStatus::Failed;
-        state.error = Some(format!("{e:#}"));
-        state.updated_unix = now_unix();
-        let _ = run.save_state(&state);
+        run.save_failure(&mut state, e);
     }
     out.map(|()| state)
 }

@@ -182,6 +182,54 @@ pub fn status_in(store: &dyn Store, run: &str, id: &SnapshotId) -> Result<Snapsh
     Ok(SnapshotStatus::Missing)
 }
 
+/// The regular files of `dir` whose names `keep` accepts, sorted by name, each with its size
+/// and sha256, and their bytes; an error if there are none.
+fn read_files(
+    dir: &Path,
+    keep: impl Fn(&str) -> bool,
+) -> Result<(Vec<SnapshotFile>, Vec<Vec<u8>>)> {
+    let mut names = Vec::new();
+    for e in std::fs::read_dir(dir).map_err(|e| Error::io(dir, "listing", e))? {
+        let e = e.map_err(|e| Error::io(dir, "listing", e))?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        if e.file_type()
+            .map_err(|x| Error::io(e.path(), "stat", x))?
+            .is_file()
+            && keep(&name)
+        {
+            names.push(name);
+        }
+    }
+    names.sort();
+    if names.is_empty() {
+        return Err(Error::NotFound(format!(
+            "{}: no files to publish as a snapshot",
+            dir.display()
+        )));
+    }
+    let (mut files, mut contents) = (Vec::new(), Vec::new());
+    for name in names {
+        let path = dir.join(&name);
+        let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, "reading", e))?;
+        files.push(SnapshotFile {
+            name,
+            bytes: bytes.len() as u64,
+            sha256: sha256_hex(&bytes),
+        });
+        contents.push(bytes);
+    }
+    Ok((files, contents))
+}
+
+/// The id ([`policy_id`]) that the files of `dir` whose names `keep` accepts would have as a
+/// published snapshot: what a run names for weights it does not publish (its checkpoint).
+pub fn dir_id(dir: &Path, keep: impl Fn(&str) -> bool) -> Result<String> {
+    let (files, _) = read_files(dir, keep)?;
+    Ok(policy_id(
+        files.iter().map(|f| (f.name.as_str(), f.sha256.as_str())),
+    ))
+}
+
 fn now_unix() -> u64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -241,35 +289,7 @@ impl Snapshots {
     /// file (put-if-absent: a retried publish finds its own), then the manifest, then `LATEST`
     /// if `seq` is newer than what it names. Returns the id and whether `LATEST` moved.
     pub fn publish(&self, seq: u64, dir: &Path) -> Result<(SnapshotId, bool)> {
-        let mut files = Vec::new();
-        let mut names = Vec::new();
-        for e in std::fs::read_dir(dir).map_err(|e| Error::io(dir, "listing", e))? {
-            let e = e.map_err(|e| Error::io(dir, "listing", e))?;
-            if e.file_type()
-                .map_err(|x| Error::io(e.path(), "stat", x))?
-                .is_file()
-            {
-                names.push(e.file_name().to_string_lossy().into_owned());
-            }
-        }
-        names.sort();
-        if names.is_empty() {
-            return Err(Error::NotFound(format!(
-                "{}: no files to publish as a snapshot",
-                dir.display()
-            )));
-        }
-        let mut contents = Vec::new();
-        for name in &names {
-            let path = dir.join(name);
-            let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, "reading", e))?;
-            files.push(SnapshotFile {
-                name: name.clone(),
-                bytes: bytes.len() as u64,
-                sha256: sha256_hex(&bytes),
-            });
-            contents.push(bytes);
-        }
+        let (files, contents) = read_files(dir, |_| true)?;
         let id = SnapshotId {
             seq,
             sha256: policy_id(files.iter().map(|f| (f.name.as_str(), f.sha256.as_str()))),

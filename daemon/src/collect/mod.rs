@@ -21,7 +21,7 @@ pub mod strip;
 
 use crate::location::DataDir;
 use crate::runs::config::RunConfig;
-use crate::runs::{now_unix, RunDir, RunState, RunStatus};
+use crate::runs::{RunDir, RunState};
 use anyhow::Result;
 use control::RunControl;
 use metrics::EpisodeRow;
@@ -86,10 +86,7 @@ pub fn run(
     match run_inner(data, run, &cfg, control, on_event, &mut state) {
         Ok(()) => Ok(state),
         Err(e) => {
-            state.status = RunStatus::Failed;
-            state.error = Some(format!("{e:#}"));
-            state.updated_unix = now_unix();
-            let _ = run.save_state(&state);
+            run.save_failure(&mut state, &e);
             Err(e)
         }
     }

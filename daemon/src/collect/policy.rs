@@ -8,24 +8,8 @@ use std::path::Path;
 
 /// The snapshot id (`schema::snapshot::policy_id`) of the policy files in checkpoint `dir`.
 pub fn id_of(dir: &Path) -> Result<String> {
-    let mut files = Vec::new();
-    for e in std::fs::read_dir(dir).with_context(|| format!("listing {}", dir.display()))? {
-        let name = e?.file_name().to_string_lossy().into_owned();
-        if bee::is_policy_file(&name) {
-            let path = dir.join(&name);
-            let bytes =
-                std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
-            files.push((name, schema::fsutil::sha256_hex(&bytes)));
-        }
-    }
-    anyhow::ensure!(
-        !files.is_empty(),
-        "{} holds no model weights (*.safetensors)",
-        dir.display()
-    );
-    Ok(schema::snapshot::policy_id(
-        files.iter().map(|(n, s)| (n.as_str(), s.as_str())),
-    ))
+    schema::snapshot::dir_id(dir, bee::is_policy_file)
+        .with_context(|| format!("hashing the model weights in {}", dir.display()))
 }
 
 #[cfg(test)]

@@ -239,6 +239,15 @@ impl RunDir {
         self.push("state.json")
     }
 
+    /// Marks `state` failed with `e` and saves it, best effort: the error being reported
+    /// matters more than a second one from saving.
+    pub fn save_failure(&self, state: &mut RunState, e: &anyhow::Error) {
+        state.status = RunStatus::Failed;
+        state.error = Some(format!("{e:#}"));
+        state.updated_unix = now_unix();
+        let _ = self.save_state(state);
+    }
+
     /// The checkpoint folder.
     pub fn checkpoint(&self) -> PathBuf {
         self.path.join("checkpoint")
