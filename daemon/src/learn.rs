@@ -13,10 +13,11 @@ use crate::collect::control::RunControl;
 use crate::collect::metrics::{self, EpisodeRow};
 use crate::collect::session::Models;
 use crate::location::DataDir;
-use crate::runs::{checkpoint, now_unix, RunDir, RunState, RunStatus};
+use crate::runs::{checkpoint, now_unix, LearnerState, RunDir, RunState, RunStatus};
 use anyhow::{Context, Result};
 use bee::{EpisodeData, Replay};
 use schema::WriterInfo;
+use std::collections::{HashSet, VecDeque};
 use std::time::{Duration, Instant};
 
 /// How often the learner looks for newly committed episodes when it has none.
@@ -73,7 +74,7 @@ fn learn(
     let snaps = data.snapshots(&cfg.run_id)?;
     snaps.set_run_models(&schema::snapshot::RunModels {
         kind: "learner".into(),
-        keep_snapshots: None,
+        keep_snapshots: Some(cfg.keep_snapshots),
     })?;
     // Where it stopped: the checkpoint's count, and the episodes it trained on, in order.
     let mut n = match checkpoint::find(run) {
@@ -99,26 +100,31 @@ fn learn(
         h * w * 3,
         spec.action_dim(),
     );
+    let mut named = Named::new(&cfg.run_id);
     for u in &trained[n.saturating_sub(replay.capacity())..] {
-        replay.push(episode_data(&writer.read_committed(u)?.episode)?.0);
+        let raw = writer.read_committed(u)?;
+        named.note(&raw.episode.meta);
+        replay.push(episode_data(&raw.episode)?.0);
     }
     let mut rows = metrics::load_and_truncate(&run.metrics_csv(), n)?;
-    publish(run, &snaps, &explorer, n)?;
+    let mut figures = Figures::new(publish(run, &snaps, &explorer, n)?);
     state.status = RunStatus::Running;
     state.episodes_done = n;
     state.error = None;
     run.save_state(state)?;
     tracing::info!(run = %cfg.run_id, from = n, total = cfg.episodes, dataset = %cfg.dataset, "learning");
     let mut seen: std::collections::HashSet<uuid::Uuid> = trained.iter().copied().collect();
-    let (mut busy, t0) = (0.0f64, Instant::now());
     while n < cfg.episodes {
         if control.mode().is_some() {
             break;
         }
+        let committed = writer.committed_uuids()?;
         let mut new = Vec::new();
-        for u in writer.committed_uuids()? {
-            if !seen.contains(&u) {
-                new.push(writer.read_committed(&u)?);
+        for u in &committed {
+            if !seen.contains(u) {
+                let raw = writer.read_committed(u)?;
+                named.note(&raw.episode.meta);
+                new.push(raw);
             }
         }
         if new.is_empty() {
@@ -154,9 +160,13 @@ fn learn(
             run.push("metrics.csv")?;
             checkpoint::publish(run, n + 1)?;
             n += 1;
-            publish(run, &snaps, &explorer, n)?;
+            let latest = publish(run, &snaps, &explorer, n)?;
+            let pruned = snaps
+                .prune(cfg.keep_snapshots, || named.ids(&writer))
+                .context("pruning old snapshots")?;
             rows.push(row.clone());
-            busy += tb.elapsed().as_secs_f64();
+            figures.episode(tb.elapsed().as_secs_f64(), latest, pruned.len());
+            state.learner = Some(figures.state((committed.len() as u64).saturating_sub(n as u64)));
             state.episodes_done = n;
             state.updated_unix = now_unix();
             run.save_state(state)?;
@@ -166,11 +176,10 @@ fn learn(
     if !rows.is_empty() {
         metrics::write_charts(run, &crate::collect::chart_label(cfg), &rows, false)?;
     }
-    let wall = t0.elapsed().as_secs_f64();
+    let busy = figures.state(0);
     tracing::info!(
-        run = %cfg.run_id, trained = n,
-        busy_fraction = if wall > 0.0 { busy / wall } else { 0.0 },
-        "learner stopped"
+        run = %cfg.run_id, trained = n, busy_fraction = busy.busy_fraction,
+        pruned = busy.pruned, "learner stopped"
     );
     state.status = if n >= cfg.episodes {
         RunStatus::Finished
@@ -188,13 +197,104 @@ fn publish(
     snaps: &schema::Snapshots,
     explorer: &bee::Explorer,
     n: usize,
-) -> Result<()> {
+) -> Result<schema::SnapshotId> {
     let dir = run.policy_dir();
     let _ = std::fs::remove_dir_all(&dir);
     explorer.save_policy(&dir)?;
-    let (id, moved) = snaps.publish(n as u64, &dir)?;
+    let (id, moved) =
+        snaps.publish_with(n as u64, &dir, || crate::collect::faults::mid_publish(n))?;
     tracing::debug!(snapshot = %id, moved, "published");
-    Ok(())
+    Ok(id)
+}
+
+/// The snapshots of this learner that committed episodes name (pruning keeps them), from
+/// each episode's metadata, read once.
+struct Named {
+    run: String,
+    by_episode: std::collections::HashMap<uuid::Uuid, Option<String>>,
+}
+
+impl Named {
+    fn new(run: &str) -> Self {
+        Self {
+            run: run.to_string(),
+            by_episode: Default::default(),
+        }
+    }
+
+    fn note(&mut self, meta: &schema::EpisodeMeta) {
+        let id = meta
+            .policy
+            .as_ref()
+            .filter(|p| p.run == self.run)
+            .map(|p| p.sha256.clone());
+        self.by_episode.insert(meta.uuid, id);
+    }
+
+    /// Every id named by an episode committed now (reading the ones not seen yet).
+    fn ids(&mut self, writer: &schema::Writer) -> schema::Result<HashSet<String>> {
+        for u in writer.committed_uuids()? {
+            if !self.by_episode.contains_key(&u) {
+                let raw = writer.read_committed(&u)?;
+                self.note(&raw.episode.meta);
+            }
+        }
+        Ok(self.by_episode.values().flatten().cloned().collect())
+    }
+}
+
+/// The learner's busy fraction (overall and over its last episodes) and snapshots.
+struct Figures {
+    t0: Instant,
+    busy: f64,
+    recent: VecDeque<(Instant, f64)>,
+    latest: schema::SnapshotId,
+    pruned: u64,
+}
+
+impl Figures {
+    fn new(latest: schema::SnapshotId) -> Self {
+        Self {
+            t0: Instant::now(),
+            busy: 0.0,
+            recent: VecDeque::new(),
+            latest,
+            pruned: 0,
+        }
+    }
+
+    /// One more episode trained, in `busy_s` seconds, published as `latest`.
+    fn episode(&mut self, busy_s: f64, latest: schema::SnapshotId, pruned: usize) {
+        self.busy += busy_s;
+        self.recent.push_back((Instant::now(), busy_s));
+        if self.recent.len() > LearnerState::WINDOW {
+            self.recent.pop_front();
+        }
+        self.latest = latest;
+        self.pruned += pruned as u64;
+    }
+
+    /// The state to report, with `backlog` committed episodes not trained on yet.
+    fn state(&self, backlog: u64) -> LearnerState {
+        let wall = self.t0.elapsed().as_secs_f64();
+        // The window starts where the episode before its first one ended (or at the start).
+        let recent_wall = match self.recent.len() {
+            0 => 0.0,
+            k if k < LearnerState::WINDOW => wall,
+            _ => self.recent[0].0.elapsed().as_secs_f64() + self.recent[0].1,
+        };
+        let recent_busy: f64 = self.recent.iter().map(|r| r.1).sum();
+        let frac = |b: f64, w: f64| if w > 0.0 { (b / w).min(1.0) } else { 0.0 };
+        let recent_busy_fraction = frac(recent_busy, recent_wall);
+        LearnerState {
+            backlog,
+            busy_fraction: frac(self.busy, wall),
+            recent_busy_fraction,
+            bottleneck: backlog > 0 && recent_busy_fraction >= LearnerState::BOTTLENECK_BUSY,
+            latest_snapshot: Some(self.latest.clone()),
+            pruned: self.pruned,
+        }
+    }
 }
 
 /// An episode as the replay buffer holds it (T + 1 frames, T actions), and its mean reward.

@@ -220,7 +220,7 @@ fn split_in_two(kill_learner: bool) {
 /// Two collectors and a learner with `max_policy_lag = 1`: no episode starts with a snapshot
 /// more than one committed episode behind (`policy_lag` in each collector's `metrics.csv`),
 /// which the dataset's own order bounds too; every episode is stored once and names a
-/// snapshot the store holds.
+/// snapshot the store holds, though the learner prunes down to `keep_snapshots = 1`.
 #[test]
 fn no_collector_acts_with_a_snapshot_older_than_max_policy_lag() {
     let tmp = tempfile::tempdir().unwrap();
@@ -248,7 +248,12 @@ fn no_collector_acts_with_a_snapshot_older_than_max_policy_lag() {
             )
         })
         .collect();
-    let learner = beed("learn", &data, &cfg, &["--run-id", "l", "--episodes", "6"]);
+    let learner = beed(
+        "learn",
+        &data,
+        &cfg,
+        &["--run-id", "l", "--episodes", "6", "--keep-snapshots", "1"],
+    );
     for (w, c) in workers.into_iter().enumerate() {
         finish(c, &format!("collector {w}"));
     }
@@ -279,6 +284,12 @@ fn no_collector_acts_with_a_snapshot_older_than_max_policy_lag() {
     let uuids: std::collections::HashSet<_> = r.episodes().iter().map(|e| e.meta.uuid).collect();
     assert_eq!(uuids.len(), 2 * per_worker);
     let store = schema::store::LocalStore::new(&data);
+    let snaps = schema::Snapshots::new(
+        std::sync::Arc::new(schema::store::LocalStore::new(&data)),
+        "l",
+    )
+    .unwrap();
+    let mut named = std::collections::HashSet::new();
     for e in r.episodes() {
         let p = e
             .meta
@@ -286,6 +297,12 @@ fn no_collector_acts_with_a_snapshot_older_than_max_policy_lag() {
             .as_ref()
             .expect("every episode names its model");
         if p.run == "l" {
+            assert_eq!(
+                snaps.status(&p.snapshot()).unwrap(),
+                schema::SnapshotStatus::Present,
+                "a snapshot an episode names was pruned"
+            );
+            named.insert(p.snapshot());
             // Committed in this order, so at most `episode_index` episodes were committed when
             // it started; the other collector may have committed one meanwhile.
             assert!(
@@ -295,6 +312,17 @@ fn no_collector_acts_with_a_snapshot_older_than_max_policy_lag() {
                 p.seq
             );
         }
+    }
+    assert!(
+        snaps.leases().unwrap().is_empty(),
+        "finished collectors release their leases"
+    );
+    // With no collector left, a prune keeps exactly LATEST and the named.
+    let ids: std::collections::HashSet<String> = named.iter().map(|i| i.sha256.clone()).collect();
+    snaps.prune(1, || Ok(ids)).unwrap();
+    let latest = snaps.latest().unwrap().unwrap();
+    for id in snaps.list().unwrap() {
+        assert!(id == latest || named.contains(&id), "{id} was kept");
     }
     let v = schema::published::current(&store, "d").unwrap().unwrap();
     assert!(schema::verify::check_policies(&store, "d", v).is_empty());

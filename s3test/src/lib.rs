@@ -46,6 +46,10 @@ pub struct Weed {
     child: Child,
     /// The S3 port.
     pub s3: u16,
+    filer: u16,
+    /// Every flag it was started with (so that [`Weed::restart`] starts the same server).
+    args: Vec<String>,
+    bin: PathBuf,
     _dir: tempfile::TempDir,
 }
 
@@ -54,6 +58,28 @@ impl Drop for Weed {
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
+}
+
+/// Starts `weed` with `args`, killed with this process (PDEATHSIG), its output appended to
+/// `log`.
+fn spawn(bin: &std::path::Path, args: &[String], log: &std::path::Path) -> Child {
+    let out = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(log)
+        .expect("weed's log file");
+    let mut cmd = Command::new(bin);
+    cmd.args(args)
+        .stdout(Stdio::from(out.try_clone().expect("log file")))
+        .stderr(Stdio::from(out));
+    unsafe {
+        use std::os::unix::process::CommandExt;
+        cmd.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+            Ok(())
+        });
+    }
+    cmd.spawn().expect("starting weed mini")
 }
 
 /// The access key.
@@ -83,23 +109,25 @@ impl Weed {
         .unwrap();
         let s3 = free_port();
         let filer = free_port();
-        let mut cmd = Command::new(bin);
-        cmd.arg("mini")
-            .arg(format!("-dir={}", dir.path().join("data").display()))
-            .args([
+        let mut args = vec![
+            "mini".to_string(),
+            format!("-dir={}", dir.path().join("data").display()),
+        ];
+        args.extend(
+            [
                 "-ip=127.0.0.1",
                 "-ip.bind=127.0.0.1",
                 "-master.telemetry=false",
-            ])
-            .args([
                 "-admin.ui=false",
                 "-webdav=false",
                 "-s3.port.iceberg=0",
                 "-s3.port.lance=0",
-            ])
-            .arg(format!("-s3.config={}", cfg.display()))
-            .arg(format!("-s3.port={s3}"))
-            .arg(format!("-filer.port={filer}"));
+            ]
+            .map(String::from),
+        );
+        args.push(format!("-s3.config={}", cfg.display()));
+        args.push(format!("-s3.port={s3}"));
+        args.push(format!("-filer.port={filer}"));
         for flag in [
             "s3.port.grpc",
             "filer.port.grpc",
@@ -110,42 +138,60 @@ impl Weed {
             "admin.port",
             "admin.port.grpc",
         ] {
-            cmd.arg(format!("-{flag}={}", free_port()));
+            args.push(format!("-{flag}={}", free_port()));
         }
-        cmd.stdout(Stdio::null()).stderr(Stdio::null());
-        unsafe {
-            use std::os::unix::process::CommandExt;
-            cmd.pre_exec(|| {
-                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
-                Ok(())
-            });
-        }
-        let child = cmd.spawn().expect("starting weed mini");
+        let child = spawn(&bin, &args, &dir.path().join("weed.log"));
         let w = Weed {
             child,
             s3,
+            filer,
+            args,
+            bin,
             _dir: dir,
         };
-        // Up when the filer makes the bucket (a folder under /buckets).
+        w.wait_up();
+        Some(w)
+    }
+
+    /// Up when the filer makes the bucket (a folder under /buckets), or says it exists (409,
+    /// after a restart).
+    fn wait_up(&self) {
         let t0 = Instant::now();
         loop {
-            if let Ok(mut c) = TcpStream::connect(("127.0.0.1", filer)) {
+            if let Ok(mut c) = TcpStream::connect(("127.0.0.1", self.filer)) {
                 let req = format!("POST /buckets/{BUCKET}/ HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: 0\r\nConnection: close\r\n\r\n");
                 let mut resp = String::new();
                 if c.write_all(req.as_bytes()).is_ok()
                     && c.read_to_string(&mut resp).is_ok()
-                    && resp.starts_with("HTTP/1.1 20")
+                    && (resp.starts_with("HTTP/1.1 20") || resp.starts_with("HTTP/1.1 409"))
                 {
                     break;
                 }
             }
-            assert!(
-                t0.elapsed() < Duration::from_secs(30),
-                "weed mini did not come up"
-            );
+            if t0.elapsed() > Duration::from_secs(60) {
+                let log =
+                    std::fs::read_to_string(self._dir.path().join("weed.log")).unwrap_or_default();
+                let tail: Vec<&str> = log.lines().rev().take(20).collect();
+                panic!(
+                    "weed mini did not come up; its log ends:\n{}",
+                    tail.join("\n")
+                );
+            }
             std::thread::sleep(Duration::from_millis(100));
         }
-        Some(w)
+    }
+
+    /// Kills the server (`kill -9`): the store is down until [`Weed::restart`].
+    pub fn stop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    /// Starts the server again on the same folder and ports, and waits until it serves.
+    pub fn restart(&mut self) {
+        self.stop();
+        self.child = spawn(&self.bin, &self.args, &self._dir.path().join("weed.log"));
+        self.wait_up();
     }
 
     /// The variables a user sets to reach this server (for a child process's environment).

@@ -204,7 +204,7 @@ fn pruning_keeps_latest_the_newest_and_the_named_and_leaves_tombstones() {
     let dead = format!("models/learner/00000004-{}/vae.safetensors", "cd".repeat(8));
     store.put(&dead, b"half").unwrap();
     let named: HashSet<String> = [ids[1].sha256.clone()].into();
-    let pruned = snaps.prune(3, &named).unwrap();
+    let pruned = snaps.prune(3, || Ok(named.clone())).unwrap();
     let want: Vec<SnapshotId> = [0, 2, 3, 4].iter().map(|&i| ids[i].clone()).collect();
     assert_eq!(pruned, want);
     let left: Vec<u64> = snaps.list().unwrap().iter().map(|i| i.seq).collect();
@@ -224,9 +224,49 @@ fn pruning_keeps_latest_the_newest_and_the_named_and_leaves_tombstones() {
     }
     assert_eq!(snaps.status(&ids[1]).unwrap(), SnapshotStatus::Present);
     // keep = 0 still never removes LATEST.
-    snaps.prune(0, &HashSet::new()).unwrap();
+    snaps.prune(0, || Ok(HashSet::new())).unwrap();
     assert_eq!(snaps.list().unwrap(), vec![ids[7].clone()]);
     assert_eq!(snaps.latest().unwrap(), Some(ids[7].clone()));
+}
+
+/// A collector's claim keeps its snapshot, including one made while the pruner is between
+/// its two reads of the leases; a claim on a pruned snapshot is refused, so the collector
+/// never acts with weights that are gone.
+#[test]
+fn a_snapshot_a_collector_claims_is_not_pruned_and_a_pruned_one_cannot_be_claimed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let snaps = Snapshots::new(local(&tmp.path().join("store")), "learner").unwrap();
+    let ids: Vec<SnapshotId> = (1..=5)
+        .map(|k| snaps.publish(k, &model_dir(tmp.path(), k)).unwrap().0)
+        .collect();
+    assert!(snaps.claim("c-w0", &ids[0]).unwrap());
+    // c-w1 claims snapshot 2 after the pruner read the leases the first time.
+    let late = snaps.clone();
+    let id2 = ids[1].clone();
+    let pruned = snaps
+        .prune(1, move || {
+            assert!(late.claim("c-w1", &id2).unwrap());
+            Ok(HashSet::new())
+        })
+        .unwrap();
+    let seqs: Vec<u64> = pruned.iter().map(|i| i.seq).collect();
+    assert_eq!(seqs, vec![3, 4], "claimed 1 and 2 stay, 5 is LATEST");
+    assert_eq!(snaps.status(&ids[1]).unwrap(), SnapshotStatus::Present);
+    assert!(
+        snaps.fetch(&ids[1], &tmp.path().join("f")).is_ok(),
+        "a tombstone taken back leaves the snapshot whole"
+    );
+    assert!(!snaps.claim("c-w2", &ids[2]).unwrap(), "3 was pruned");
+    let leases = snaps.leases().unwrap();
+    assert_eq!(leases.len(), 3);
+    // When c-w0 moves on and c-w1 ends, their old snapshots go at the next prune.
+    assert!(snaps.claim("c-w0", &ids[4]).unwrap());
+    snaps.release("c-w1").unwrap();
+    snaps.release("c-w2").unwrap();
+    let pruned = snaps.prune(1, || Ok(HashSet::new())).unwrap();
+    let seqs: Vec<u64> = pruned.iter().map(|i| i.seq).collect();
+    assert_eq!(seqs, vec![1, 2]);
+    assert_eq!(snaps.list().unwrap(), vec![ids[4].clone()]);
 }
 
 #[test]
@@ -257,7 +297,9 @@ fn verify_names_each_snapshot_that_episodes_name_and_the_store_lost() {
     let kept = learner.publish(1, &model_dir(tmp.path(), 1)).unwrap().0;
     let gone = learner.publish(2, &model_dir(tmp.path(), 2)).unwrap().0;
     learner.publish(3, &model_dir(tmp.path(), 3)).unwrap();
-    learner.prune(1, &[kept.sha256.clone()].into()).unwrap();
+    learner
+        .prune(1, || Ok([kept.sha256.clone()].into()))
+        .unwrap();
     Snapshots::new(store.clone(), "solo")
         .unwrap()
         .set_run_models(&RunModels {

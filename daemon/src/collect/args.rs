@@ -100,6 +100,10 @@ pub struct CollectArgs {
     /// episodes behind the dataset (default 0, the paper's algorithm).
     #[arg(long, value_name = "K")]
     pub max_policy_lag: Option<usize>,
+    /// For `beed learn`: keep this many of the newest snapshots when pruning (default 3),
+    /// besides every snapshot a committed episode names and those collectors act with.
+    #[arg(long, value_name = "N")]
+    pub keep_snapshots: Option<usize>,
     /// Worker N of a job (a Ray task, a Kubernetes Indexed Job, a Slurm array): the run id is
     /// <run-id>-w<N>, the seed is --seed + N, --episodes is per worker, and started again with
     /// the same arguments it resumes that run instead of refusing it. `auto` reads

@@ -68,6 +68,9 @@ pub fn build_config(a: &CollectArgs) -> Result<RunConfig> {
     if let Some(k) = a.max_policy_lag {
         cfg.max_policy_lag = k;
     }
+    if let Some(k) = a.keep_snapshots {
+        cfg.keep_snapshots = k;
+    }
     cfg.resolve_example_set(a.data_dir.local_root())?;
     cfg.resolve(runs::now_unix())?;
     Ok(cfg)

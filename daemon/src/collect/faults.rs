@@ -13,6 +13,12 @@ pub(super) fn before_checkpoint(index: usize) {
     abort_if("BEED_FAULT_ABORT_BEFORE_CHECKPOINT", index);
 }
 
+/// `BEED_FAULT_ABORT_MID_PUBLISH=<seq>`: in `beed learn`, once snapshot `seq`'s files are
+/// stored and before its manifest is.
+pub(crate) fn mid_publish(seq: usize) {
+    abort_if("BEED_FAULT_ABORT_MID_PUBLISH", seq);
+}
+
 /// Aborts the process when the variable `var` holds `index`.
 fn abort_if(var: &str, index: usize) {
     if std::env::var(var).ok().and_then(|v| v.parse().ok()) == Some(index) {

@@ -12,7 +12,7 @@ pub mod cli;
 pub mod control;
 pub mod episode;
 pub mod examples;
-mod faults;
+pub(crate) mod faults;
 pub mod metrics;
 pub mod policy;
 mod resume;

@@ -98,6 +98,9 @@ struct Actor {
     loaded: Option<schema::SnapshotId>,
     /// Episodes committed beyond it when the current episode started.
     lag: Option<u64>,
+    /// Seconds waited for a fresh enough snapshot, and since when this session counts.
+    waited_s: f64,
+    since: std::time::Instant,
 }
 
 /// Everything a running run holds.
@@ -181,6 +184,8 @@ impl<'a> Session<'a> {
                 max_lag: cfg.max_policy_lag as u64,
                 loaded: None,
                 lag: None,
+                waited_s: 0.0,
+                since: std::time::Instant::now(),
             }),
             None => None,
         };
@@ -351,7 +356,7 @@ impl<'a> Session<'a> {
         let Some(actor) = &mut self.actor else {
             return Ok(None);
         };
-        let mut waited = false;
+        let mut waiting: Option<std::time::Instant> = None;
         loop {
             let committed = self.writer.episode_count()?;
             let latest = actor.snaps.latest()?;
@@ -360,8 +365,12 @@ impl<'a> Session<'a> {
                 None => self.explorer.is_warmup(i),
             };
             if fresh {
-                actor.lag = latest.as_ref().map(|l| committed.saturating_sub(l.seq));
-                if let Some(l) = latest.filter(|l| actor.loaded.as_ref() != Some(l)) {
+                if let Some(l) = latest.clone().filter(|l| actor.loaded.as_ref() != Some(l)) {
+                    // Claimed before it is read, so the learner's pruning leaves it; refused
+                    // only if it was pruned meanwhile, and then LATEST has moved on.
+                    if !actor.snaps.claim(&self.cfg.run_id, &l)? {
+                        continue;
+                    }
                     let dir = self.run.policy_dir();
                     let _ = std::fs::remove_dir_all(&dir);
                     actor.snaps.fetch(&l, &dir)?;
@@ -375,18 +384,32 @@ impl<'a> Session<'a> {
                     });
                     actor.loaded = Some(l);
                 }
+                actor.lag = latest.as_ref().map(|l| committed.saturating_sub(l.seq));
+                actor.waited_s += waiting.map_or(0.0, |t| t.elapsed().as_secs_f64());
+                let wall = actor.since.elapsed().as_secs_f64();
+                self.state.acting = Some(crate::runs::ActingState {
+                    learner: actor.snaps.run().to_string(),
+                    snapshot: actor.loaded.clone(),
+                    lag: actor.lag,
+                    waited_s: actor.waited_s,
+                    wait_fraction: if wall > 0.0 {
+                        actor.waited_s / wall
+                    } else {
+                        0.0
+                    },
+                });
                 return Ok(None);
             }
             if let Some(m) = control.mode() {
                 return Ok(Some(m));
             }
-            if !waited {
+            if waiting.is_none() {
                 tracing::info!(
                     run = %self.cfg.run_id, episode = i, committed,
                     snapshot = ?latest.map(|l| l.seq),
                     "waiting for learner {}'s snapshot", actor.snaps.run()
                 );
-                waited = true;
+                waiting = Some(std::time::Instant::now());
             }
             std::thread::sleep(std::time::Duration::from_millis(20));
         }
@@ -445,6 +468,13 @@ impl<'a> Session<'a> {
                     new_episodes: cut.new_episodes,
                 });
             }
+        }
+        if let Some(a) = &self.actor {
+            // It acts with nothing now: its lease no longer holds a snapshot back from pruning
+            // (its committed episodes do, by name).
+            a.snaps
+                .release(&cfg.run_id)
+                .context("releasing the snapshot lease")?;
         }
         if self.writer.current_version().is_some() {
             self.state.last_version = self.writer.current_version().map(|v| v.to_string());

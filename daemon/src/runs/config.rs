@@ -84,7 +84,13 @@ pub struct RunConfig {
     /// many episodes behind what the dataset has committed (0: the paper's algorithm, every
     /// episode chosen by models trained on every episode before it).
     pub max_policy_lag: usize,
+    /// For a learner (`beed learn`): how many of its newest snapshots it keeps when it prunes,
+    /// besides every snapshot a committed episode names and those collectors act with.
+    pub keep_snapshots: usize,
 }
+
+/// `keep_snapshots` when unset: a few recent snapshots beside the ones episodes name.
+pub const DEFAULT_KEEP_SNAPSHOTS: usize = 3;
 
 impl Default for RunConfig {
     fn default() -> Self {
@@ -108,6 +114,7 @@ impl Default for RunConfig {
             robot: None,
             learner: None,
             max_policy_lag: 0,
+            keep_snapshots: DEFAULT_KEEP_SNAPSHOTS,
         }
     }
 }

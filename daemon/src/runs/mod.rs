@@ -14,7 +14,7 @@ pub mod checkpoint;
 pub mod config;
 mod state;
 
-pub use state::{RunState, RunStatus};
+pub use state::{ActingState, LearnerState, RunState, RunStatus};
 
 use crate::location::DataDir;
 use anyhow::{Context, Result};

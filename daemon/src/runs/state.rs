@@ -50,6 +50,53 @@ pub struct RunState {
     pub warning: Option<String>,
     /// Last update, seconds since the Unix epoch.
     pub updated_unix: u64,
+    /// A learner's (`beed learn`) own figures.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub learner: Option<LearnerState>,
+    /// A collector that acts with a learner's snapshots: which one, and how long it waited.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub acting: Option<ActingState>,
+}
+
+/// What a learner reports in `state.json`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LearnerState {
+    /// Episodes the dataset has committed that it has not trained on yet.
+    pub backlog: u64,
+    /// Fraction of wall time spent training, checkpointing and publishing since it started.
+    pub busy_fraction: f64,
+    /// The same over its last [`LearnerState::WINDOW`] episodes.
+    pub recent_busy_fraction: f64,
+    /// True when the learner holds the collectors back: busy at least 90% of the recent window
+    /// with committed episodes still waiting for it. More learner compute (a GPU) or a larger
+    /// `max_policy_lag` is the fix.
+    pub bottleneck: bool,
+    /// The newest snapshot it published.
+    pub latest_snapshot: Option<schema::SnapshotId>,
+    /// Snapshots it pruned since it started (`keep_snapshots`).
+    pub pruned: u64,
+}
+
+impl LearnerState {
+    /// Episodes over which `recent_busy_fraction` is taken.
+    pub const WINDOW: usize = 20;
+    /// `recent_busy_fraction` at or above which, with a backlog, the learner is the bottleneck.
+    pub const BOTTLENECK_BUSY: f64 = 0.9;
+}
+
+/// What a collector of a learner reports in `state.json`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ActingState {
+    /// The learner run whose snapshots it acts with.
+    pub learner: String,
+    /// The snapshot its last episode acted with.
+    pub snapshot: Option<schema::SnapshotId>,
+    /// Episodes committed beyond that snapshot when its last episode started.
+    pub lag: Option<u64>,
+    /// Seconds it has waited for a fresh enough snapshot since it started (`max_policy_lag`).
+    pub waited_s: f64,
+    /// `waited_s` as a fraction of its wall time since it started.
+    pub wait_fraction: f64,
 }
 
 impl RunState {
@@ -76,6 +123,8 @@ impl RunState {
             last_version: None,
             warning: None,
             updated_unix: now_unix(),
+            learner: None,
+            acting: None,
         }
     }
 }

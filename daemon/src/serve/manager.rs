@@ -25,7 +25,7 @@ pub enum ServerEvent {
     /// Progress from the collection loop.
     Run(RunEvent),
     /// The run's thread ended; its final state.
-    End(RunState),
+    End(Box<RunState>),
 }
 
 /// Why a run operation was refused.
@@ -473,8 +473,8 @@ impl RunManager {
         self.apply_retention(id);
         self.release(id);
         if let Some(s) = state {
-            let _ = self.all.send((id.to_string(), ServerEvent::End(s.clone())));
-            let _ = events.send(ServerEvent::End(s));
+            let _ = self.all.send((id.to_string(), ServerEvent::End(Box::new(s.clone()))));
+            let _ = events.send(ServerEvent::End(Box::new(s)));
         }
         if let (Some(tx), Err(e)) = (ready, res) {
             let _ = tx.send(Err(e));

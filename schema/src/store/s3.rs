@@ -22,6 +22,23 @@ impl std::fmt::Debug for S3Store {
     }
 }
 
+/// How requests are retried. object_store's default gives up on a refused connection after 10
+/// quick tries (about 2 s, measured against a SeaweedFS restart), so a store that restarts
+/// killed every collector; these tries span about a minute. A request that failed after it was
+/// sent (ambiguous: it may have been applied) is still not retried, and fails the run with a
+/// resumable state.
+fn retry() -> object_store::RetryConfig {
+    object_store::RetryConfig {
+        backoff: object_store::BackoffConfig {
+            init_backoff: std::time::Duration::from_millis(250),
+            max_backoff: std::time::Duration::from_secs(5),
+            base: 2.0,
+        },
+        max_retries: 30,
+        retry_timeout: std::time::Duration::from_secs(150),
+    }
+}
+
 impl S3Store {
     /// The bucket with the endpoint and credentials of the standard `AWS_*` variables.
     pub fn from_env(bucket: &str, prefix: &str) -> Result<Self> {
@@ -38,7 +55,8 @@ impl S3Store {
         use object_store::aws::{AmazonS3Builder, AmazonS3ConfigKey, S3ConditionalPut};
         let mut b = AmazonS3Builder::new()
             .with_bucket_name(bucket)
-            .with_conditional_put(S3ConditionalPut::ETagMatch);
+            .with_conditional_put(S3ConditionalPut::ETagMatch)
+            .with_retry(retry());
         let (mut region, mut endpoint, mut key) = (false, false, false);
         for (k, v) in vars {
             endpoint |= k == "AWS_ENDPOINT_URL";

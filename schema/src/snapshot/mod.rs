@@ -8,6 +8,7 @@
 //! models/<run>/<seq>-<id16>/manifest.json   written last: every file's size and sha256
 //! models/<run>/LATEST                   the newest published snapshot, moved by compare-and-swap
 //! models/<run>/pruned/<seq>-<id16>.json     the manifest of a snapshot removed on purpose
+//! models/<run>/acting/<collector>.json  the snapshot a collector acts with (its lease)
 //! ```
 //!
 //! # Invariants
@@ -21,7 +22,8 @@
 //! 4. **A reader never sees a partial snapshot**: [`Snapshots::fetch`] checks every file
 //!    against the manifest and the manifest against the id.
 //! 5. **Pruning says so.** [`Snapshots::prune`] never removes `LATEST`, the newest
-//!    `keep_snapshots`, or a snapshot a committed episode names; it writes the tombstone under
+//!    `keep_snapshots`, a snapshot a committed episode names, or one a collector has claimed
+//!    ([`Snapshots::claim`]; the protocol is in [`prune`]); it writes the tombstone under
 //!    `pruned/` before it deletes the manifest, then the files, so that [`Snapshots::status`]
 //!    tells a snapshot removed on purpose from one that was lost.
 
@@ -29,9 +31,11 @@ use crate::error::{Error, Result};
 use crate::fsutil::sha256_hex;
 use crate::store::Store;
 use serde::{Deserialize, Serialize};
-use std::collections::HashSet;
 use std::path::Path;
 use std::sync::Arc;
+
+pub mod prune;
+pub use prune::Lease;
 
 /// Where every run's snapshots live in a store.
 pub const MODELS: &str = "models/";
@@ -289,6 +293,17 @@ impl Snapshots {
     /// file (put-if-absent: a retried publish finds its own), then the manifest, then `LATEST`
     /// if `seq` is newer than what it names. Returns the id and whether `LATEST` moved.
     pub fn publish(&self, seq: u64, dir: &Path) -> Result<(SnapshotId, bool)> {
+        self.publish_with(seq, dir, || {})
+    }
+
+    /// [`Snapshots::publish`], calling `before_manifest` once every file is stored (where a
+    /// fault test kills the publisher).
+    pub fn publish_with(
+        &self,
+        seq: u64,
+        dir: &Path,
+        before_manifest: impl FnOnce(),
+    ) -> Result<(SnapshotId, bool)> {
         let (files, contents) = read_files(dir, |_| true)?;
         let id = SnapshotId {
             seq,
@@ -310,6 +325,7 @@ impl Snapshots {
                 }
             }
         }
+        before_manifest();
         let manifest = SnapshotManifest {
             run: self.run.clone(),
             id: id.clone(),
@@ -442,48 +458,5 @@ impl Snapshots {
     /// Where snapshot `id` stands: present, pruned on purpose, not kept by design, or lost.
     pub fn status(&self, id: &SnapshotId) -> Result<SnapshotStatus> {
         status_in(self.store.as_ref(), &self.run, id)
-    }
-
-    /// Removes every snapshot but `LATEST` (and any newer), the newest `keep`, and those whose
-    /// id is in `named` (committed episodes act with them), tombstone first (invariant 5).
-    /// Unfinished folders below `LATEST` are removed too (no publish can finish them: `LATEST`
-    /// has passed them). Returns the snapshots pruned.
-    pub fn prune(&self, keep: usize, named: &HashSet<String>) -> Result<Vec<SnapshotId>> {
-        let Some(latest) = self.latest()? else {
-            return Ok(Vec::new());
-        };
-        let complete = self.list()?;
-        let keep_from = complete.len().saturating_sub(keep);
-        let mut pruned = Vec::new();
-        for (i, id) in complete.iter().enumerate() {
-            if id.seq >= latest.seq || i >= keep_from || named.contains(&id.sha256) {
-                continue;
-            }
-            let Some(mut m) = self.manifest(id)? else {
-                continue;
-            };
-            m.pruned = Some(Pruned {
-                at_unix: now_unix(),
-                reason: format!("keep_snapshots = {keep}, and no committed episode names it"),
-            });
-            let tomb = serde_json::to_vec_pretty(&m).expect("serialisable");
-            self.store
-                .put(&self.key(&format!("pruned/{}.json", id.name())), &tomb)?;
-            self.store
-                .delete(&self.key(&format!("{}/{SNAPSHOT_MANIFEST}", id.name())))?;
-            for o in self.store.list(&self.key(&format!("{}/", id.name())))? {
-                self.store.delete(&o.key)?;
-            }
-            pruned.push(id.clone());
-        }
-        let complete: HashSet<String> = complete.iter().map(SnapshotId::name).collect();
-        for (name, seq) in self.folders()? {
-            if seq < latest.seq && !complete.contains(&name) {
-                for o in self.store.list(&self.key(&format!("{name}/")))? {
-                    self.store.delete(&o.key)?;
-                }
-            }
-        }
-        Ok(pruned)
     }
 }
