@@ -337,6 +337,41 @@ function viewRun(id) {
   if (!state.runs.has(id)) refreshRun(id); else renderRunLive(id);
 }
 
+const pct = (f) => (f === null || f === undefined ? "–" : `${fmt.num(100 * f, 0)} %`);
+const snap = (s) => (s ? `#${s.seq} (${s.sha256.slice(0, 12)})` : "none yet");
+
+// A learner's figures (state.json `learner`): is it what the collectors wait for?
+function learnerLine(l) {
+  return el("p", { class: "num", id: "run-learner" },
+    `learner · newest snapshot ${snap(l.latest_snapshot)} · busy ${pct(l.busy_fraction)} (last 20 episodes ${pct(l.recent_busy_fraction)}) · ${l.backlog} committed episode(s) not trained on yet · ${l.pruned} snapshot(s) pruned`,
+    l.bottleneck ? el("span", { class: "warning", text: " · the bottleneck: collectors wait for it (a faster device or a larger max_policy_lag helps)" }) : "");
+}
+
+// A collector of a learner (state.json `acting`).
+function actingLine(a) {
+  return el("p", { class: "num", id: "run-acting" }, "acts with learner ",
+    el("a", { href: `#/run/${encodeURIComponent(a.learner)}`, text: a.learner }),
+    `'s snapshot ${snap(a.snapshot)} · lag ${a.lag ?? "–"} episode(s) · waited ${fmt.dur(a.waited_s)} for snapshots (${pct(a.wait_fraction)} of its time)`);
+}
+
+// A learner's snapshots and which one each collector acts with, under the summary (the
+// newest line per run is kept, so a re-render shows it at once).
+const snapLines = new Map();
+async function refreshSnapshots(id) {
+  try {
+    const v = await api.get(`/v1/runs/${encodeURIComponent(id)}/snapshots`);
+    const box = document.getElementById("run-summary");
+    if (!box) return;
+    const old = document.getElementById("run-snapshots");
+    const seqs = v.snapshots.map((s) => s.seq);
+    const line = el("p", { class: "num", id: "run-snapshots" },
+      `snapshots kept: ${seqs.length}${seqs.length ? ` (#${seqs[0]} … #${seqs[seqs.length - 1]})` : ""} · pruned: ${v.pruned.length}` +
+      (v.acting.length ? ` · collectors acting: ${v.acting.map((a) => `${a.collector} on #${a.id.seq}`).join(", ")}` : ""));
+    snapLines.set(id, line);
+    if (old) old.replaceWith(line); else box.append(line);
+  } catch (e) { /* the next event retries */ }
+}
+
 let lastImages = 0;
 function renderRunLive(id, eventName) {
   const box = document.getElementById("run-summary");
@@ -353,7 +388,11 @@ function renderRunLive(id, eventName) {
     r.error ? el("p", { class: "error", id: "run-error", text: r.error }) : null,
     r.error ? el("p", { class: "muted", text: hint(r) }) : null,
     r.warning ? el("p", { class: "warning", text: r.warning }) : null,
+    r.learner ? learnerLine(r.learner) : null,
+    r.acting ? actingLine(r.acting) : null,
   ].filter(Boolean));
+  if (r.learner && snapLines.has(id)) box.append(snapLines.get(id));
+  if (r.learner && (eventName === undefined || eventName === "episode" || eventName === "end")) refreshSnapshots(id);
   document.getElementById("stop-finish").disabled = !r.active;
   document.getElementById("stop-abandon").disabled = !r.active;
   document.getElementById("resume").disabled = r.active || r.status === "finished";

@@ -12,7 +12,9 @@
 use crate::collect::control::RunControl;
 use crate::collect::metrics::{self, EpisodeRow};
 use crate::collect::session::Models;
+use crate::collect::RunEvent;
 use crate::location::DataDir;
+use crate::runs::config::Role;
 use crate::runs::{checkpoint, now_unix, LearnerState, RunDir, RunState, RunStatus};
 use anyhow::{Context, Result};
 use bee::{EpisodeData, Replay};
@@ -24,14 +26,22 @@ use std::time::{Duration, Instant};
 const POLL: Duration = Duration::from_millis(20);
 
 /// Runs (or resumes) the learner run in `run` until it has trained on `episodes` episodes or
-/// is asked to stop; `on_row` sees each trained episode's row. Returns the final state.
+/// is asked to stop; `on_event` sees `Started` once its models are ready, then each trained
+/// episode's row (as `beed collect`'s loop reports them). Returns the final state.
 pub fn run(
     data: &DataDir,
     run: &RunDir,
     control: &RunControl,
-    on_row: &mut dyn FnMut(&EpisodeRow),
+    on_event: &mut dyn FnMut(&RunEvent),
 ) -> Result<RunState> {
     let cfg = run.config()?;
+    anyhow::ensure!(
+        cfg.role == Role::Learner,
+        "run {} is a {}: start it with `beed {}`",
+        cfg.run_id,
+        cfg.role.as_str(),
+        cfg.role.command()
+    );
     anyhow::ensure!(
         cfg.learner.is_none(),
         "run {} acts with learner {:?}'s snapshots: a learner cannot follow another learner",
@@ -44,7 +54,7 @@ pub fn run(
         cfg.method.as_str()
     );
     let mut state = run.state()?.unwrap_or_else(|| RunState::pending(&cfg));
-    let out = learn(data, run, &cfg, control, on_row, &mut state);
+    let out = learn(data, run, &cfg, control, on_event, &mut state);
     if let Err(e) = &out {
         run.save_failure(&mut state, e);
     }
@@ -56,7 +66,7 @@ fn learn(
     run: &RunDir,
     cfg: &crate::runs::config::RunConfig,
     control: &RunControl,
-    on_row: &mut dyn FnMut(&EpisodeRow),
+    on_event: &mut dyn FnMut(&RunEvent),
     state: &mut RunState,
 ) -> Result<()> {
     let (
@@ -112,6 +122,10 @@ fn learn(
     state.episodes_done = n;
     state.error = None;
     run.save_state(state)?;
+    on_event(&RunEvent::Started {
+        episode: n,
+        total: cfg.episodes,
+    });
     tracing::info!(run = %cfg.run_id, from = n, total = cfg.episodes, dataset = %cfg.dataset, "learning");
     let mut seen: std::collections::HashSet<uuid::Uuid> = trained.iter().copied().collect();
     while n < cfg.episodes {
@@ -170,7 +184,7 @@ fn learn(
             state.episodes_done = n;
             state.updated_unix = now_unix();
             run.save_state(state)?;
-            on_row(&row);
+            on_event(&RunEvent::Episode(Box::new(row)));
         }
     }
     if !rows.is_empty() {
@@ -345,7 +359,7 @@ pub fn command(a: crate::collect::args::CollectArgs) -> Result<()> {
         a.learner.is_none(),
         "--learner is for the collectors; the learner is the run `beed learn` starts"
     );
-    let run = crate::collect::cli::open_run(&a)?;
+    let run = crate::collect::cli::open_run(&a, crate::runs::config::Role::Learner)?;
     let cfg = run.config()?;
     let control = std::sync::Arc::new(RunControl::default());
     let c2 = control.clone();
@@ -369,9 +383,11 @@ pub fn command(a: crate::collect::args::CollectArgs) -> Result<()> {
         )
         .expect("template"),
     );
-    let state = self::run(&a.data_dir, &run, &control, &mut |r| {
-        bar.set_position(r.episode as u64 + 1);
-        bar.set_message(format!("train {:.1}s", r.train_s));
+    let state = self::run(&a.data_dir, &run, &control, &mut |ev| {
+        if let RunEvent::Episode(r) = ev {
+            bar.set_position(r.episode as u64 + 1);
+            bar.set_message(format!("train {:.1}s", r.train_s));
+        }
     })?;
     bar.finish();
     println!(

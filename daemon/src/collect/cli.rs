@@ -4,12 +4,12 @@
 
 use super::args::CollectArgs;
 use crate::collect::{self, control::RunControl, RunEvent};
-use crate::runs::config::RunConfig;
+use crate::runs::config::{Role, RunConfig};
 use crate::runs::{self, RunDir};
 use anyhow::{Context, Result};
 
 /// The run config the flags (and `--config`) describe, resolved.
-pub fn build_config(a: &CollectArgs) -> Result<RunConfig> {
+pub fn build_config(a: &CollectArgs, role: Role) -> Result<RunConfig> {
     let mut cfg = match &a.config {
         Some(p) => RunConfig::from_toml(
             &std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
@@ -71,6 +71,10 @@ pub fn build_config(a: &CollectArgs) -> Result<RunConfig> {
     if let Some(k) = a.keep_snapshots {
         cfg.keep_snapshots = k;
     }
+    if cfg.role == Role::Learner && role != Role::Learner {
+        anyhow::bail!("the config says role = \"learner\": start it with `beed learn`");
+    }
+    cfg.role = role;
     cfg.resolve_example_set(a.data_dir.local_root())?;
     cfg.resolve(runs::now_unix())?;
     Ok(cfg)
@@ -114,7 +118,7 @@ fn worker_index(w: &str) -> Result<u64> {
 
 /// The run of `--worker`: an existing one to resume (after checking it is the same job's), or
 /// a new one.
-fn worker_run(a: &CollectArgs, w: &str) -> Result<RunDir> {
+fn worker_run(a: &CollectArgs, w: &str, role: Role) -> Result<RunDir> {
     let n = worker_index(w)?;
     let Some(job) = &a.run_id else {
         anyhow::bail!("--worker needs --run-id: the job's name, shared by its workers");
@@ -122,7 +126,7 @@ fn worker_run(a: &CollectArgs, w: &str) -> Result<RunDir> {
     let mut a2 = a.clone();
     a2.run_id = Some(format!("{job}-w{n}"));
     a2.seed = Some(a.seed.unwrap_or(0) + n);
-    let cfg = build_config(&a2)?;
+    let cfg = build_config(&a2, role)?;
     let run = RunDir::in_data(&a.data_dir, &cfg.run_id);
     if !run.exists()? {
         return RunDir::create(&a.data_dir, &cfg);
@@ -137,6 +141,11 @@ fn worker_run(a: &CollectArgs, w: &str) -> Result<RunDir> {
             &cfg.method.as_str().to_string(),
         ),
         ("dataset", &old.dataset, &cfg.dataset),
+        (
+            "role",
+            &old.role.as_str().to_string(),
+            &cfg.role.as_str().to_string(),
+        ),
         ("seed", &old.seed.to_string(), &cfg.seed.to_string()),
         (
             "episodes",
@@ -156,8 +165,9 @@ fn worker_run(a: &CollectArgs, w: &str) -> Result<RunDir> {
     Ok(run)
 }
 
-/// The run the flags name: `--resume`'s, `--worker`'s (new or resumed), or a new one.
-pub fn open_run(a: &CollectArgs) -> Result<RunDir> {
+/// The run the flags name: `--resume`'s, `--worker`'s (new or resumed), or a new one, for a
+/// command that runs `role` (`beed collect`, `beed learn`).
+pub fn open_run(a: &CollectArgs, role: Role) -> Result<RunDir> {
     Ok(match (&a.resume, &a.worker) {
         (Some(_), Some(_)) => anyhow::bail!("give --resume or --worker, not both"),
         (Some(id), None) => {
@@ -166,18 +176,26 @@ pub fn open_run(a: &CollectArgs) -> Result<RunDir> {
                 anyhow::bail!("no run '{id}' in {}", a.data_dir);
             }
             run.pull()?;
-            run.config()
+            let cfg = run
+                .config()
                 .with_context(|| format!("reading run '{id}' in {}", a.data_dir))?;
+            if cfg.role != role {
+                anyhow::bail!(
+                    "run '{id}' is a {}: resume it with `beed {} --resume {id}`",
+                    cfg.role.as_str(),
+                    cfg.role.command()
+                );
+            }
             run
         }
-        (None, Some(w)) => worker_run(a, w)?,
-        (None, None) => RunDir::create(&a.data_dir, &build_config(a)?)?,
+        (None, Some(w)) => worker_run(a, w, role)?,
+        (None, None) => RunDir::create(&a.data_dir, &build_config(a, role)?)?,
     })
 }
 
 /// Runs `beed collect`.
 pub fn command(a: CollectArgs) -> Result<()> {
-    let run = open_run(&a)?;
+    let run = open_run(&a, Role::Collector)?;
     let cfg = run.config()?;
     let control = std::sync::Arc::new(RunControl::default());
     let c2 = control.clone();

@@ -82,6 +82,13 @@ pub fn run(
     on_event: &mut dyn FnMut(&RunEvent),
 ) -> Result<RunState> {
     let cfg = run.config()?;
+    anyhow::ensure!(
+        cfg.role == crate::runs::config::Role::Collector,
+        "run {} is a {}: start it with `beed {}`",
+        cfg.run_id,
+        cfg.role.as_str(),
+        cfg.role.command()
+    );
     let mut state = run.state()?.unwrap_or_else(|| RunState::pending(&cfg));
     match run_inner(data, run, &cfg, control, on_event, &mut state) {
         Ok(()) => Ok(state),

@@ -84,9 +84,42 @@ pub struct RunConfig {
     /// many episodes behind what the dataset has committed (0: the paper's algorithm, every
     /// episode chosen by models trained on every episode before it).
     pub max_policy_lag: usize,
+    /// `collector` (the default: `beed collect`, which collects and, unless `learner` is set,
+    /// trains) or `learner` (`beed learn`: trains on what collectors commit and publishes
+    /// model snapshots; collects nothing).
+    pub role: Role,
     /// For a learner (`beed learn`): how many of its newest snapshots it keeps when it prunes,
     /// besides every snapshot a committed episode names and those collectors act with.
     pub keep_snapshots: usize,
+}
+
+/// What a run does: collect episodes, or learn from the episodes collectors commit.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    /// `beed collect`.
+    #[default]
+    Collector,
+    /// `beed learn`.
+    Learner,
+}
+
+impl Role {
+    /// Its name in `run.toml`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Role::Collector => "collector",
+            Role::Learner => "learner",
+        }
+    }
+
+    /// The `beed` subcommand that runs it.
+    pub fn command(self) -> &'static str {
+        match self {
+            Role::Collector => "collect",
+            Role::Learner => "learn",
+        }
+    }
 }
 
 /// `keep_snapshots` when unset: a few recent snapshots beside the ones episodes name.
@@ -114,6 +147,7 @@ impl Default for RunConfig {
             robot: None,
             learner: None,
             max_policy_lag: 0,
+            role: Role::Collector,
             keep_snapshots: DEFAULT_KEEP_SNAPSHOTS,
         }
     }
@@ -189,6 +223,31 @@ impl RunConfig {
             }
         };
         range("episodes", self.episodes, MAX_EPISODES)?;
+        if self.role == Role::Learner {
+            if self.learner.is_some() {
+                return Err(FieldError::new(
+                    "learner",
+                    "a learner cannot act with another learner's snapshots: leave learner unset \
+                     for role = \"learner\"",
+                ));
+            }
+            if !self.method.learns() {
+                return Err(FieldError::new(
+                    "method",
+                    format!(
+                        "method {} trains no models, so it needs no learner: use role = \"collector\"",
+                        self.method.as_str()
+                    ),
+                ));
+            }
+            if self.robot.is_some() {
+                return Err(FieldError::new(
+                    "robot",
+                    "a learner for robot collectors is not supported yet (it would open the \
+                     robot's bridge itself): learn in simulation, or run beed collect on the robot",
+                ));
+            }
+        }
         range("episode_length", self.episode_length, MAX_EPISODE_LENGTH)?;
         range("version_every", self.version_every, MAX_EPISODES)?;
         if self.example_set.is_none() && self.examples_dir.is_none() {

@@ -235,6 +235,24 @@ impl RunManager {
         })
     }
 
+    /// The model snapshots run `id` published (a learner's; empty for any other run), the ones
+    /// it pruned, and which snapshot each of its collectors acts with (blocking).
+    pub fn snapshots(&self, id: &str) -> Result<serde_json::Value, RunError> {
+        self.view(id)?;
+        let snaps = self.data.snapshots(id).map_err(RunError::Internal)?;
+        let read = || -> schema::Result<serde_json::Value> {
+            Ok(serde_json::json!({
+                "run": id,
+                "models": snaps.run_models()?,
+                "latest": snaps.latest()?,
+                "snapshots": snaps.list()?,
+                "pruned": snaps.pruned()?,
+                "acting": snaps.leases()?,
+            }))
+        };
+        read().map_err(|e| RunError::Internal(e.into()))
+    }
+
     /// Every run, sorted by id (blocking).
     pub fn list(&self) -> Result<Vec<RunView>, RunError> {
         let dirs = runs::list(&self.data).map_err(RunError::Internal)?;
@@ -443,7 +461,13 @@ impl RunManager {
                     .send((id.to_string(), ServerEvent::Run(ev.clone())));
             };
             std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                collect::run(&self.data, run, control, &mut on_event)
+                // A learner (role = "learner") trains for the collectors that name it.
+                match run.config().map(|c| c.role) {
+                    Ok(crate::runs::config::Role::Learner) => {
+                        crate::learn::run(&self.data, run, control, &mut on_event)
+                    }
+                    _ => collect::run(&self.data, run, control, &mut on_event),
+                }
             }))
             .unwrap_or_else(|p| {
                 let msg = p
@@ -473,7 +497,9 @@ impl RunManager {
         self.apply_retention(id);
         self.release(id);
         if let Some(s) = state {
-            let _ = self.all.send((id.to_string(), ServerEvent::End(Box::new(s.clone()))));
+            let _ = self
+                .all
+                .send((id.to_string(), ServerEvent::End(Box::new(s.clone()))));
             let _ = events.send(ServerEvent::End(Box::new(s)));
         }
         if let (Some(tx), Err(e)) = (ready, res) {

@@ -76,6 +76,21 @@ impl Snapshots {
         Ok(out)
     }
 
+    /// The folder names (`<seq>-<id16>`) of the snapshots pruned on purpose (their tombstones).
+    pub fn pruned(&self) -> Result<Vec<String>> {
+        let mut out: Vec<String> = self
+            .store
+            .list(&self.key("pruned/"))?
+            .into_iter()
+            .filter_map(|o| {
+                let name = o.key.rsplit('/').next()?.strip_suffix(".json")?;
+                Some(name.to_string())
+            })
+            .collect();
+        out.sort();
+        Ok(out)
+    }
+
     fn leased(&self) -> Result<HashSet<SnapshotId>> {
         Ok(self.leases()?.into_iter().map(|l| l.id).collect())
     }

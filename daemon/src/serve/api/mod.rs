@@ -72,6 +72,7 @@ pub fn route_table() -> Vec<(
         ("/v1/runs/{id}/resume", &["post"], post(runs::resume)),
         ("/v1/runs/{id}/events", &["get"], get(events::run)),
         ("/v1/runs/{id}/config", &["get"], get(run_files::config)),
+        ("/v1/runs/{id}/snapshots", &["get"], get(runs::snapshots)),
         (
             "/v1/runs/{id}/last-episode.png",
             &["get"],

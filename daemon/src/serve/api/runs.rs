@@ -87,6 +87,16 @@ pub async fn status(
     Ok(Json(blocking(move || Ok(reg.view(&id)?)).await?))
 }
 
+/// `GET /v1/runs/{id}/snapshots`: a learner's model snapshots, the pruned ones, and what each
+/// collector acts with.
+pub async fn snapshots(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<impl IntoResponse, ApiError> {
+    let reg = st.manager.clone();
+    Ok(Json(blocking(move || Ok(reg.snapshots(&id)?)).await?))
+}
+
 /// `POST /v1/runs/{id}/stop?mode=finish|abandon`: 202; the run stops after (finish) or during
 /// (abandon) the episode in flight, commits what is complete and cuts a version.
 pub async fn stop(
