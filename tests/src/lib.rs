@@ -349,6 +349,52 @@ impl EventStream {
     }
 }
 
+/// Runs `beed ARGS` with the extra environment `env` (an S3 server's variables, say): whether
+/// it succeeded, and its stdout and stderr.
+pub fn run_beed_with(env: &[(&str, String)], args: &[&str]) -> (bool, String) {
+    let o = Command::new(workspace_bin("beed"))
+        .args(args)
+        .envs(env.iter().map(|(k, v)| (*k, v.as_str())))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    (o.status.success(), text)
+}
+
+/// [`run_beed_with`] that panics with the output unless `beed` succeeds.
+pub fn beed_with(env: &[(&str, String)], args: &[&str]) -> String {
+    let (ok, text) = run_beed_with(env, args);
+    assert!(ok, "beed {args:?}: {text}");
+    text
+}
+
+/// Pulls dataset `name` from `url` into `dir` with `beed pull`, as a training machine would,
+/// checks every file, and asserts that it holds episodes `0..per_worker` of each of job
+/// `job`'s `workers` workers (run ids `<job>-w<i>`) exactly once. Returns the reader.
+pub fn pull_job_once(
+    env: &[(&str, String)],
+    url: &str,
+    name: &str,
+    dir: &Path,
+    (job, workers, per_worker): (&str, u64, u64),
+) -> schema::DatasetReader {
+    let out = beed_with(env, &["pull", url, name, dir.to_str().unwrap()]);
+    assert!(out.contains(&format!("pulled {name}@v")), "{out}");
+    let r = schema::DatasetReader::open_version_dir(dir).unwrap();
+    r.verify().unwrap();
+    let mut got: Vec<(String, u64)> = r
+        .episodes()
+        .iter()
+        .map(|e| (e.meta.run_id.clone(), e.meta.run_episode_index))
+        .collect();
+    got.sort();
+    let want: Vec<(String, u64)> = (0..workers)
+        .flat_map(|i| (0..per_worker).map(move |k| (format!("{job}-w{i}"), k)))
+        .collect();
+    assert_eq!(got, want, "each requested episode exactly once");
+    r
+}
+
 /// A `tiny` run config: small models, short episodes, few examples.
 pub fn tiny_run(run_id: &str, dataset: &str, episodes: usize) -> serde_json::Value {
     serde_json::json!({

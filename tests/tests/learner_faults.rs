@@ -7,7 +7,7 @@
 //! Afterwards `LATEST` names a complete snapshot, every episode is stored once and names a
 //! snapshot the bucket holds, the learner finished, and `beed verify` is clean.
 
-use e2e::workspace_bin;
+use e2e::{beed_with, pull_job_once, workspace_bin};
 use s3test::Weed;
 use schema::store::{S3Store, Store};
 use schema::{SnapshotStatus, Snapshots};
@@ -193,29 +193,15 @@ fn a_learner_and_three_collectors_survive_kill_9_and_a_store_outage() {
         "{state}"
     );
 
+    let env = weed.env();
     let dir = tmp.path().join("pulled");
-    let out = beed(
-        &weed,
-        &[
-            "pull",
-            "s3://beed-test/lab",
-            "shared",
-            dir.to_str().unwrap(),
-        ],
+    let r = pull_job_once(
+        &env,
+        "s3://beed-test/lab",
+        "shared",
+        &dir,
+        ("job", ACTORS, PER_ACTOR),
     );
-    assert!(out.contains("pulled shared@v"), "{out}");
-    let r = schema::DatasetReader::open_version_dir(&dir).unwrap();
-    r.verify().unwrap();
-    let mut got: Vec<(String, u64)> = r
-        .episodes()
-        .iter()
-        .map(|e| (e.meta.run_id.clone(), e.meta.run_episode_index))
-        .collect();
-    got.sort();
-    let want: Vec<(String, u64)> = (0..ACTORS)
-        .flat_map(|i| (0..PER_ACTOR).map(move |k| (format!("job-w{i}"), k)))
-        .collect();
-    assert_eq!(got, want, "each requested episode exactly once");
     for e in r.episodes() {
         let p = e
             .meta
@@ -232,17 +218,6 @@ fn a_learner_and_three_collectors_survive_kill_9_and_a_store_outage() {
             );
         }
     }
-    let out = beed(&weed, &["verify", "s3://beed-test/lab", "shared"]);
+    let out = beed_with(&env, &["verify", "s3://beed-test/lab", "shared"]);
     assert!(out.contains(": ok (") && !out.contains("bad file"), "{out}");
-}
-
-fn beed(weed: &Weed, args: &[&str]) -> String {
-    let o = Command::new(workspace_bin("beed"))
-        .args(args)
-        .envs(weed.env())
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "beed {args:?}: {text}");
-    text
 }

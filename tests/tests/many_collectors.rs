@@ -5,7 +5,7 @@
 //! version holds exactly the episodes asked for, each once. `beed pull` and `beed verify` read
 //! it from the bucket, and `beed verify` names a file damaged there.
 
-use e2e::workspace_bin;
+use e2e::{beed_with, pull_job_once, run_beed_with, workspace_bin};
 use s3test::Weed;
 use schema::store::{S3Store, Store};
 use std::path::Path;
@@ -75,30 +75,15 @@ fn four_collectors_write_one_bucket_dataset_and_a_killed_one_resumes_elsewhere()
     for i in 0..4 {
         assert_eq!(episodes_done(&store, &format!("job-w{i}")), EPISODES);
     }
-    // Pulled from the bucket by the command line, as a training machine would.
+    let env = weed.env();
     let dir = tmp.path().join("pulled");
-    let out = beed(
-        &weed,
-        &[
-            "pull",
-            "s3://beed-test/lab",
-            "shared",
-            dir.to_str().unwrap(),
-        ],
+    let r = pull_job_once(
+        &env,
+        "s3://beed-test/lab",
+        "shared",
+        &dir,
+        ("job", 4, EPISODES),
     );
-    assert!(out.contains("pulled shared@v"), "{out}");
-    let r = schema::DatasetReader::open_version_dir(&dir).unwrap();
-    r.verify().unwrap();
-    let mut got: Vec<(String, u64)> = r
-        .episodes()
-        .iter()
-        .map(|e| (e.meta.run_id.clone(), e.meta.run_episode_index))
-        .collect();
-    got.sort();
-    let want: Vec<(String, u64)> = (0..4)
-        .flat_map(|i| (0..EPISODES).map(move |k| (format!("job-w{i}"), k)))
-        .collect();
-    assert_eq!(got, want, "each requested episode exactly once");
     for (k, e) in r.episodes().iter().enumerate() {
         assert_eq!(e.episode_index, k as u64);
     }
@@ -126,18 +111,10 @@ fn four_collectors_write_one_bucket_dataset_and_a_killed_one_resumes_elsewhere()
 
 /// Runs `beed ARGS` against the bucket: whether it succeeded, and its output.
 fn run_beed(weed: &Weed, args: &[&str]) -> (bool, String) {
-    let o = Command::new(workspace_bin("beed"))
-        .args(args)
-        .envs(weed.env())
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
-    (o.status.success(), text)
+    run_beed_with(&weed.env(), args)
 }
 
 /// Runs `beed ARGS` against the bucket; panics with its output unless it succeeds.
 fn beed(weed: &Weed, args: &[&str]) -> String {
-    let (ok, text) = run_beed(weed, args);
-    assert!(ok, "beed {args:?}: {text}");
-    text
+    beed_with(&weed.env(), args)
 }
