@@ -38,9 +38,10 @@ pub enum Command {
     /// Takes `beed collect`'s flags and run.toml (method, [bee] settings, seed, dataset;
     /// --episodes is how many episodes to train on in total). Its collectors run
     /// `beed collect --learner <this run id>` with the same settings. Snapshots go to
-    /// DATA_DIR/models/<run-id>/, its checkpoint and metrics.csv (the losses) to
-    /// DATA_DIR/runs/<run-id>/. Ctrl-C stops after the episode in training; `--resume <run-id>`
-    /// continues.
+    /// DATA_DIR/models/<run-id>/ (pruned to --keep-snapshots, never one an episode names or a
+    /// collector acts with), its checkpoint and metrics.csv (the losses) to
+    /// DATA_DIR/runs/<run-id>/; its state.json says how busy it is and whether it is the
+    /// bottleneck. Ctrl-C stops after the episode in training; `--resume <run-id>` continues.
     #[command(after_help = COLLECT_AFTER_HELP)]
     Learn(Box<CollectArgs>),
     /// Check the installation: libtorch (and CUDA), headless MuJoCo rendering, versions, paths.
