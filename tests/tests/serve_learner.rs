@@ -62,11 +62,12 @@ fn serve_runs_a_learner_and_the_collectors_that_act_with_it() {
     for id in ["c0", "c1"] {
         let c = d.get(&format!("/v1/runs/{id}")).json();
         assert_eq!(c["acting"]["learner"], "l", "{c}");
-        let seq = c["acting"]["snapshot"]["seq"].as_u64();
         assert!(
-            seq.is_some_and(|s| s >= 1),
-            "{id} acted with a trained snapshot: {c}"
+            c["acting"]["snapshot"]["seq"].as_u64().is_some(),
+            "{id} acted with the learner's snapshot: {c}"
         );
+        let lag = c["acting"]["lag"].as_u64().unwrap();
+        assert!(lag <= 1, "max_policy_lag = 1, lag {lag}: {c}");
         assert!(c.get("learner").is_none(), "{c}");
     }
     // A collector's snapshots route is empty, not an error; an unknown run is a 404.

@@ -43,6 +43,10 @@ pub struct EpisodeIdentity<'a> {
     pub task: &'a str,
     /// Index of the episode in the run.
     pub index: u64,
+    /// The index the explorer's schedule sees (warm-up is its first `warmup_episodes`): the
+    /// run's own, or for a collector of a learner the episodes the dataset held when this one
+    /// started, so that a job's warm-up is the dataset's first episodes, as in one process.
+    pub plan_index: usize,
     /// Env reset seed.
     pub seed: u64,
     /// The model snapshot that acts (`None` for Random).
@@ -109,7 +113,7 @@ pub fn collect(
                 }
             }
             let tp = Instant::now();
-            plan = explorer.plan(&obs.image, id.index as usize);
+            plan = explorer.plan(&obs.image, id.plan_index);
             last_plan_s = tp.elapsed().as_secs_f64();
             plan_s += last_plan_s;
         }

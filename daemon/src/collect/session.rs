@@ -98,6 +98,8 @@ struct Actor {
     loaded: Option<schema::SnapshotId>,
     /// Episodes committed beyond it when the current episode started.
     lag: Option<u64>,
+    /// Episodes the dataset held when the current episode started.
+    committed: u64,
     /// Seconds waited for a fresh enough snapshot, and since when this session counts.
     waited_s: f64,
     since: std::time::Instant,
@@ -184,6 +186,7 @@ impl<'a> Session<'a> {
                 max_lag: cfg.max_policy_lag as u64,
                 loaded: None,
                 lag: None,
+                committed: 0,
                 waited_s: 0.0,
                 since: std::time::Instant::now(),
             }),
@@ -235,6 +238,7 @@ impl<'a> Session<'a> {
             method: cfg.method.as_str(),
             task: &cfg.task,
             index: i as u64,
+            plan_index: self.actor.as_ref().map_or(i, |a| a.committed as usize),
             seed: cfg.seed.wrapping_add(i as u64),
             policy: self.policy.clone(),
         };
@@ -362,7 +366,8 @@ impl<'a> Session<'a> {
             let latest = actor.snaps.latest()?;
             let fresh = match &latest {
                 Some(l) => l.seq + actor.max_lag >= committed,
-                None => self.explorer.is_warmup(i),
+                // Warm-up is the dataset's first episodes, whoever collects them.
+                None => self.explorer.is_warmup(committed as usize),
             };
             if fresh {
                 if let Some(l) = latest.clone().filter(|l| actor.loaded.as_ref() != Some(l)) {
@@ -385,6 +390,7 @@ impl<'a> Session<'a> {
                     actor.loaded = Some(l);
                 }
                 actor.lag = latest.as_ref().map(|l| committed.saturating_sub(l.seq));
+                actor.committed = committed;
                 actor.waited_s += waiting.map_or(0.0, |t| t.elapsed().as_secs_f64());
                 let wall = actor.since.elapsed().as_secs_f64();
                 self.state.acting = Some(crate::runs::ActingState {
