@@ -478,9 +478,11 @@ impl<'a> Session<'a> {
         if let Some(a) = &self.actor {
             // It acts with nothing now: its lease no longer holds a snapshot back from pruning
             // (its committed episodes do, by name).
-            a.snaps
-                .release(&cfg.run_id)
-                .context("releasing the snapshot lease")?;
+            // A lease left behind only keeps one snapshot from pruning: not worth failing a
+            // run that has committed everything.
+            if let Err(e) = a.snaps.release(&cfg.run_id) {
+                tracing::warn!(run = %cfg.run_id, error = %e, "could not drop the snapshot lease");
+            }
         }
         if self.writer.current_version().is_some() {
             self.state.last_version = self.writer.current_version().map(|v| v.to_string());
