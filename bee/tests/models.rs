@@ -78,12 +78,23 @@ fn spectral_norm_bounds_the_largest_singular_value_near_one() {
 
 #[test]
 fn our_adam_matches_libtorch_adam() {
+    // Fixed values, not libtorch's generator: it is global to the test binary, and the tests
+    // run side by side, so a seed here would not make the two runs draw the same numbers.
+    let fixed =
+        |n: usize, k: f32| -> Vec<f32> { (0..n).map(|i| ((i as f32 + 1.0) * k).sin()).collect() };
     let run = |ours: bool| {
-        tch::manual_seed(3);
         let vs = VarStore::new(Device::Cpu);
         let lin = nn::linear(vs.root(), 6, 1, Default::default());
-        let x = Tensor::randn([16, 6], (Kind::Float, Device::Cpu));
-        let y = Tensor::randn([16, 1], (Kind::Float, Device::Cpu));
+        tch::no_grad(|| {
+            lin.ws
+                .shallow_clone()
+                .copy_(&Tensor::from_slice(&fixed(6, 0.7)).view([1, 6]));
+            if let Some(b) = &lin.bs {
+                b.shallow_clone().copy_(&Tensor::from_slice(&[0.1f32]));
+            }
+        });
+        let x = Tensor::from_slice(&fixed(16 * 6, 1.3)).view([16, 6]);
+        let y = Tensor::from_slice(&fixed(16, 2.9)).view([16, 1]);
         let loss_fn = || x.apply(&lin).mse_loss(&y, tch::Reduction::Mean);
         if ours {
             let mut opt = Adam::new(&vs, 1e-2);
