@@ -61,7 +61,10 @@ for item in "$@"; do
     "$bin" collect --data-dir "$D" --resume "$id" >>"$D/logs/$id.log" 2>&1
   else
     need_bin "$BEED"; rev=$("$BEED" doctor 2>/dev/null | sed -n 's/.*(git \([0-9a-f]*\)).*/\1/p' | head -1)
-    bin="$D/bin/beed-$rev"; [ -x "$bin" ] || cp "$BEED" "$bin"; echo "$bin" > "$D/bin-of/$id"
+    bin="$D/bin/beed-$rev"
+    # Copy, then rename: two lanes starting at once must not overwrite a binary the other runs.
+    [ -x "$bin" ] || { cp "$BEED" "$bin.$$" && mv -f "$bin.$$" "$bin"; }
+    echo "$bin" > "$D/bin-of/$id"
     # A later key overrides one of the base file's [bee] table (precision), so filter it out.
     if [ -n "$prec" ]; then grep -v '^precision' "$here/$domain.toml" > "$D/configs/$id.toml"; else cp "$here/$domain.toml" "$D/configs/$id.toml"; fi
     for line in "$bee" "$vae" "$recipe" "$crops" "$prec"; do if [ -n "$line" ]; then printf '%b\n' "$line" >> "$D/configs/$id.toml"; fi; done
