@@ -66,13 +66,16 @@ fn tail(v: &[f64], k: usize) -> f64 {
 #[test]
 fn bf16_and_fp32_learn_alike_on_the_same_batches() {
     let _g = TORCH_RNG.lock().unwrap();
-    let (ex, bf) = vae_curve(Precision::Bf16, 12); // 120 VAE updates
     if !bee::cpu_has_bf16() {
-        // Without avx512_bf16 or AMX the run falls back to fp32, and says so.
+        // Without avx512_bf16 or AMX the run falls back to fp32, and says so. Training it
+        // would only repeat the fp32 curve, so the learning check needs a native-bf16 CPU.
+        let ex = Explorer::new(cfg(Precision::Bf16), (64, 64), 5, examples(), 5).unwrap();
         assert_eq!(ex.precision(), Precision::Fp32);
         assert!(ex.precision_warning().unwrap().contains("fp32"));
+        eprintln!("no native bf16 on this CPU: the bf16 learning check did not run");
         return;
     }
+    let (ex, bf) = vae_curve(Precision::Bf16, 12); // 120 VAE updates
     assert_eq!(ex.precision(), Precision::Bf16);
     let (_, fp) = vae_curve(Precision::Fp32, 12);
     let (dbf, dfp) = (

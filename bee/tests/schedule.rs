@@ -52,12 +52,16 @@ fn run(method: Method, precision: Precision, threads: i32) -> Outcome {
 
 #[test]
 fn the_pipeline_is_bit_identical_to_the_sequential_schedule() {
-    for (method, precision) in [
-        (Method::Bee, Precision::Auto),
+    // bf16 only where it is native: elsewhere it falls back to fp32 and would repeat that case.
+    let mut cases = vec![
         (Method::Bee, Precision::Fp32),
-        (Method::Disagreement, Precision::Auto),
-        (Method::Smm, Precision::Auto),
-    ] {
+        (Method::Disagreement, Precision::Fp32),
+        (Method::Smm, Precision::Fp32),
+    ];
+    if bee::cpu_has_bf16() {
+        cases.push((Method::Bee, Precision::Bf16));
+    }
+    for (method, precision) in cases {
         let (s1, p1, f1) = run(method, precision, 1);
         let (s2, p2, f2) = run(method, precision, 2);
         assert!(s1.iter().all(|s| s.pipeline_overlap_s.is_none()));

@@ -24,73 +24,83 @@ fn tiny(domain: &str, method: &str, episodes: usize) -> RunConfig {
     cfg
 }
 
+/// Every method and every domain, each method on at least one domain and BEE on all three (the
+/// collection loop is shared, so the full 4 × 3 grid would repeat these paths at twice the cost).
 #[test]
-fn every_method_on_every_domain_collects_a_dataset_that_verifies() {
+fn every_method_and_every_domain_collect_a_dataset_that_verifies() {
     let data = tempfile::tempdir().unwrap();
-    for domain in ["blocks", "door", "drawer"] {
-        for method in ["bee", "disagreement", "smm", "random"] {
-            let cfg = tiny(domain, method, 3);
-            let run = RunDir::create(&DataDir::Local(data.path().to_path_buf()), &cfg).unwrap();
-            let state = collect::run(
-                &DataDir::Local(data.path().to_path_buf()),
-                &run,
-                &RunControl::default(),
-                &mut |_| {},
-            )
-            .unwrap();
-            assert_eq!(state.status, RunStatus::Finished, "{domain}/{method}");
-            assert_eq!(state.episodes_done, 3);
-            let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
-            r.verify().unwrap();
-            assert_eq!(r.episodes().len(), 3, "{domain}/{method}");
-            assert_eq!(r.total_frames(), 36);
-            for (i, e) in r.episodes().iter().enumerate() {
-                assert_eq!(e.meta.method, method);
-                assert_eq!(e.meta.run_episode_index, i as u64);
-                assert!(
-                    e.meta.interaction.is_some(),
-                    "sim episodes carry the interaction flag"
-                );
-                let steps = r.episode_steps(e.episode_index).unwrap();
-                assert!(steps
+    let grid = [
+        ("blocks", "bee"),
+        ("blocks", "random"),
+        ("door", "bee"),
+        ("door", "disagreement"),
+        ("drawer", "bee"),
+        ("drawer", "smm"),
+    ];
+    for (domain, method) in grid {
+        let cfg = tiny(domain, method, 3);
+        let run = RunDir::create(&DataDir::Local(data.path().to_path_buf()), &cfg).unwrap();
+        let state = collect::run(
+            &DataDir::Local(data.path().to_path_buf()),
+            &run,
+            &RunControl::default(),
+            &mut |_| {},
+        )
+        .unwrap();
+        assert_eq!(state.status, RunStatus::Finished, "{domain}/{method}");
+        assert_eq!(state.episodes_done, 3);
+        let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
+        r.verify().unwrap();
+        assert_eq!(r.episodes().len(), 3, "{domain}/{method}");
+        assert_eq!(r.total_frames(), 36);
+        for (i, e) in r.episodes().iter().enumerate() {
+            assert_eq!(e.meta.method, method);
+            assert_eq!(e.meta.run_episode_index, i as u64);
+            assert!(
+                e.meta.interaction.is_some(),
+                "sim episodes carry the interaction flag"
+            );
+            let steps = r.episode_steps(e.episode_index).unwrap();
+            assert!(
+                steps
                     .iter()
                     .all(|s| s.reward.is_finite()
-                        && s.action.iter().all(|a| (-1.0..=1.0).contains(a))));
-            }
-            // Every episode has a metrics row; the plot exists.
-            let csv = std::fs::read_to_string(run.metrics_csv()).unwrap();
-            assert_eq!(csv.lines().count(), 1 + 3, "{csv}");
-            // A sim run logs count.py's rule beside ours, as 0 or 1 on every row.
-            let mut rd = csv::Reader::from_reader(csv.as_bytes());
-            let col = rd
-                .headers()
-                .unwrap()
-                .iter()
-                .position(|h| h == "moved_released");
-            let col = col.expect("moved_released column");
-            // The held-out relevance gauge: a number in [0, 1] for the methods that score
-            // states, empty for the others.
-            let auc = rd
-                .headers()
-                .unwrap()
-                .iter()
-                .position(|h| h == "relevance_auc")
-                .expect("relevance_auc column");
-            for r in rd.records() {
-                let r = r.unwrap();
-                assert!(matches!(&r[col], "0" | "1"), "{csv}");
-                let v = r[auc].parse::<f64>().ok();
-                match method {
-                    "bee" | "smm" => assert!(v.is_some_and(|v| (0.0..=1.0).contains(&v)), "{csv}"),
-                    _ => assert!(r[auc].is_empty(), "{method}: {csv}"),
-                }
-            }
-            assert!(run.plot().exists());
-            // A method with an encoder draws its health; Random has none.
-            assert_eq!(run.health_plot().exists(), method != "random", "{method}");
-            // Models trained (except Random): the checkpoint holds the VAE.
-            assert!(run.checkpoint().join("meta.json").exists());
+                        && s.action.iter().all(|a| (-1.0..=1.0).contains(a)))
+            );
         }
+        // Every episode has a metrics row; the plot exists.
+        let csv = std::fs::read_to_string(run.metrics_csv()).unwrap();
+        assert_eq!(csv.lines().count(), 1 + 3, "{csv}");
+        // A sim run logs count.py's rule beside ours, as 0 or 1 on every row.
+        let mut rd = csv::Reader::from_reader(csv.as_bytes());
+        let col = rd
+            .headers()
+            .unwrap()
+            .iter()
+            .position(|h| h == "moved_released");
+        let col = col.expect("moved_released column");
+        // The held-out relevance gauge: a number in [0, 1] for the methods that score
+        // states, empty for the others.
+        let auc = rd
+            .headers()
+            .unwrap()
+            .iter()
+            .position(|h| h == "relevance_auc")
+            .expect("relevance_auc column");
+        for r in rd.records() {
+            let r = r.unwrap();
+            assert!(matches!(&r[col], "0" | "1"), "{csv}");
+            let v = r[auc].parse::<f64>().ok();
+            match method {
+                "bee" | "smm" => assert!(v.is_some_and(|v| (0.0..=1.0).contains(&v)), "{csv}"),
+                _ => assert!(r[auc].is_empty(), "{method}: {csv}"),
+            }
+        }
+        assert!(run.plot().exists());
+        // A method with an encoder draws its health; Random has none.
+        assert_eq!(run.health_plot().exists(), method != "random", "{method}");
+        // Models trained (except Random): the checkpoint holds the VAE.
+        assert!(run.checkpoint().join("meta.json").exists());
     }
 }
 

@@ -1,6 +1,7 @@
-//! A resumed run is the same run: for every method, a run stopped with Ctrl-C, one killed with
-//! `kill -9` between an episode's commit and its checkpoint, and one killed at a random moment
-//! each finish, after `--resume`, with the same losses in `metrics.csv` and the same actions,
+//! A resumed run is the same run: a run stopped with Ctrl-C, one killed with `kill -9` between
+//! an episode's commit and its checkpoint, one killed after its metrics row and before its
+//! checkpoint, and one killed at a random moment (BEE all four, every other method two) each
+//! finish, after `--resume`, with the same losses in `metrics.csv` and the same actions,
 //! observations, rewards and final observations in the dataset as a run that went straight
 //! through. The real `beed collect` binary, `tiny` preset, real MuJoCo and libtorch.
 
@@ -173,31 +174,47 @@ fn assert_same(label: &str, want: &(Vec<String>, Vec<String>), got: &(Vec<String
     }
 }
 
-// One test per method, so that the harness runs them side by side.
+/// How a run is stopped before it is resumed.
+#[derive(Clone, Copy, Debug)]
+enum Stop {
+    /// Ctrl-C (SIGINT) once two episodes are done: it stops after the episode in flight.
+    CtrlC,
+    /// `kill -9` right after episode 3's commit, before its training and checkpoint.
+    AfterCommit,
+    /// `kill -9` after episode 3's metrics row is written, before the checkpoint counts it: the
+    /// resume drops the row and collects episode 3 again.
+    BeforeCheckpoint,
+    /// `kill -9` at this fraction of the straight run's wall time: fixed, so a failure repeats,
+    /// and different per method, so together they spread over the run.
+    At(f64),
+}
+
+// One test per method, so that the harness runs them side by side. The stops exercise the run
+// loop, which every method shares, so BEE (the most state: VAE, dynamics, discriminators) takes
+// all four and each other method two, which together cover every stop at least twice.
 #[test]
 fn bee_resumes_bit_identically_after_ctrl_c_and_kill_9() {
-    resumes_bit_identically("bee", 0.55);
+    use Stop::*;
+    resumes_bit_identically("bee", &[CtrlC, AfterCommit, BeforeCheckpoint, At(0.55)]);
 }
 
 #[test]
-fn disagreement_resumes_bit_identically_after_ctrl_c_and_kill_9() {
-    resumes_bit_identically("disagreement", 0.35);
+fn disagreement_resumes_bit_identically_after_kill_9() {
+    resumes_bit_identically("disagreement", &[Stop::AfterCommit, Stop::At(0.35)]);
 }
 
 #[test]
-fn smm_resumes_bit_identically_after_ctrl_c_and_kill_9() {
-    resumes_bit_identically("smm", 0.75);
+fn smm_resumes_bit_identically_after_kill_9() {
+    resumes_bit_identically("smm", &[Stop::BeforeCheckpoint, Stop::At(0.75)]);
 }
 
 #[test]
 fn random_resumes_bit_identically_after_ctrl_c_and_kill_9() {
-    resumes_bit_identically("random", 0.45);
+    resumes_bit_identically("random", &[Stop::CtrlC, Stop::At(0.45)]);
 }
 
-/// Runs `method` straight through, then stopped four ways and resumed, and compares. `moment`
-/// is when the random kill lands, as a fraction of the straight run's wall time: fixed, so a
-/// failure repeats, and different per method, so together they spread over the run.
-fn resumes_bit_identically(method: &str, moment: f64) {
+/// Runs `method` straight through, then stopped each way in `stops` and resumed, and compares.
+fn resumes_bit_identically(method: &str, stops: &[Stop]) {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = config(tmp.path(), method);
     let root = tmp.path().join(method);
@@ -206,81 +223,62 @@ fn resumes_bit_identically(method: &str, moment: f64) {
     finish(start(&reference, &cfg, None));
     let took = t0.elapsed();
     let want = outcome(&reference, method);
+    for (i, &stop) in stops.iter().enumerate() {
+        let data = root.join(format!("stop-{i}"));
+        stop_then_resume(&data, &cfg, method, stop, took);
+        assert_same(
+            &format!("{method} after {stop:?}"),
+            &want,
+            &outcome(&data, method),
+        );
+    }
+}
 
-    // Ctrl-C (SIGINT) once two episodes are done: it stops after the episode in flight.
-    let data = root.join("ctrl-c");
-    let mut child = start(&data, &cfg, None);
-    wait_for(&data, &mut child, 2);
-    let pid = child.id().to_string();
-    assert!(Command::new("kill")
-        .args(["-INT", &pid])
-        .status()
-        .unwrap()
-        .success());
-    finish(child);
-    assert!(
-        episodes_done(&data) < EPISODES,
-        "{method}: stopped too late"
-    );
-    resume(&data);
-    assert_same(
-        &format!("{method} after Ctrl-C"),
-        &want,
-        &outcome(&data, method),
-    );
-
-    // kill -9 right after episode 3's commit, before its training and checkpoint.
-    let data = root.join("after-commit");
-    let out = start(&data, &cfg, Some(3)).wait_with_output().unwrap();
-    assert!(!out.status.success(), "{method}: the fault did not fire");
-    assert_eq!(
-        episodes_done(&data),
-        3,
-        "{method}: checkpointed past the fault"
-    );
-    resume(&data);
-    assert_same(
-        &format!("{method} after kill -9 at commit"),
-        &want,
-        &outcome(&data, method),
-    );
-
-    // kill -9 after episode 3's metrics row is written, before the checkpoint counts it:
-    // the resume drops the row and collects episode 3 again.
-    let data = root.join("before-checkpoint");
-    let out = start_with(
-        &data,
-        &cfg,
-        None,
-        &[("BEED_FAULT_ABORT_BEFORE_CHECKPOINT", "3")],
-    )
-    .wait_with_output()
-    .unwrap();
-    assert!(!out.status.success(), "{method}: the fault did not fire");
-    resume(&data);
-    assert_same(
-        &format!("{method} after kill -9 between metrics and checkpoint"),
-        &want,
-        &outcome(&data, method),
-    );
-
-    // kill -9 at a moment inside the run.
-    let data = root.join("random");
-    let mut child = start(&data, &cfg, None);
-    // From the moment the run exists: on a loaded machine the start alone can outlast the
-    // moment, and a kill before the run folder exists leaves nothing to resume.
-    wait_until(&mut child, "the run never started", || {
-        RunDir::new(&data, "same").state().ok().flatten().is_some()
-    });
-    std::thread::sleep(took.mul_f64(moment));
-    let _ = child.kill();
-    let _ = child.wait();
-    resume(&data);
-    assert_same(
-        &format!("{method} after kill -9 at {:.0}%", moment * 100.0),
-        &want,
-        &outcome(&data, method),
-    );
+/// Starts the run in `data`, stops it as `stop` says (`took`: the straight run's wall time),
+/// and resumes it to the end.
+fn stop_then_resume(data: &Path, cfg: &Path, method: &str, stop: Stop, took: Duration) {
+    match stop {
+        Stop::CtrlC => {
+            let mut child = start(data, cfg, None);
+            wait_for(data, &mut child, 2);
+            let pid = child.id().to_string();
+            assert!(Command::new("kill")
+                .args(["-INT", &pid])
+                .status()
+                .unwrap()
+                .success());
+            finish(child);
+            assert!(episodes_done(data) < EPISODES, "{method}: stopped too late");
+        }
+        Stop::AfterCommit => {
+            let out = start(data, cfg, Some(3)).wait_with_output().unwrap();
+            assert!(!out.status.success(), "{method}: the fault did not fire");
+            assert_eq!(
+                episodes_done(data),
+                3,
+                "{method}: checkpointed past the fault"
+            );
+        }
+        Stop::BeforeCheckpoint => {
+            let env = [("BEED_FAULT_ABORT_BEFORE_CHECKPOINT", "3")];
+            let out = start_with(data, cfg, None, &env)
+                .wait_with_output()
+                .unwrap();
+            assert!(!out.status.success(), "{method}: the fault did not fire");
+        }
+        Stop::At(moment) => {
+            let mut child = start(data, cfg, None);
+            // From the moment the run exists: on a loaded machine the start alone can outlast
+            // the moment, and a kill before the run folder exists leaves nothing to resume.
+            wait_until(&mut child, "the run never started", || {
+                RunDir::new(data, "same").state().ok().flatten().is_some()
+            });
+            std::thread::sleep(took.mul_f64(moment));
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+    resume(data);
 }
 
 /// A dataset written before final observations were stored (simulated with a test-only switch

@@ -16,14 +16,16 @@ use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
 fn quick_cfg() -> Sv2pConfig {
-    // The cpu preset with 2 → 5 frames and a 300-iteration schedule, for CI time.
+    // The cpu preset with 2 → 5 frames, batch 4 and a 250-iteration schedule, for CI time (300
+    // iterations at batch 8 took 107 s on a 2-core Zen and predicted no better: mse 0.0014).
     let mut c = Sv2pConfig::cpu(5);
     c.predict = 5;
-    c.iterations = 300;
-    c.phase1 = 150;
-    c.phase2 = 50;
-    c.anneal_end = 250;
+    c.iterations = 250;
+    c.phase1 = 125;
+    c.phase2 = 40;
+    c.anneal_end = 210;
     c.ss_k = 40.0;
+    c.batch = 4;
     c
 }
 
@@ -103,8 +105,8 @@ fn sv2p_predicts_action_driven_motion_far_better_than_copying_the_last_frame() {
     let idx: Vec<usize> = (0..hseqs.windows()).collect();
     let e = prediction_error(&model, &hseqs, &idx, Device::Cpu);
     eprintln!(
-        "trained {} iterations in {:.1}s: held-out mse {:.5} vs copy-last {:.5} over {} windows",
-        cfg.iterations, sh.seconds, e.model, e.copy_last, e.windows
+        "trained {} iterations in {:.1}s (training mse {:.5} → {:.5}): held-out mse {:.5} vs copy-last {:.5} over {} windows",
+        cfg.iterations, sh.seconds, sh.mse_first_last.0, sh.mse_first_last.1, e.model, e.copy_last, e.windows
     );
     assert!(
         e.copy_last > 1e-3,
@@ -195,7 +197,8 @@ fn foresight_with_the_trained_model_solves_the_easy_task_far_more_often_than_ran
         "{}foresight took {secs:.1}s",
         markdown(&[a.clone(), b.clone()])
     );
-    // Measured here: 3/8 and 5/8 (before the thread count was pinned), 4/8 after, vs 0/40. "Far more often"
+    // Measured here: 3/8 and 5/8 (before the thread count was pinned), 4/8 after, 7/8 with
+    // the 250-iteration batch-4 schedule, vs 0/40. "Far more often"
     // is a separation of the 95% intervals, not a fixed rate that one trial in eight can flip;
     // an untrained model solves none and fails it.
     assert!(
