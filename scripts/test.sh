@@ -22,7 +22,8 @@ phase "cargo test (the test binaries side by side: scripts/test_binaries.py)"
 # Unit and integration tests only: the examples are benchmarks and diagnostics (clippy above
 # type-checks them), and there are no doc tests, so linking eight more release binaries and
 # running ten empty rustdoc passes would only cost CI time. The same binaries as
-# `cargo test --release --locked --workspace --lib --bins --tests`, two at a time, the ones that
+# `cargo test --release --locked --workspace --tests` (libraries with unit tests and every
+# integration test; crates without unit tests say `test = false`), two at a time, the ones that
 # time real deadlines alone at the end.
 python3 scripts/test_binaries.py
 phase "pytest scripts/tests (the Ray launcher, on the release beed)"

@@ -26,7 +26,9 @@ SERIAL = {("crash", "schema"), ("panda", "daemon"), ("panda", "tests"), ("load",
 
 def build():
     """The test executables: [(name, path, package dir)], after building them."""
-    cmd = ["cargo", "test", "--release", "--locked", "--workspace", "--lib", "--bins", "--tests",
+    # --tests: the libraries and binaries whose manifests leave `test = true` (those with unit
+    # tests), and every integration test; not the examples, which clippy type-checks.
+    cmd = ["cargo", "test", "--release", "--locked", "--workspace", "--tests",
            "--no-run", "--message-format=json-render-diagnostics"]
     out = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)
     if out.returncode != 0:
