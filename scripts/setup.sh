@@ -4,14 +4,17 @@
 #   2. libmujoco from the pinned `mujoco` wheel, libtorch from the pinned `torch` wheel,
 #      checked against their sha256, unpacked into the dependency cache (outside the clone);
 #   3. with --test, a Python venv for the interop tests (cached too);
-#   4. with --bench, a Python venv for the benchmarks' peers in bench/ (cached too).
+#   4. with --bench, a Python venv for the benchmarks' peers in bench/ (cached too);
+#   5. with --interop, a Python venv for the opt-in interop checks of scripts/interop.sh.
 # Idempotent: a second run downloads nothing and takes seconds.
 #
-# Usage: scripts/setup.sh [--gpu] [--test] [--bench]
+# Usage: scripts/setup.sh [--gpu] [--test] [--bench] [--interop]
 #   --gpu   also install the full CUDA torch wheel with its dependencies (≈4.7 GB) and build against it
 #   --test  also create the test venv (pyarrow, mcap readers) used by the interop tests
 #   --bench also create the bench venv (full torch wheel ≈4.7 GB, mujoco, pyarrow, Pillow) that
 #           bench/python runs the benchmarks' Python peers in; CI never needs it
+#   --interop also create the interop venv (the same full torch wheel, d3rlpy, minari) that
+#           scripts/interop.sh runs its checks in; CI never needs it
 # Environment: BEED_CACHE (default ~/.cache/beed) is where everything fetched is kept.
 set -euo pipefail
 
@@ -20,12 +23,14 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 gpu=0
 want_test=0
 want_bench=0
+want_interop=0
 for arg in "$@"; do
   case "$arg" in
     --gpu) gpu=1 ;;
     --test) want_test=1 ;;
     --bench) want_bench=1 ;;
-    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
+    --interop) want_interop=1 ;;
+    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
     *) echo "setup: unknown option '$arg' (try --help)" >&2; exit 2 ;;
   esac
 done
@@ -193,30 +198,33 @@ if [ "$want_test" = 1 ] && [ -f "$root/scripts/test-requirements.txt" ]; then
   fi
 fi
 
-# ---- 5. bench venv -----------------------------------------------------------------------------
-# The wheels are downloaded into the wheel cache first and installed from there without an index,
-# so a rebuilt venv downloads nothing.
-if [ "$want_bench" = 1 ]; then
-  step "Python bench venv (the benchmarks' peers in bench/)"
-  venv="$cache/venv-bench"
-  req="$root/scripts/bench-requirements.txt"
+# ---- 5. bench and interop venvs --------------------------------------------------------------
+# pinned_venv NAME REQUIREMENTS LABEL: a venv in the cache with every package of REQUIREMENTS,
+# rebuilt only when that file changes. Wheels are downloaded into the wheel cache first and
+# installed from there without an index, so a rebuilt venv downloads nothing, and the bench and
+# interop venvs share one copy of the torch wheel and its CUDA dependencies. A pinned package
+# with no wheel (gym) is downloaded as its source and built once into the wheel cache.
+pinned_venv() {
+  local venv="$cache/$1" req="$2" label="$3" req_hash
+  step "Python $label venv"
   req_hash=$(sha256sum "$req" | cut -c1-16)
   if [ -f "$venv/.req-$req_hash" ]; then
     echo "    cached: $venv"
-  else
-    echo "    downloading the pinned wheels (about 5 GB the first time) into $wheels"
-    "$py" -m pip download --quiet --only-binary=:all: --no-deps --find-links "$wheels" \
-      -d "$wheels" -r "$req" \
-      || fail "downloading the bench wheels" "pip could not fetch them: check the network and pip's index settings."
-    rm -rf "$venv"
-    "$py" -m venv "$venv" || fail "creating the bench venv" "apt-get install python3-venv"
-    "$venv/bin/pip" install --quiet --no-index --no-deps --find-links "$wheels" -r "$req" \
-      || fail "installing the bench requirements" "see the pip error above; $req pins every package."
-    "$venv/bin/pip" check >/dev/null \
-      || fail "checking the bench venv" "a pin in $req conflicts with another: $("$venv/bin/pip" check 2>&1 | head -3)"
-    touch "$venv/.req-$req_hash"
+    return
   fi
-fi
+  echo "    downloading the pinned wheels (about 5 GB the first time) into $wheels"
+  "$py" -m pip wheel --quiet --prefer-binary --no-deps --find-links "$wheels" -w "$wheels" -r "$req" \
+    || fail "downloading the $label wheels" "pip could not fetch them: check the network and pip's index settings."
+  rm -rf "$venv"
+  "$py" -m venv "$venv" || fail "creating the $label venv" "apt-get install python3-venv"
+  "$venv/bin/pip" install --quiet --no-index --no-deps --find-links "$wheels" -r "$req" \
+    || fail "installing the $label requirements" "see the pip error above; $req pins every package."
+  "$venv/bin/pip" check >/dev/null \
+    || fail "checking the $label venv" "a pin in $req conflicts with another: $("$venv/bin/pip" check 2>&1 | head -3)"
+  touch "$venv/.req-$req_hash"
+}
+[ "$want_bench" = 1 ] && pinned_venv venv-bench "$root/scripts/bench-requirements.txt" "bench (the benchmarks' peers in bench/)"
+[ "$want_interop" = 1 ] && pinned_venv venv-interop "$root/scripts/interop-requirements.txt" "interop (d3rlpy on a Minari export)"
 
 step "done"
 echo "    dependency cache: $cache ($(du -sh "$cache" 2>/dev/null | cut -f1))"
