@@ -13,8 +13,9 @@
 #   --test  also create the test venv (pyarrow, mcap readers) used by the interop tests
 #   --bench also create the bench venv (full torch wheel ≈4.7 GB, mujoco, pyarrow, Pillow) that
 #           bench/python runs the benchmarks' Python peers in; CI never needs it
-#   --interop also create the interop venv (the same full torch wheel, d3rlpy, minari) that
-#           scripts/interop.sh runs its checks in; CI never needs it
+#   --interop also create the interop venvs that scripts/interop.sh runs its checks in: d3rlpy
+#           and minari on the same full torch wheel, and lerobot 0.4.4 on torch 2.10 (about
+#           5 GB more); CI never needs them
 # Environment: BEED_CACHE (default ~/.cache/beed) is where everything fetched is kept.
 set -euo pipefail
 
@@ -224,7 +225,10 @@ pinned_venv() {
   touch "$venv/.req-$req_hash"
 }
 [ "$want_bench" = 1 ] && pinned_venv venv-bench "$root/scripts/bench-requirements.txt" "bench (the benchmarks' peers in bench/)"
-[ "$want_interop" = 1 ] && pinned_venv venv-interop "$root/scripts/interop-requirements.txt" "interop (d3rlpy on a Minari export)"
+if [ "$want_interop" = 1 ]; then
+  pinned_venv venv-interop "$root/scripts/interop-requirements.txt" "interop (d3rlpy on a Minari export)"
+  pinned_venv venv-lerobot "$root/scripts/lerobot-requirements.txt" "LeRobot (its dataset tools on beed versions)"
+fi
 
 step "done"
 echo "    dependency cache: $cache ($(du -sh "$cache" 2>/dev/null | cut -f1))"
