@@ -62,6 +62,7 @@ step "checking Debian packages"
 missing=()
 apt_wanted="$APT_PACKAGES"
 [ "$want_test" = 1 ] && apt_wanted="$apt_wanted $APT_TEST_PACKAGES"
+[ "$want_interop" = 1 ] && apt_wanted="$apt_wanted $APT_INTEROP_PACKAGES"
 for p in $apt_wanted; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
