@@ -34,7 +34,7 @@ try:
     import pyarrow.parquet as pq
 except ImportError as e:
     sys.exit(f"to_minari: {e}: this Python ({sys.executable}) lacks the exporter's packages; "
-             "install numpy, pyarrow, Pillow, gymnasium and minari==0.5.3, or use the test venv "
+             "install numpy, pyarrow, Pillow, gymnasium and minari==0.5.4, or use the test venv "
              "of scripts/setup.sh --test")
 
 
@@ -144,7 +144,7 @@ def export(root, out, dataset_id=None):
         from minari.data_collector import EpisodeBuffer
     except ImportError as e:
         raise ExportError(f"{e}: this Python ({sys.executable}) lacks minari; install "
-                          "minari==0.5.3 and gymnasium, or use the test venv of "
+                          "minari==0.5.4 and gymnasium, or use the test venv of "
                           "scripts/setup.sh --test")
     obs_space, act_space = spaces(spec)
     buffers = [EpisodeBuffer(id=e["id"], seed=e["seed"], observations=e["observations"],
