@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
-"""Manual check, not run in CI (lerobot needs Python >= 3.12 and several GB): LeRobot's own
+"""Manual check, not run in CI (lerobot needs the full torch wheel, several GB): LeRobot's own
 loader opens a version folder, e.g. one that `beed pull s3://bucket/prefix NAME DIR` fetched.
 
-    python3.12 -m venv /tmp/lr && /tmp/lr/bin/pip install lerobot==0.4.4
-    /tmp/lr/bin/python scripts/lerobot_load_check.py DIR NAME
+    scripts/setup.sh --interop     # the pinned LeRobot venv (lerobot 0.4.4, Python 3.11)
+    ~/.cache/beed/venv-lerobot/bin/python scripts/lerobot_load_check.py DIR NAME
 """
 import os
 import sys
