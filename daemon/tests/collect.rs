@@ -24,11 +24,17 @@ fn tiny(domain: &str, method: &str, episodes: usize) -> RunConfig {
     cfg
 }
 
+/// Runs `run` to its end with no stop requested and no event handler.
+fn run_to_end(dir: &DataDir, run: &RunDir) -> daemon::runs::RunState {
+    collect::run(dir, run, &RunControl::default(), &mut |_| {}).unwrap()
+}
+
 /// Every method and every domain, each method on at least one domain and BEE on all three (the
 /// collection loop is shared, so the full 4 × 3 grid would repeat these paths at twice the cost).
 #[test]
 fn every_method_and_every_domain_collect_a_dataset_that_verifies() {
     let data = tempfile::tempdir().unwrap();
+    let dir = DataDir::Local(data.path().to_path_buf());
     let grid = [
         ("blocks", "bee"),
         ("blocks", "random"),
@@ -39,14 +45,8 @@ fn every_method_and_every_domain_collect_a_dataset_that_verifies() {
     ];
     for (domain, method) in grid {
         let cfg = tiny(domain, method, 3);
-        let run = RunDir::create(&DataDir::Local(data.path().to_path_buf()), &cfg).unwrap();
-        let state = collect::run(
-            &DataDir::Local(data.path().to_path_buf()),
-            &run,
-            &RunControl::default(),
-            &mut |_| {},
-        )
-        .unwrap();
+        let run = RunDir::create(&dir, &cfg).unwrap();
+        let state = run_to_end(&dir, &run);
         assert_eq!(state.status, RunStatus::Finished, "{domain}/{method}");
         assert_eq!(state.episodes_done, 3);
         let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
@@ -214,7 +214,7 @@ fn generated_runs_hold_out_the_next_states_of_the_example_stream() {
     let dir = DataDir::Local(data.path().to_path_buf());
     let cfg = tiny("door", "random", 1);
     let run = RunDir::create(&dir, &cfg).unwrap();
-    collect::run(&dir, &run, &RunControl::default(), &mut |_| {}).unwrap();
+    run_to_end(&dir, &run);
     let (train, held) = (run.examples(), run.held_out_examples());
     let pngs = |d: &std::path::Path| std::fs::read_dir(d).unwrap().count();
     assert_eq!((pngs(&train), pngs(&held)), (6, 20));
@@ -257,13 +257,7 @@ fn a_stopped_run_commits_what_is_complete_and_resumes() {
         2,
         "the stop cut a version with both episodes"
     );
-    let state = collect::run(
-        &DataDir::Local(data.path().to_path_buf()),
-        &run,
-        &RunControl::default(),
-        &mut |_| {},
-    )
-    .unwrap();
+    let state = run_to_end(&DataDir::Local(data.path().to_path_buf()), &run);
     assert_eq!(state.status, RunStatus::Finished);
     let r = DatasetReader::open(data.path(), &cfg.dataset, VersionSel::Current).unwrap();
     let idx = r.run_episode_indices();
