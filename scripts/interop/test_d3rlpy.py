@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import numpy as np
+from beed_data import collect
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 BEED = os.environ.get("BEED_BIN", os.path.join(ROOT, "target", "release", "beed"))
@@ -14,15 +15,12 @@ EPISODES, LENGTH = 8, 20
 
 
 def beed(*args):
-    subprocess.run([BEED, *args], check=True, env=dict(os.environ, MUJOCO_GL="egl"),
-                   stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    subprocess.run([BEED, *args], check=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
 def test_iql_trains_from_a_minari_export_and_its_losses_fall(tmp_path):
     data, out = tmp_path / "data", tmp_path / "minari"
-    beed("collect", "--data-dir", str(data), "--domain", "drawer", "--preset", "tiny",
-         "--method", "random", "--episodes", str(EPISODES), "--episode-length", str(LENGTH),
-         "--examples", "2", "--dataset", "dx", "--run-id", "dx", "--seed", "3")
+    collect(BEED, data, "dx", EPISODES, LENGTH, 3)
     # The exporter runs in this venv's Python, which has minari and pyarrow too.
     beed("export", "minari", str(data), "dx", str(out), "--python", sys.executable)
 

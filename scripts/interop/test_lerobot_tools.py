@@ -3,28 +3,16 @@
 loads in LeRobotDataset with the episodes, frames, actions and images it should have. Runs in the LeRobot
 venv of scripts/interop.sh (lerobot needs torch < 2.11, so it cannot share d3rlpy's venv).
 Needs the release `beed` (cargo build --release) or $BEED_BIN."""
-import glob
 import os
-import subprocess
 
 import numpy as np
+from beed_data import collect
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 BEED = os.environ.get("BEED_BIN", os.path.join(ROOT, "target", "release", "beed"))
 LENGTH = 7
-
-
-def collect(data, name, episodes, seed):
-    """A fresh random drawer dataset; returns its newest version folder."""
-    subprocess.run(
-        [BEED, "collect", "--data-dir", str(data), "--domain", "drawer", "--preset", "tiny",
-         "--method", "random", "--episodes", str(episodes), "--episode-length", str(LENGTH),
-         "--examples", "2", "--dataset", name, "--run-id", name, "--seed", str(seed)],
-        check=True, env=dict(os.environ, MUJOCO_GL="egl"),
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    return sorted(glob.glob(str(data / "datasets" / name / "versions" / "v*")))[-1]
 
 
 def actions(ds):
@@ -42,8 +30,8 @@ def test_merge_split_and_delete_give_datasets_lerobot_loads(tmp_path):
     from lerobot.datasets.dataset_tools import delete_episodes, merge_datasets, split_dataset
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    a = LeRobotDataset("beed/a", root=collect(tmp_path / "data", "a", 3, 1))
-    b = LeRobotDataset("beed/b", root=collect(tmp_path / "data", "b", 2, 2))
+    a = LeRobotDataset("beed/a", root=collect(BEED, tmp_path / "data", "a", 3, LENGTH, 1))
+    b = LeRobotDataset("beed/b", root=collect(BEED, tmp_path / "data", "b", 2, LENGTH, 2))
     acts_a, acts_b = actions(a), actions(b)
     assert [len(x) for x in acts_a] == [LENGTH] * 3
 

@@ -12,13 +12,13 @@ loads libavutil and friends from it). Frames are 64×64: the sim renders only th
 import csv
 import glob
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 import numpy as np  # noqa: E402
+from beed_data import collect  # noqa: E402
 from lerobot.datasets.dataset_tools import convert_image_to_video_dataset  # noqa: E402
 from lerobot.datasets.lerobot_dataset import LeRobotDataset  # noqa: E402
 from lerobot.datasets.video_utils import get_safe_default_codec  # noqa: E402
@@ -38,13 +38,7 @@ def size(root, sub):
 
 def main():
     beed, work, out_csv = sys.argv[1], Path(sys.argv[2]), sys.argv[3]
-    subprocess.run(
-        [beed, "collect", "--data-dir", str(work / "data"), "--domain", "drawer", "--preset", "tiny",
-         "--method", "random", "--episodes", str(EPISODES), "--episode-length", str(LENGTH),
-         "--examples", "2", "--dataset", "v", "--run-id", "v", "--seed", "1"],
-        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-        env=dict(os.environ, MUJOCO_GL="egl"))
-    root = sorted(glob.glob(str(work / "data" / "datasets" / "v" / "versions" / "v*")))[-1]
+    root = collect(beed, work / "data", "v", EPISODES, LENGTH, 1)
     ds = LeRobotDataset("beed/v", root=root)
     frames = [ds[i]["observation.image"].numpy() for i in range(len(ds))]
     print(f"default video backend: {get_safe_default_codec()}; PNG frames in Parquet: "
