@@ -14,8 +14,8 @@
 #   --bench also create the bench venv (full torch wheel ≈4.7 GB, mujoco, pyarrow, Pillow) that
 #           bench/python runs the benchmarks' Python peers in; CI never needs it
 #   --interop also create the interop venvs that scripts/interop.sh runs its checks in: d3rlpy
-#           and minari on the same full torch wheel, and lerobot 0.4.4 on torch 2.10 (about
-#           5 GB more); CI never needs them
+#           and minari on the same full torch wheel, and lerobot 0.7.1 on a Python >= 3.12
+#           (found on PATH or in pyenv; about 5 GB more); CI never needs them
 # Environment: BEED_CACHE (default ~/.cache/beed) is where everything fetched is kept.
 set -euo pipefail
 
@@ -207,28 +207,45 @@ fi
 # interop venvs share one copy of the torch wheel and its CUDA dependencies. A pinned package
 # with no wheel (gym) is downloaded as its source and built once into the wheel cache.
 pinned_venv() {
-  local venv="$cache/$1" req="$2" label="$3" req_hash
+  local venv="$cache/$1" req="$2" label="$3" python="${4:-$py}" req_hash
   step "Python $label venv"
   req_hash=$(sha256sum "$req" | cut -c1-16)
   if [ -f "$venv/.req-$req_hash" ]; then
     echo "    cached: $venv"
     return
   fi
-  echo "    downloading the pinned wheels (about 5 GB the first time) into $wheels"
-  "$py" -m pip wheel --quiet --prefer-binary --no-deps --find-links "$wheels" -w "$wheels" -r "$req" \
-    || fail "downloading the $label wheels" "pip could not fetch them: check the network and pip's index settings."
   rm -rf "$venv"
-  "$py" -m venv "$venv" || fail "creating the $label venv" "apt-get install python3-venv"
+  "$python" -m venv "$venv" || fail "creating the $label venv" "apt-get install python3-venv"
+  # The venv's own pip downloads, so the wheels match its Python.
+  echo "    downloading the pinned wheels (about 5 GB the first time) into $wheels"
+  "$venv/bin/pip" wheel --quiet --prefer-binary --no-deps --find-links "$wheels" -w "$wheels" -r "$req" \
+    || fail "downloading the $label wheels" "pip could not fetch them: check the network and pip's index settings."
   "$venv/bin/pip" install --quiet --no-index --no-deps --find-links "$wheels" -r "$req" \
     || fail "installing the $label requirements" "see the pip error above; $req pins every package."
   "$venv/bin/pip" check >/dev/null \
     || fail "checking the $label venv" "a pin in $req conflicts with another: $("$venv/bin/pip" check 2>&1 | head -3)"
   touch "$venv/.req-$req_hash"
 }
+
+# A Python >= 3.12 for LeRobot (0.5 and later need it; Debian 12's python3 is 3.11):
+# BEED_LEROBOT_PYTHON, else python3.13 or python3.12 on PATH, else a pyenv-installed one.
+python312() {
+  local c
+  for c in "${BEED_LEROBOT_PYTHON:-}" python3.13 python3.12 \
+      "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.13*/bin/python3 "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.12*/bin/python3; do
+    [ -n "$c" ] && "$c" -c 'import sys, venv, ensurepip; assert sys.version_info >= (3, 12)' 2>/dev/null \
+      && { echo "$c"; return 0; }
+  done
+  return 1
+}
 [ "$want_bench" = 1 ] && pinned_venv venv-bench "$root/scripts/bench-requirements.txt" "bench (the benchmarks' peers in bench/)"
 if [ "$want_interop" = 1 ]; then
   pinned_venv venv-interop "$root/scripts/interop-requirements.txt" "interop (d3rlpy on a Minari export)"
-  pinned_venv venv-lerobot "$root/scripts/lerobot-requirements.txt" "LeRobot (its dataset tools on beed versions)"
+  py312=$(python312) || fail "finding Python >= 3.12 for LeRobot" \
+    "LeRobot 0.7 needs Python 3.12 or later, and this machine has none on PATH." \
+    "Debian 13 / Ubuntu 24.04: apt-get install python3 python3-venv. Debian 12: pyenv install 3.12 (or uv python install 3.12), then run this again, or set BEED_LEROBOT_PYTHON=/path/to/python3.12."
+  echo "    LeRobot's Python: $py312 ($("$py312" --version 2>&1))"
+  pinned_venv venv-lerobot "$root/scripts/lerobot-requirements.txt" "LeRobot (video, its dataset tools on beed versions)" "$py312"
 fi
 
 step "done"

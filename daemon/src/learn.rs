@@ -78,7 +78,8 @@ fn learn(
         data.open_writer(
             &cfg.dataset,
             spec,
-            WriterInfo::new("beed-learn", env!("CARGO_PKG_VERSION")),
+            WriterInfo::new("beed-learn", env!("CARGO_PKG_VERSION"))
+                .with_video(cfg.video.codec(cfg.robot.is_some())),
         )
     })?;
     let snaps = data.snapshots(&cfg.run_id)?;

@@ -286,6 +286,11 @@ fn a_tiny_bee_run_on_the_fake_robot_commits_a_dataset_that_verifies() {
     assert_eq!(r.episodes().len(), 3);
     assert_eq!(r.total_frames(), 300);
     assert_eq!(r.spec().fps, 10);
+    assert_eq!(
+        r.video(),
+        Some(schema::VideoCodec::H264),
+        "a robot's camera is stored as video unless the config says video = \"off\""
+    );
     let mut clipped_somewhere = false;
     for e in r.episodes() {
         assert_eq!(e.meta.interaction, None);

@@ -56,6 +56,10 @@ pub enum Error {
         /// What the file has.
         actual: String,
     },
+    /// An external program the dataset needs (ffmpeg for video) is missing or failed; the
+    /// message says what to install or set.
+    #[error("{0}")]
+    Tool(String),
     /// A file the manifest (or the layout) requires is not there.
     #[error("{}: missing file", path.display())]
     Missing {

@@ -7,6 +7,7 @@ use crate::error::{Error, Result};
 use crate::mcap::RawEpisode;
 use crate::spec::EnvSpec;
 use crate::stats::FeatureStats;
+use crate::video::VideoCodec;
 use arrow_array::{
     ArrayRef, BinaryArray, BooleanArray, FixedSizeListArray, Float32Array, Int64Array, RecordBatch,
     StringArray, StructArray,
@@ -126,9 +127,17 @@ pub(crate) fn item_field() -> Arc<Field> {
     Arc::new(Field::new("item", DataType::Float32, true))
 }
 
+/// The columns of the data files: every feature, less the camera when it is stored as video.
+pub(crate) fn data_features(spec: &EnvSpec, video: Option<VideoCodec>) -> Vec<Feature> {
+    features(spec)
+        .into_iter()
+        .filter(|f| !(video.is_some() && f.kind == Kind::Image))
+        .collect()
+}
+
 /// The Arrow schema of the data files, with the `huggingface` features metadata.
-pub(crate) fn data_schema(spec: &EnvSpec) -> SchemaRef {
-    arrow_schema(features(spec))
+pub(crate) fn data_schema(spec: &EnvSpec, video: Option<VideoCodec>) -> SchemaRef {
+    arrow_schema(data_features(spec, video))
 }
 
 /// An Arrow schema of nullable columns for `features`, with the `huggingface` features metadata
@@ -166,12 +175,25 @@ pub(crate) fn arrow_schema(features: Vec<Feature>) -> SchemaRef {
 }
 
 /// `meta/info.json` for a version with the given totals.
-pub(crate) fn info_json(spec: &EnvSpec, episodes: u64, frames: u64, tasks: u64) -> Value {
+pub(crate) fn info_json(
+    spec: &EnvSpec,
+    video: Option<VideoCodec>,
+    episodes: u64,
+    frames: u64,
+    tasks: u64,
+) -> Value {
     let mut feats = serde_json::Map::new();
     for f in features(spec) {
         let v = match &f.kind {
             Kind::Image => {
-                json!({"dtype": "image", "shape": [spec.image.height, spec.image.width, spec.image.channels], "names": ["height", "width", "channels"]})
+                let shape = [spec.image.height, spec.image.width, spec.image.channels];
+                let names = ["height", "width", "channels"];
+                match video {
+                    None => json!({"dtype": "image", "shape": shape, "names": names}),
+                    Some(c) => {
+                        json!({"dtype": "video", "shape": shape, "names": names, "info": c.info(spec)})
+                    }
+                }
             }
             Kind::Vector(n) => json!({"dtype": "float32", "shape": [n.len()], "names": n}),
             Kind::F32 => json!({"dtype": "float32", "shape": [1], "names": null}),
@@ -192,7 +214,7 @@ pub(crate) fn info_json(spec: &EnvSpec, episodes: u64, frames: u64, tasks: u64) 
         "fps": spec.fps,
         "splits": {"train": format!("0:{episodes}")},
         "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
-        "video_path": null,
+        "video_path": video.map(|_| crate::video::VIDEO_PATH),
         "features": feats,
     })
 }
@@ -227,12 +249,36 @@ pub struct EpisodeInfo {
     pub meta: EpisodeMeta,
     /// Per-episode feature stats, by feature key.
     pub stats: BTreeMap<String, FeatureStats>,
+    /// Where its camera frames are, when the dataset stores them as video.
+    pub video: Option<VideoSpan>,
 }
 
-/// The columns of one episode for a data file, and its per-episode stats.
+/// An episode's frames inside a video file (LeRobot's `videos/<key>/…` episode columns).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VideoSpan {
+    /// Video file chunk.
+    pub chunk: u64,
+    /// Video file index within the chunk.
+    pub file: u64,
+    /// Time of its first frame in the file, s (frame number × 1 / fps).
+    pub from_timestamp: f64,
+    /// Time one frame past its last frame, s.
+    pub to_timestamp: f64,
+}
+
+impl VideoSpan {
+    /// The file's frame number of the episode's first frame.
+    pub fn first_frame(&self, fps: u32) -> u64 {
+        (self.from_timestamp * fps as f64).round() as u64
+    }
+}
+
+/// The columns of one episode for a data file, the bytes of its PNG frames (0 when the camera
+/// is video), and its per-episode stats (the camera's included either way).
 pub(crate) fn episode_batch(
     schema: &SchemaRef,
     spec: &EnvSpec,
+    video: bool,
     raw: &RawEpisode,
     info: &EpisodeInfo,
 ) -> Result<(RecordBatch, usize, BTreeMap<String, FeatureStats>)> {
@@ -244,6 +290,14 @@ pub(crate) fn episode_batch(
     let f64s = |it: &mut dyn Iterator<Item = f32>| it.map(f64::from).collect::<Vec<_>>();
     for f in features(spec) {
         let col: ArrayRef = match (&f.kind, f.key.as_str()) {
+            (Kind::Image, _) if video => {
+                let mut all = Vec::with_capacity(n * spec.image_len());
+                for s in steps {
+                    all.extend_from_slice(&s.image);
+                }
+                stats.insert(f.key.clone(), FeatureStats::of_images(&all, n as u64));
+                continue;
+            }
             (Kind::Image, _) => {
                 let mut pngs = Vec::with_capacity(n);
                 let mut all = Vec::with_capacity(n * spec.image_len());

@@ -29,6 +29,7 @@ pub mod stats;
 pub mod store;
 mod tables;
 pub mod verify;
+pub mod video;
 pub mod writer;
 
 // The commit protocol's modules, at the paths the crate and its users know them by.
@@ -38,13 +39,14 @@ pub use log::{layout, published, retention};
 pub use claim::DEFAULT_LEASE;
 pub use episode::{Episode, EpisodeMeta, FinalObservation, PolicyRef, Step};
 pub use error::{Error, Result};
-pub use lerobot::EpisodeInfo;
+pub use lerobot::{EpisodeInfo, VideoSpan};
 pub use manifest::{FileEntry, Manifest, Provenance, VersionId};
 pub use mcap::{CommitStamp, McapImage, RawEpisode};
 pub use reader::{DatasetReader, VersionSel, Window};
 pub use recover::ABANDONED_AFTER;
 pub use snapshot::{SnapshotId, SnapshotStatus, Snapshots};
 pub use spec::{EnvSpec, FeatureSpec, ImageSpec};
+pub use video::VideoCodec;
 pub use writer::{CommitInfo, CutInfo, Dataset, Writer, WriterInfo};
 
 /// Semver of the on-disk format this build writes; it reads any version with the same major.
@@ -52,13 +54,15 @@ pub use writer::{CommitInfo, CutInfo, Dataset, Writer, WriterInfo};
 /// 1.2 assigns `episode_index` at the cut: raw MCAP files carry a commit stamp instead.
 /// 1.3 names the model snapshot that acted in each episode (`policy_run`, `policy_seq`,
 /// `policy_sha256` in the MCAP metadata and the episodes table).
-pub const SCHEMA_VERSION: &str = "1.3.0";
+/// 1.4 may store the camera as video (`videos/`, a dataset's `video` option); a version
+/// without video is unchanged.
+pub const SCHEMA_VERSION: &str = "1.4.0";
 
 /// Major version of [`SCHEMA_VERSION`].
 pub const SCHEMA_MAJOR: u64 = 1;
 
 /// Minor version of [`SCHEMA_VERSION`].
-pub const SCHEMA_MINOR: u64 = 3;
+pub const SCHEMA_MINOR: u64 = 4;
 
 /// True when `found` (a semver already checked by [`check_schema_version`]) has this build's
 /// major and a higher minor: written by a newer build that only added optional data.
@@ -97,7 +101,8 @@ mod tests {
         assert!(!is_newer_minor("1.0.0"));
         assert!(!is_newer_minor("1.1.0"));
         assert!(!is_newer_minor("1.2.0"));
-        assert!(is_newer_minor("1.4.0"));
+        assert!(!is_newer_minor("1.3.0"));
+        assert!(is_newer_minor("1.5.0"));
         assert!(!is_newer_minor("2.5.0"));
     }
 }

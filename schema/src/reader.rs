@@ -86,6 +86,8 @@ pub struct DatasetReader {
     vdir: PathBuf,
     manifest: Manifest,
     spec: EnvSpec,
+    /// The camera's video codec (`None`: PNG frames in the data files).
+    video: Option<crate::VideoCodec>,
     episodes: Vec<EpisodeInfo>,
     tasks: Vec<String>,
     /// Per data file: the first episode it holds, and its cached Parquet metadata.
@@ -189,6 +191,13 @@ impl DatasetReader {
             .map_err(|e| Error::corrupt(&beed_path, e))?;
         let spec: EnvSpec = serde_json::from_value(beed["env_spec"].clone())
             .map_err(|e| Error::corrupt(&beed_path, e))?;
+        let video = match beed.get("video") {
+            None => None,
+            Some(v) => Some(
+                serde_json::from_value(v["codec"].clone())
+                    .map_err(|e| Error::corrupt(&beed_path, format!("video.codec: {e}")))?,
+            ),
+        };
         let fetch = |rel: &str| fsutil::read(&vdir.join(rel));
         let label = |rel: &str| vdir.join(rel);
         let p = crate::published::load(&fetch, &label, manifest)?;
@@ -197,6 +206,7 @@ impl DatasetReader {
             vdir,
             manifest: p.manifest,
             spec,
+            video,
             episodes: p.rows,
             tasks: p.tasks,
             files: Mutex::new(HashMap::new()),
@@ -328,7 +338,37 @@ impl DatasetReader {
         })
     }
 
-    /// Steps `start..start+len` of an episode, decoded (PNG included) from its row group only.
+    /// The camera's video codec, when the version stores it as video.
+    pub fn video(&self) -> Option<crate::VideoCodec> {
+        self.video
+    }
+
+    /// Frames `start..start+len` of a video episode, decoded from its video file.
+    fn video_frames(&self, ep: &EpisodeInfo, start: u64, len: usize) -> Result<Vec<u8>> {
+        let span = ep.video.ok_or_else(|| {
+            Error::corrupt(
+                self.vdir.join(lerobot::EPISODES_PATH),
+                format!("episode {} has no video columns", ep.episode_index),
+            )
+        })?;
+        let rel = crate::video::file_path(span.chunk * lerobot::CHUNKS_SIZE + span.file);
+        if self.manifest.file(&rel).is_none() {
+            return Err(Error::corrupt(
+                self.vdir.join("manifest.json"),
+                format!("does not list {rel}"),
+            ));
+        }
+        let path = self.vdir.join(&rel);
+        crate::video::decode(
+            &path,
+            &self.spec,
+            span.first_frame(self.spec.fps) + start,
+            len,
+        )
+    }
+
+    /// Steps `start..start+len` of an episode, decoded (PNG or video included) from its row
+    /// group only.
     pub fn window(&self, episode: u64, start: u64, len: usize) -> Result<Window> {
         let ep = self.episode(episode)?;
         if len == 0 || start + len as u64 > ep.length {
@@ -393,72 +433,19 @@ impl DatasetReader {
             index: Vec::new(),
             extras: BTreeMap::new(),
         };
+        if self.video.is_some() {
+            w.images = self.video_frames(ep, start, len)?;
+        }
         for batch in reader {
             let batch = batch.map_err(|e| pq(&e))?;
             let c = Cols {
                 path: &path,
                 batch: &batch,
             };
-            let img = c.get::<StructArray>(IMAGE_KEY)?;
-            let bytes = img
-                .column_by_name("bytes")
-                .and_then(|a| a.as_any().downcast_ref::<BinaryArray>())
-                .ok_or_else(|| Error::corrupt(&path, "image column has no binary `bytes` field"))?;
-            for i in 0..bytes.len() {
-                let (px, iw, ih) = crate::image::decode_png(bytes.value(i)).map_err(|e| {
-                    Error::corrupt(
-                        &path,
-                        format!(
-                            "episode {episode} frame {}: {e}",
-                            start as usize + w.index.len() + i
-                        ),
-                    )
-                })?;
-                if iw != self.spec.image.width || ih != self.spec.image.height {
-                    return Err(Error::corrupt(
-                        &path,
-                        format!(
-                            "image is {iw}x{ih}, the spec says {}x{}",
-                            self.spec.image.width, self.spec.image.height
-                        ),
-                    ));
-                }
-                w.images.extend_from_slice(&px);
+            if self.video.is_none() {
+                png_frames(&c, &self.spec, &path, episode, start, &mut w)?;
             }
-            let vec = |key: &str, out: &mut Vec<f32>| -> Result<()> {
-                let a = c.get::<FixedSizeListArray>(key)?;
-                let v = a
-                    .values()
-                    .as_any()
-                    .downcast_ref::<Float32Array>()
-                    .ok_or_else(|| Error::corrupt(&path, format!("{key} is not float32")))?;
-                let d = a.value_length() as usize;
-                out.extend_from_slice(&v.values()[a.offset() * d..(a.offset() + a.len()) * d]);
-                Ok(())
-            };
-            vec("observation.state", &mut w.state)?;
-            vec("action", &mut w.action)?;
-            if !self.spec.env_state_names.is_empty() {
-                vec("observation.environment_state", &mut w.env_state)?;
-            }
-            for f in &self.spec.extras {
-                vec(&f.key, w.extras.entry(f.key.clone()).or_default())?;
-            }
-            w.reward
-                .extend_from_slice(c.get::<Float32Array>("next.reward")?.values());
-            w.timestamp
-                .extend_from_slice(c.get::<Float32Array>("timestamp")?.values());
-            w.done.extend(
-                c.get::<BooleanArray>("next.done")?
-                    .iter()
-                    .map(|b| b.unwrap_or(false)),
-            );
-            w.index.extend(
-                c.get::<Int64Array>("index")?
-                    .values()
-                    .iter()
-                    .map(|i| *i as u64),
-            );
+            read_columns(&c, &self.spec, &path, &mut w)?;
         }
         let expect: Vec<u64> =
             (ep.from_index + start..ep.from_index + start + len as u64).collect();
@@ -474,4 +461,81 @@ impl DatasetReader {
         }
         Ok(w)
     }
+}
+
+/// Appends the non-image columns of one data batch to window `w`.
+fn read_columns(c: &Cols, spec: &EnvSpec, path: &Path, w: &mut Window) -> Result<()> {
+    let vec = |key: &str, out: &mut Vec<f32>| -> Result<()> {
+        let a = c.get::<FixedSizeListArray>(key)?;
+        let v = a
+            .values()
+            .as_any()
+            .downcast_ref::<Float32Array>()
+            .ok_or_else(|| Error::corrupt(path, format!("{key} is not float32")))?;
+        let d = a.value_length() as usize;
+        out.extend_from_slice(&v.values()[a.offset() * d..(a.offset() + a.len()) * d]);
+        Ok(())
+    };
+    vec("observation.state", &mut w.state)?;
+    vec("action", &mut w.action)?;
+    if !spec.env_state_names.is_empty() {
+        vec("observation.environment_state", &mut w.env_state)?;
+    }
+    for f in &spec.extras {
+        vec(&f.key, w.extras.entry(f.key.clone()).or_default())?;
+    }
+    w.reward
+        .extend_from_slice(c.get::<Float32Array>("next.reward")?.values());
+    w.timestamp
+        .extend_from_slice(c.get::<Float32Array>("timestamp")?.values());
+    w.done.extend(
+        c.get::<BooleanArray>("next.done")?
+            .iter()
+            .map(|b| b.unwrap_or(false)),
+    );
+    w.index.extend(
+        c.get::<Int64Array>("index")?
+            .values()
+            .iter()
+            .map(|i| *i as u64),
+    );
+    Ok(())
+}
+
+/// Decodes the PNG frames of one data batch into window `w`.
+fn png_frames(
+    c: &Cols,
+    spec: &EnvSpec,
+    path: &Path,
+    episode: u64,
+    start: u64,
+    w: &mut Window,
+) -> Result<()> {
+    let img = c.get::<StructArray>(IMAGE_KEY)?;
+    let bytes = img
+        .column_by_name("bytes")
+        .and_then(|a| a.as_any().downcast_ref::<BinaryArray>())
+        .ok_or_else(|| Error::corrupt(path, "image column has no binary `bytes` field"))?;
+    for i in 0..bytes.len() {
+        let (px, iw, ih) = crate::image::decode_png(bytes.value(i)).map_err(|e| {
+            Error::corrupt(
+                path,
+                format!(
+                    "episode {episode} frame {}: {e}",
+                    start as usize + w.index.len() + i
+                ),
+            )
+        })?;
+        if iw != spec.image.width || ih != spec.image.height {
+            return Err(Error::corrupt(
+                path,
+                format!(
+                    "image is {iw}x{ih}, the spec says {}x{}",
+                    spec.image.width, spec.image.height
+                ),
+            ));
+        }
+        w.images.extend_from_slice(&px);
+    }
+    Ok(())
 }

@@ -3,7 +3,7 @@
 
 use crate::episode::EpisodeMeta;
 use crate::error::{Error, Result};
-use crate::lerobot::{write_parquet, EpisodeInfo};
+use crate::lerobot::{write_parquet, EpisodeInfo, VideoSpan};
 use crate::stats::FeatureStats;
 use arrow_array::builder::{ListBuilder, StringBuilder};
 use arrow_array::{
@@ -88,6 +88,30 @@ impl<'a> Cols<'a> {
                 ),
             )),
         }
+    }
+
+    /// The camera's video columns of row `i` (schema 1.4), absent in PNG datasets.
+    fn video_span(&self, i: usize) -> Result<Option<VideoSpan>> {
+        let k = |c: &str| format!("videos/{}/{c}", crate::lerobot::IMAGE_KEY);
+        if !self.has(&k("file_index")) {
+            return Ok(None);
+        }
+        let f64_at = |c: &str| -> Result<f64> {
+            let a = self.get::<arrow_array::Float64Array>(&k(c))?;
+            if a.is_null(i) || !a.value(i).is_finite() {
+                return Err(Error::corrupt(
+                    self.path,
+                    format!("column {:?} row {i} is null or not finite", k(c)),
+                ));
+            }
+            Ok(a.value(i))
+        };
+        Ok(Some(VideoSpan {
+            chunk: self.u64(&k("chunk_index"), i)?,
+            file: self.u64(&k("file_index"), i)?,
+            from_timestamp: f64_at("from_timestamp")?,
+            to_timestamp: f64_at("to_timestamp")?,
+        }))
     }
 
     fn req_string(&self, name: &str, i: usize) -> Result<String> {
@@ -175,6 +199,7 @@ pub(crate) fn read_episodes(
                     policy: c.policy(i)?,
                 },
                 stats,
+                video: c.video_span(i)?,
             };
             let expect_from = out.last().map(|p: &EpisodeInfo| p.to_index).unwrap_or(0);
             if row.episode_index != out.len() as u64
@@ -299,6 +324,35 @@ pub(crate) fn write_episodes(path: &Path, rows: &[EpisodeInfo], tasks: &[String]
         ),
     ];
     debug_assert!(META_COLS.iter().all(|c| cols.iter().any(|(k, _)| k == c)));
+    if rows.first().is_some_and(|r| r.video.is_some()) {
+        let span = |r: &EpisodeInfo| {
+            r.video.ok_or_else(|| {
+                Error::corrupt(
+                    path,
+                    format!(
+                        "episode {} has no video in a video dataset",
+                        r.episode_index
+                    ),
+                )
+            })
+        };
+        let spans = rows.iter().map(span).collect::<Result<Vec<_>>>()?;
+        let k = |c: &str| format!("videos/{}/{c}", crate::lerobot::IMAGE_KEY);
+        let i64s = |f: &dyn Fn(&VideoSpan) -> u64| -> ArrayRef {
+            Arc::new(Int64Array::from(
+                spans.iter().map(|v| f(v) as i64).collect::<Vec<_>>(),
+            ))
+        };
+        let f64s = |f: &dyn Fn(&VideoSpan) -> f64| -> ArrayRef {
+            Arc::new(arrow_array::Float64Array::from(
+                spans.iter().map(f).collect::<Vec<_>>(),
+            ))
+        };
+        cols.push((k("chunk_index"), i64s(&|v| v.chunk)));
+        cols.push((k("file_index"), i64s(&|v| v.file)));
+        cols.push((k("from_timestamp"), f64s(&|v| v.from_timestamp)));
+        cols.push((k("to_timestamp"), f64s(&|v| v.to_timestamp)));
+    }
     if let Some(first) = rows.first() {
         for (key, s0) in &first.stats {
             let mut count_b = ListBuilder::new(arrow_array::builder::Int64Builder::new());

@@ -10,6 +10,7 @@ use crate::manifest::{Provenance, VersionId};
 use crate::mcap::{self, CommitStamp};
 use crate::spec::EnvSpec;
 use crate::store::{LocalStore, Store};
+use crate::video::VideoCodec;
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -91,10 +92,11 @@ impl Dataset {
     /// (e.g. to cut a version of what other writers committed).
     pub fn open_existing(store: Arc<dyn Store>, name: &str, info: WriterInfo) -> Result<Writer> {
         Self::check_name(name)?;
-        let spec = crate::published::spec(store.as_ref(), name)?.ok_or_else(|| {
-            Error::NotFound(format!("no dataset '{name}' in {}", store.describe()))
-        })?;
-        Self::open_in(store, name, &spec, info)
+        let (spec, video) =
+            crate::published::spec_and_video(store.as_ref(), name)?.ok_or_else(|| {
+                Error::NotFound(format!("no dataset '{name}' in {}", store.describe()))
+            })?;
+        Self::open_in(store, name, &spec, info.with_video(video))
     }
 }
 
@@ -127,15 +129,20 @@ impl Writer {
         lease: Duration,
     ) -> Result<Self> {
         validate_spec(spec)?;
+        if let Some(codec) = info.video {
+            crate::video::check_encoder(codec)?;
+        }
         let ds_key = crate::layout::dataset_json(&prefix);
         let ds_path = store.display_path(&ds_key);
         let mine = DatasetFile {
             schema_version: crate::SCHEMA_VERSION.into(),
             created_by: info.label(),
             spec: spec.clone(),
+            video: info.video,
         };
         let bytes = serde_json::to_vec_pretty(&mine).map_err(|e| Error::corrupt(&ds_path, e))?;
         // Racing creators agree through put-if-absent: the loser checks the winner's spec.
+        let name = |v: Option<VideoCodec>| v.map_or("off", VideoCodec::name);
         let ds_spec = match store.put_if_absent(&ds_key, &bytes)? {
             Some(_) => mine.spec,
             None => {
@@ -145,7 +152,15 @@ impl Writer {
                 let ds: DatasetFile =
                     serde_json::from_slice(&bytes).map_err(|e| Error::corrupt(&ds_path, e))?;
                 crate::check_schema_version(&ds_path, &ds.schema_version)?;
-                let differences = ds.spec.differences(spec);
+                let mut differences = ds.spec.differences(spec);
+                if ds.video != info.video {
+                    differences.push(format!(
+                        "video: the dataset stores {:?}, this writer {:?} (set video = {:?}, or use another dataset)",
+                        name(ds.video),
+                        name(info.video),
+                        name(ds.video)
+                    ));
+                }
                 if !differences.is_empty() {
                     return Err(Error::SpecMismatch {
                         path: ds_path,
@@ -283,6 +298,10 @@ impl Writer {
     /// `episode_index` and frame indexes are assigned when a version is cut.
     pub fn commit_episode(&mut self, ep: &Episode) -> Result<CommitInfo> {
         ep.validate(&self.spec)?;
+        if self.info.video.is_some() {
+            let stamps: Vec<f32> = ep.steps.iter().map(|s| s.timestamp).collect();
+            crate::video::check_timestamps(&ep.meta.uuid, &stamps, self.spec.fps)?;
+        }
         let key = crate::layout::raw(&self.prefix, &mcap::raw_name(&ep.meta.uuid));
         let path = self.store.display_path(&key);
         let stamp = self.next_stamp();

@@ -104,6 +104,11 @@ pub struct CollectArgs {
     /// besides every snapshot a committed episode names and those collectors act with.
     #[arg(long, value_name = "N")]
     pub keep_snapshots: Option<usize>,
+    /// How a new dataset stores the camera: auto (PNG frames for the sim, h264 video for a
+    /// robot), off (PNG frames, bit-exact), h264 (LeRobot video, yuv444p crf 10) or av1
+    /// (LeRobot's default, yuv420p crf 30). Fixed when the dataset is created; needs ffmpeg.
+    #[arg(long, value_name = "auto|off|h264|av1")]
+    pub video: Option<crate::runs::config::VideoSetting>,
     /// Worker N of a job (a Ray task, a Kubernetes Indexed Job, a Slurm array): the run id is
     /// <run-id>-w<N>, the seed is --seed + N, --episodes is per worker, and started again with
     /// the same arguments it resumes that run instead of refusing it. `auto` reads

@@ -68,6 +68,9 @@ pub fn build_config(a: &CollectArgs, role: Role) -> Result<RunConfig> {
     if let Some(k) = a.max_policy_lag {
         cfg.max_policy_lag = k;
     }
+    if let Some(v) = a.video {
+        cfg.video = v;
+    }
     if let Some(k) = a.keep_snapshots {
         cfg.keep_snapshots = k;
     }

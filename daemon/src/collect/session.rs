@@ -144,7 +144,8 @@ impl<'a> Session<'a> {
             data.open_writer(
                 &cfg.dataset,
                 spec,
-                WriterInfo::new("beed", env!("CARGO_PKG_VERSION")),
+                WriterInfo::new("beed", env!("CARGO_PKG_VERSION"))
+                    .with_video(cfg.video.codec(cfg.robot.is_some())),
             )
         })?;
         tracing::info!(

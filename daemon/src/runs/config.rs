@@ -91,6 +91,36 @@ pub struct RunConfig {
     /// For a learner (`beed learn`): how many of its newest snapshots it keeps when it prunes,
     /// besides every snapshot a committed episode names and those collectors act with.
     pub keep_snapshots: usize,
+    /// How the dataset's versions store the camera; fixed when the dataset is created.
+    pub video: VideoSetting,
+}
+
+/// How a dataset stores the camera (`video` in `run.toml`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum VideoSetting {
+    /// PNG frames for the sim (64×64: bit-exact, and 4:2:0 video would blur the few-pixel
+    /// objects), `h264` video for a robot's camera.
+    #[default]
+    Auto,
+    /// PNG frames in the Parquet data files (bit-exact with the MCAP).
+    Off,
+    /// LeRobot video, H.264 yuv444p crf 10 (≥ 39 dB on sim frames, about 5× smaller than PNG).
+    H264,
+    /// LeRobot video in its default codec, AV1 yuv420p crf 30.
+    Av1,
+}
+
+impl VideoSetting {
+    /// The codec a dataset is created with (`None`: PNG frames), for a robot run or not.
+    pub fn codec(self, robot: bool) -> Option<schema::VideoCodec> {
+        match self {
+            VideoSetting::Auto if robot => Some(schema::VideoCodec::H264),
+            VideoSetting::Auto | VideoSetting::Off => None,
+            VideoSetting::H264 => Some(schema::VideoCodec::H264),
+            VideoSetting::Av1 => Some(schema::VideoCodec::Av1),
+        }
+    }
 }
 
 /// What a run does: collect episodes, or learn from the episodes collectors commit.
@@ -149,6 +179,7 @@ impl Default for RunConfig {
             max_policy_lag: 0,
             role: Role::Collector,
             keep_snapshots: DEFAULT_KEEP_SNAPSHOTS,
+            video: VideoSetting::Auto,
         }
     }
 }
@@ -384,6 +415,21 @@ mod tests {
 
     fn bee(table: &str) -> Result<BeeConfig> {
         RunConfig::from_toml(&format!("[bee]\n{table}"))?.bee_config()
+    }
+
+    #[test]
+    fn video_defaults_to_png_for_the_sim_and_h264_for_a_robot() {
+        let c = RunConfig::from_toml("").unwrap();
+        assert_eq!(c.video, VideoSetting::Auto);
+        assert_eq!(c.video.codec(false), None);
+        assert_eq!(c.video.codec(true), Some(schema::VideoCodec::H264));
+        let off = RunConfig::from_toml("video = \"off\"").unwrap();
+        assert_eq!(off.video.codec(true), None, "off holds for a robot too");
+        let av1 = RunConfig::from_toml("video = \"av1\"").unwrap();
+        assert_eq!(av1.video.codec(false), Some(schema::VideoCodec::Av1));
+        let e = RunConfig::from_toml("video = \"hevc\"").unwrap_err();
+        let msg = format!("{e:#}");
+        assert!(msg.contains("hevc") && msg.contains("h264"), "{msg}");
     }
 
     #[test]

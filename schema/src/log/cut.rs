@@ -73,7 +73,15 @@ pub(crate) fn cut(w: &mut Writer, provenance: Provenance) -> Result<CutInfo> {
             return nothing_to_do(w);
         }
         let n = pending.len() as u64;
-        let p = crate::build::build(w, &mut claim, target, pending, provenance.clone())?;
+        let p = match crate::build::build(w, &mut claim, target, pending, provenance.clone()) {
+            Ok(p) => p,
+            Err(e) => {
+                // A failed build (e.g. ffmpeg died) gives its claim back at once, so the next
+                // cut need not wait out the lease; it removes whatever this one left (step 3).
+                let _ = claim.release();
+                return Err(e);
+            }
+        };
         claim.check()?;
         move_current(w, target, cur_tag.as_deref())?;
         claim.release()?;

@@ -8,6 +8,7 @@ use crate::manifest::{Manifest, VersionId};
 use crate::mcap::McapImage;
 use crate::spec::EnvSpec;
 use crate::store::Store;
+use crate::video::VideoCodec;
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
 use std::sync::Arc;
@@ -23,6 +24,9 @@ pub struct WriterInfo {
     pub version: String,
     /// How raw MCAP files store images.
     pub images: McapImage,
+    /// How versions store the camera: `None` PNG frames in Parquet, or a video codec. Recorded
+    /// in `dataset.json` by the dataset's first writer; every later writer must agree.
+    pub video: Option<VideoCodec>,
 }
 
 impl WriterInfo {
@@ -32,7 +36,14 @@ impl WriterInfo {
             name: name.into(),
             version: version.into(),
             images: McapImage::Raw,
+            video: None,
         }
+    }
+
+    /// The same writer, storing the camera of new datasets as `video` (`None`: PNG frames).
+    pub fn with_video(mut self, video: Option<VideoCodec>) -> Self {
+        self.video = video;
+        self
     }
 
     /// `"name version"`.
@@ -47,6 +58,9 @@ pub(crate) struct DatasetFile {
     pub schema_version: String,
     pub created_by: String,
     pub spec: EnvSpec,
+    /// The camera's video codec; absent: PNG frames (every dataset before schema 1.4).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub video: Option<VideoCodec>,
 }
 
 /// The result of cutting a version.

@@ -73,6 +73,15 @@ pub fn datasets(store: &dyn Store) -> Result<Vec<String>> {
 /// The env spec dataset `name` records in its `dataset.json` (`None`: no such dataset), with
 /// the file's format version checked.
 pub fn spec(store: &dyn Store, name: &str) -> Result<Option<crate::EnvSpec>> {
+    Ok(spec_and_video(store, name)?.map(|(s, _)| s))
+}
+
+/// The env spec and the camera's video codec (`None`: PNG frames) that dataset `name`
+/// records in its `dataset.json`; `None`: no such dataset.
+pub fn spec_and_video(
+    store: &dyn Store,
+    name: &str,
+) -> Result<Option<(crate::EnvSpec, Option<crate::VideoCodec>)>> {
     let key = crate::layout::dataset_json(&crate::Dataset::prefix(name));
     let path = store.display_path(&key);
     let Some((bytes, _)) = store.get(&key)? else {
@@ -81,7 +90,7 @@ pub fn spec(store: &dyn Store, name: &str) -> Result<Option<crate::EnvSpec>> {
     let ds: crate::handle::DatasetFile =
         serde_json::from_slice(&bytes).map_err(|e| Error::corrupt(&path, e))?;
     crate::check_schema_version(&path, &ds.schema_version)?;
-    Ok(Some(ds.spec))
+    Ok(Some((ds.spec, ds.video)))
 }
 
 /// The version `CURRENT` of dataset `name` names (`None` before the first cut).

@@ -3,11 +3,12 @@
 //! folder that is removed however the build ends.
 
 use crate::error::{Error, IoContext, Result};
-use crate::lerobot::{self, EpisodeInfo};
+use crate::lerobot::{self, EpisodeInfo, VideoSpan};
 use crate::log::claim::Claim;
 use crate::log::handle::{Published, Writer};
 use crate::manifest::{FileEntry, Manifest, Provenance, VersionId};
 use crate::mcap::{self, RawEpisode};
+use crate::video::{self, VideoCodec};
 use crate::{final_obs, fsutil, tables};
 use arrow_array::RecordBatch;
 use std::collections::BTreeSet;
@@ -156,6 +157,8 @@ struct Files<'a> {
     final_files: u64,
     finals: Vec<final_obs::Row>,
     final_bytes: usize,
+    /// The camera's video file beside the open data file (video datasets only).
+    encoder: Option<video::Encoder>,
 }
 
 impl<'a> Files<'a> {
@@ -168,7 +171,7 @@ impl<'a> Files<'a> {
         let mut f = Files {
             w,
             tmp,
-            schema: lerobot::data_schema(&w.spec),
+            schema: lerobot::data_schema(&w.spec, w.info.video),
             entries: Vec::new(),
             copies: Vec::new(),
             dirs: BTreeSet::new(),
@@ -182,6 +185,7 @@ impl<'a> Files<'a> {
             final_files: 0,
             finals: Vec::new(),
             final_bytes: 0,
+            encoder: None,
         };
         // Data and final observation files never change: the new version copies the
         // parent's inside the store.
@@ -190,7 +194,7 @@ impl<'a> Files<'a> {
                 f.final_files += 1;
             } else if e.path.starts_with("data/") {
                 f.data_files += 1;
-            } else {
+            } else if !e.path.starts_with("videos/") {
                 continue;
             }
             f.copies.push(e.path.clone());
@@ -221,10 +225,15 @@ impl<'a> Files<'a> {
             data_file: file,
             meta: meta.clone(),
             stats: Default::default(),
+            video: None,
         };
+        let video = self.w.info.video;
         let (batch, png_bytes, stats) =
-            lerobot::episode_batch(&self.schema, &self.w.spec, &r, &info)?;
+            lerobot::episode_batch(&self.schema, &self.w.spec, video.is_some(), &r, &info)?;
         info.stats = stats;
+        if let Some(codec) = video {
+            info.video = Some(self.encode(codec, &r, chunk, file)?);
+        }
         if let Some(obs) = r.episode.final_observation.take() {
             self.final_bytes += obs.image.len();
             self.finals.push(final_obs::Row {
@@ -240,11 +249,45 @@ impl<'a> Files<'a> {
         self.frames = info.to_index;
         self.rows.push(info);
         self.batches.push(batch);
-        self.batch_bytes += png_bytes;
+        // A video dataset's files roll on raw pixels over the video ratio, about 10× what a
+        // PNG dataset's do, so that a video file ends near LeRobot's 200 MB target.
+        self.batch_bytes += if video.is_some() {
+            (r.episode.len() * self.w.spec.image_len()) / 10
+        } else {
+            png_bytes
+        };
         if self.batch_bytes >= lerobot::DATA_FILE_TARGET_BYTES {
             self.flush_data()?;
         }
         Ok(())
+    }
+
+    /// Appends an episode's frames to the open video file (starting one beside a new data
+    /// file), and returns where they are in it.
+    fn encode(
+        &mut self,
+        codec: VideoCodec,
+        r: &RawEpisode,
+        chunk: u64,
+        file: u64,
+    ) -> Result<VideoSpan> {
+        if self.encoder.is_none() {
+            let path = self.tmp.join(video::file_path(self.data_files));
+            self.mkdir_for(&path)?;
+            self.encoder = Some(video::Encoder::start(&path, &self.w.spec, codec)?);
+        }
+        let enc = self.encoder.as_mut().expect("started above");
+        let fps = f64::from(self.w.spec.fps);
+        let from = enc.frames;
+        for s in &r.episode.steps {
+            enc.push(&s.image)?;
+        }
+        Ok(VideoSpan {
+            chunk,
+            file,
+            from_timestamp: from as f64 / fps,
+            to_timestamp: enc.frames as f64 / fps,
+        })
     }
 
     /// Writes whatever is still open.
@@ -274,10 +317,17 @@ impl<'a> Files<'a> {
         self.mkdir_for(&path)?;
         let n: usize = self.batches.iter().map(|b| b.num_rows()).sum();
         let batches = std::mem::take(&mut self.batches);
-        lerobot::write_parquet(&path, &self.schema, &batches, true)?;
+        lerobot::write_parquet(&path, &self.schema, &batches, self.w.info.video.is_none())?;
         let eps = [self.first_ep, self.rows.len() as u64];
         self.entries
             .push(entry(self.tmp, &rel, Some(n as u64), Some(eps))?);
+        if let Some(enc) = self.encoder.take() {
+            let frames = enc.frames;
+            enc.finish()?;
+            let vrel = video::file_path(self.data_files);
+            self.entries
+                .push(entry(self.tmp, &vrel, Some(frames), Some(eps))?);
+        }
         self.data_files += 1;
         self.first_ep = self.rows.len() as u64;
         self.batch_bytes = 0;
@@ -314,15 +364,24 @@ fn write_meta(
 ) -> Result<Vec<FileEntry>> {
     tables::write_episodes(&tmp.join(lerobot::EPISODES_PATH), rows, tasks)?;
     tables::write_tasks(&tmp.join("meta/tasks.parquet"), tasks)?;
-    let info = lerobot::info_json(&w.spec, rows.len() as u64, frames, tasks.len() as u64);
+    let info = lerobot::info_json(
+        &w.spec,
+        w.info.video,
+        rows.len() as u64,
+        frames,
+        tasks.len() as u64,
+    );
     write_json(&tmp.join("meta/info.json"), &info)?;
     write_json(&tmp.join("meta/stats.json"), &lerobot::stats_json(rows))?;
-    let beed = serde_json::json!({
+    let mut beed = serde_json::json!({
         "schema_version": crate::SCHEMA_VERSION,
         "writer": w.info.label(),
         "version": id.to_string(),
         "env_spec": w.spec,
     });
+    if let Some(codec) = w.info.video {
+        beed["video"] = codec.describe();
+    }
     write_json(&tmp.join(BEED_META), &beed)?;
     let n = rows.len() as u64;
     let mut out = vec![
