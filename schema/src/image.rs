@@ -4,6 +4,21 @@
 
 use crate::error::{Error, Result};
 
+/// PSNR in dB of u8 pixels `got` against `want` (peak 255, over every channel); infinite when
+/// they are equal. How far a video dataset's decoded frames are from the recorded ones.
+pub fn psnr_db(got: &[u8], want: &[u8]) -> f64 {
+    assert_eq!(got.len(), want.len(), "PSNR of images of different sizes");
+    let se: f64 = got
+        .iter()
+        .zip(want)
+        .map(|(a, b)| (f64::from(*a) - f64::from(*b)).powi(2))
+        .sum();
+    if se == 0.0 {
+        return f64::INFINITY;
+    }
+    10.0 * (255.0f64 * 255.0 * got.len() as f64 / se).log10()
+}
+
 /// Encodes a `height × width × 3` RGB8 image as PNG.
 pub fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
     let mut out = Vec::with_capacity(rgb.len() / 2 + 128);
@@ -120,6 +135,20 @@ pub fn fit_to_camera(rgb: &[u8], w: u32, h: u32, ow: u32, oh: u32) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn psnr_matches_its_definition() {
+        let a = vec![100u8; 12];
+        // Off by one everywhere: mse 1, so 20·log10(255).
+        let b: Vec<u8> = a.iter().map(|x| x + 1).collect();
+        assert!((psnr_db(&a, &b) - 20.0 * 255f64.log10()).abs() < 1e-9);
+        // One pixel off by 255 of 12: mse 255²/12.
+        let mut c = a.clone();
+        c[3] = 100 + 155;
+        let want = 10.0 * (255f64.powi(2) / (155f64.powi(2) / 12.0)).log10();
+        assert!((psnr_db(&c, &a) - want).abs() < 1e-9);
+        assert_eq!(psnr_db(&a, &a), f64::INFINITY);
+    }
 
     #[test]
     fn fit_crops_the_centre_and_averages() {

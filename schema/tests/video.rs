@@ -7,6 +7,7 @@
 mod common;
 
 use common::{episode, spec, writer};
+use schema::image::psnr_db;
 use schema::{Dataset, DatasetReader, Episode, Error, Provenance, VersionSel, VideoCodec};
 use std::path::Path;
 
@@ -15,18 +16,6 @@ fn prov() -> Provenance {
         reason: "test".into(),
         ..Default::default()
     }
-}
-
-/// PSNR in dB of `got` against `want` (u8 pixels), over every channel.
-fn psnr(got: &[u8], want: &[u8]) -> f64 {
-    assert_eq!(got.len(), want.len());
-    let mse = got
-        .iter()
-        .zip(want)
-        .map(|(a, b)| (f64::from(*a) - f64::from(*b)).powi(2))
-        .sum::<f64>()
-        / got.len() as f64;
-    10.0 * (255.0f64 * 255.0 / mse.max(1e-12)).log10()
 }
 
 fn json(path: &Path) -> serde_json::Value {
@@ -43,7 +32,7 @@ fn worst_psnr(r: &DatasetReader, eps: &[Episode]) -> f64 {
         let w = r.window(i as u64, 0, e.len()).unwrap();
         for (t, s) in e.steps.iter().enumerate() {
             let got = w.step(t, &spec);
-            worst = worst.min(psnr(&w.images[t * il..(t + 1) * il], &s.image));
+            worst = worst.min(psnr_db(&w.images[t * il..(t + 1) * il], &s.image));
             assert_eq!(got.action, s.action, "episode {i} step {t}: action");
             assert_eq!(got.state, s.state, "episode {i} step {t}: state");
             assert_eq!(
@@ -137,6 +126,7 @@ fn an_h264_dataset_stores_the_camera_as_lerobot_video_and_reads_back_within_35_d
     assert_eq!(sha(&v1), sha(&r));
 
     let worst = worst_psnr(&r, &eps);
+    eprintln!("h264: worst frame {worst:.1} dB");
     assert!(worst >= 35.0, "worst frame PSNR {worst:.1} dB < 35 dB");
     // The image stats are of the recorded pixels, as with PNG frames.
     let stats = json(&vdir.join("meta/stats.json"));

@@ -66,7 +66,9 @@ def test_lerobot_decodes_every_video_frame_close_to_the_png_frame(tmp_path, png,
         item = dd[i]
         assert tuple(item["observation.image"].shape) == (3, 3, 64, 64)
     per_ep = lambda r, sub: size(r, sub) / EPISODES
-    print(f"\nlerobot {lerobot.__version__}, backend {ds.video_backend}: {codec} "
+    # The default backend (none was asked for): torchcodec where it is installed.
+    backend = getattr(ds, "video_backend", None) or getattr(ds, "_video_backend", "?")
+    print(f"\nlerobot {lerobot.__version__}, backend {backend}: {codec} "
           f"{len(ds)} frames decoded, PSNR min {worst:.1f} / mean {np.mean(scores):.1f} dB; "
           f"delta_timestamps at all {len(dd)} frames passed; bytes/episode: "
           f"video {per_ep(root, 'videos'):,.0f} + data {per_ep(root, 'data'):,.0f}, "

@@ -68,16 +68,6 @@ fn episodes(
     Ok((spec, out))
 }
 
-fn psnr(got: &[u8], want: &[u8]) -> f64 {
-    let mse = got
-        .iter()
-        .zip(want)
-        .map(|(a, b)| (f64::from(*a) - f64::from(*b)).powi(2))
-        .sum::<f64>()
-        / got.len() as f64;
-    10.0 * (255.0f64 * 255.0 / mse.max(1e-12)).log10()
-}
-
 fn bytes_under(dir: &Path, sub: &str) -> u64 {
     fn walk(p: &Path) -> u64 {
         std::fs::read_dir(p).map_or(0, |it| {
@@ -129,7 +119,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             for (i, e) in eps.iter().enumerate() {
                 let win = r.window(i as u64, 0, e.len())?;
                 for (t, s) in e.steps.iter().enumerate() {
-                    let p = psnr(&win.images[t * il..(t + 1) * il], &s.image);
+                    let p = schema::image::psnr_db(&win.images[t * il..(t + 1) * il], &s.image);
                     worst = worst.min(p);
                     sum += p;
                     count += 1;
