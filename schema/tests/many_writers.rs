@@ -315,36 +315,53 @@ fn s3_writers_killed_at_random_moments_lose_nothing_acknowledged() {
                 .stderr(std::process::Stdio::null());
                 let mut child = c.spawn().unwrap();
                 let out = child.stdout.take().unwrap();
-                let lines = std::thread::spawn(move || {
+                // Lines as they come, so that the kill waits for a first commit, not a fixed
+                // time that a loaded machine may not meet.
+                let (tx, rx) = std::sync::mpsc::channel();
+                std::thread::spawn(move || {
                     use std::io::BufRead;
-                    std::io::BufReader::new(out)
-                        .lines()
-                        .map_while(Result::ok)
-                        .collect::<Vec<_>>()
+                    for l in std::io::BufReader::new(out).lines().map_while(Result::ok) {
+                        let _ = tx.send(l);
+                    }
                 });
-                (child, lines)
+                (child, rx)
             })
             .collect();
-        std::thread::sleep(Duration::from_millis(200 + rng.next() % 800));
-        for (mut child, lines) in kids {
+        let committed = |l: &str| {
+            l.strip_prefix("S3-COMMITTED ")
+                .map(|u| u.parse::<uuid::Uuid>().unwrap())
+        };
+        // The first commit of either child starts the clock (process start-up varies with the
+        // machine's load); then both die at random moments of what follows.
+        let deadline = Instant::now() + Duration::from_secs(60);
+        'first: loop {
+            for (_, rx) in &kids {
+                while let Ok(l) = rx.try_recv() {
+                    if let Some(u) = committed(&l) {
+                        acked.insert(u);
+                        break 'first;
+                    }
+                }
+            }
+            assert!(
+                Instant::now() < deadline,
+                "round {round}: no child committed within 60 s"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        std::thread::sleep(Duration::from_millis(rng.next() % 800));
+        for (mut child, rx) in kids {
             std::thread::sleep(Duration::from_millis(rng.next() % 150));
             child.kill().unwrap();
             child.wait().unwrap();
-            for l in lines.join().unwrap() {
-                if let Some(u) = l.strip_prefix("S3-COMMITTED ") {
-                    acked.insert(u.parse::<uuid::Uuid>().unwrap());
-                }
-            }
+            // The reader ends at the pipe's EOF, after the child's last line.
+            acked.extend(rx.iter().filter_map(|l| committed(&l)));
         }
         assert!(
             current_is_complete(store.as_ref()),
             "round {round}: CURRENT names an incomplete version"
         );
     }
-    assert!(
-        acked.len() >= rounds as usize,
-        "children should commit between kills"
-    );
     // Anyone's next open publishes what the dead writers committed, without waiting out
     // their leases (they ran here, and are gone).
     let t0 = Instant::now();
