@@ -249,8 +249,8 @@ impl<'a> Files<'a> {
         self.frames = info.to_index;
         self.rows.push(info);
         self.batches.push(batch);
-        // A video dataset's files roll on raw pixels over the video ratio, about 10× what a
-        // PNG dataset's do, so that a video file ends near LeRobot's 200 MB target.
+        // A video dataset's files roll at 1 GB of raw pixels: about 70 MB of h264 at 64×64
+        // (docs/results/video/), under LeRobot's 200 MB video target.
         self.batch_bytes += if video.is_some() {
             (r.episode.len() * self.w.spec.image_len()) / 10
         } else {
