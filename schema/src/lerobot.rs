@@ -290,27 +290,23 @@ pub(crate) fn episode_batch(
     let f64s = |it: &mut dyn Iterator<Item = f32>| it.map(f64::from).collect::<Vec<_>>();
     for f in features(spec) {
         let col: ArrayRef = match (&f.kind, f.key.as_str()) {
-            (Kind::Image, _) if video => {
-                let mut all = Vec::with_capacity(n * spec.image_len());
-                for s in steps {
-                    all.extend_from_slice(&s.image);
-                }
-                stats.insert(f.key.clone(), FeatureStats::of_images(&all, n as u64));
-                continue;
-            }
             (Kind::Image, _) => {
-                let mut pngs = Vec::with_capacity(n);
+                // The stats are of the recorded pixels, whichever way the frames are stored.
                 let mut all = Vec::with_capacity(n * spec.image_len());
                 for s in steps {
-                    pngs.push(crate::image::encode_png(
-                        &s.image,
-                        spec.image.width,
-                        spec.image.height,
-                    )?);
                     all.extend_from_slice(&s.image);
                 }
-                png_bytes = pngs.iter().map(Vec::len).sum();
                 stats.insert(f.key.clone(), FeatureStats::of_images(&all, n as u64));
+                if video {
+                    continue;
+                }
+                let pngs = steps
+                    .iter()
+                    .map(|s| {
+                        crate::image::encode_png(&s.image, spec.image.width, spec.image.height)
+                    })
+                    .collect::<Result<Vec<_>>>()?;
+                png_bytes = pngs.iter().map(Vec::len).sum();
                 let bytes = BinaryArray::from_iter_values(pngs.iter());
                 Arc::new(StructArray::new(
                     image_fields(),

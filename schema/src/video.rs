@@ -280,10 +280,7 @@ pub(crate) fn decode(path: &Path, spec: &EnvSpec, first: u64, n: usize) -> Resul
 /// Relative path of video file number `n` of the camera (the same chunk and file numbers as
 /// the data file beside it).
 pub(crate) fn file_path(n: u64) -> String {
-    let (c, f) = (
-        n / crate::lerobot::CHUNKS_SIZE,
-        n % crate::lerobot::CHUNKS_SIZE,
-    );
+    let (c, f, _) = crate::lerobot::data_file_path(n);
     format!(
         "videos/{}/chunk-{c:03}/file-{f:03}.mp4",
         crate::lerobot::IMAGE_KEY
