@@ -223,8 +223,9 @@ pub struct BeeConfig {
     pub vae_beta: f64,
     /// Adam learning rate (one optimizer per model).
     pub lr: f64,
-    /// The image VAE's own learning rate; unset: `lr`. At the paper's 1e-3 the encoder's second
-    /// convolution dies on the door (docs/results/README.md, "The encoder dies").
+    /// The image VAE's own learning rate; unset: `lr`. The paper preset sets 3e-4: with the
+    /// paper's 1e-3 the encoder's ReLU layers thin out over an online run (encoder ablation,
+    /// arm A10: docs/results/encoder/README.md).
     pub vae_lr: Option<f64>,
     /// Dynamics architecture.
     pub dynamics: DynamicsKind,
@@ -314,7 +315,10 @@ impl BeeConfig {
             latent: 256,
             vae_beta: 1e-3,
             lr: 1e-3,
-            vae_lr: None,
+            // Arm A10 of the encoder ablation (docs/results/encoder/README.md, Round 7): the
+            // VAE alone at 3e-4 kept the encoder alive for 400 online door episodes, where at
+            // the paper's 1e-3 its layers thin out. Every other model keeps `lr`.
+            vae_lr: Some(3e-4),
             dynamics: DynamicsKind::Lstm,
             dynamics_hidden: 128,
             discriminators: 3,

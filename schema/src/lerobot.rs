@@ -214,7 +214,7 @@ pub(crate) fn info_json(
         "fps": spec.fps,
         "splits": {"train": format!("0:{episodes}")},
         "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
-        "video_path": video.map(|_| crate::video::VIDEO_PATH),
+        "video_path": video.map(|_| VIDEO_PATH),
         "features": feats,
     })
 }
@@ -224,6 +224,17 @@ pub(crate) fn data_file_path(n: u64) -> (u64, u64, String) {
     let (c, f) = (n / CHUNKS_SIZE, n % CHUNKS_SIZE);
     (c, f, format!("data/chunk-{c:03}/file-{f:03}.parquet"))
 }
+
+/// Relative path of video file number `n` of the camera (the same chunk and file numbers as
+/// the data file beside it).
+pub(crate) fn video_file_path(n: u64) -> String {
+    let (c, f, _) = data_file_path(n);
+    format!("videos/{IMAGE_KEY}/chunk-{c:03}/file-{f:03}.mp4")
+}
+
+/// `info.json`'s `video_path` template.
+pub(crate) const VIDEO_PATH: &str =
+    "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4";
 
 /// Relative path of the episodes table of every version.
 pub(crate) const EPISODES_PATH: &str = "meta/episodes/chunk-000/file-000.parquet";
@@ -427,4 +438,18 @@ pub(crate) fn stats_json(rows: &[EpisodeInfo]) -> Value {
         }
     }
     Value::Object(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn video_files_share_the_data_files_numbers() {
+        assert_eq!(data_file_path(1001).2, "data/chunk-001/file-001.parquet");
+        assert_eq!(
+            video_file_path(1001),
+            "videos/observation.image/chunk-001/file-001.mp4"
+        );
+    }
 }

@@ -351,7 +351,7 @@ impl DatasetReader {
                 format!("episode {} has no video columns", ep.episode_index),
             )
         })?;
-        let rel = crate::video::file_path(span.chunk * lerobot::CHUNKS_SIZE + span.file);
+        let rel = lerobot::video_file_path(span.chunk * lerobot::CHUNKS_SIZE + span.file);
         if self.manifest.file(&rel).is_none() {
             return Err(Error::corrupt(
                 self.vdir.join("manifest.json"),

@@ -277,20 +277,6 @@ pub(crate) fn decode(path: &Path, spec: &EnvSpec, first: u64, n: usize) -> Resul
     Ok(out.stdout)
 }
 
-/// Relative path of video file number `n` of the camera (the same chunk and file numbers as
-/// the data file beside it).
-pub(crate) fn file_path(n: u64) -> String {
-    let (c, f, _) = crate::lerobot::data_file_path(n);
-    format!(
-        "videos/{}/chunk-{c:03}/file-{f:03}.mp4",
-        crate::lerobot::IMAGE_KEY
-    )
-}
-
-/// `info.json`'s `video_path` template.
-pub(crate) const VIDEO_PATH: &str =
-    "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4";
-
 /// Fails unless every step of an episode is at `frame_index / fps` (within LeRobot's default
 /// tolerance), as a constant-rate video stores it.
 pub(crate) fn check_timestamps(uuid: &uuid::Uuid, stamps: &[f32], fps: u32) -> Result<()> {
@@ -320,14 +306,6 @@ mod tests {
         assert_eq!(VideoCodec::parse_option("av1"), Ok(Some(VideoCodec::Av1)));
         let e = VideoCodec::parse_option("hevc").unwrap_err();
         assert!(e.contains("\"hevc\"") && e.contains("\"av1\""), "{e}");
-    }
-
-    #[test]
-    fn video_files_share_the_data_files_numbers() {
-        assert_eq!(
-            file_path(1001),
-            "videos/observation.image/chunk-001/file-001.mp4"
-        );
     }
 
     #[test]

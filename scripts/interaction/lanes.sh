@@ -1,20 +1,20 @@
 #!/bin/bash
-# Issue 14's whole interaction queue, in the issue's priority order, on N parallel lanes (default
-# 2: one torch thread per run on a 2-core machine): scripts/interaction/lanes.sh DATA_DIR [N].
-# Each lane takes the first run that is neither committed (docs/results/interaction/...), nor
-# claimed by a live lane, nor failed, and runs it with run.sh (which resumes a run that already
-# has a folder). After an interruption, run the same command again. Logs: DATA_DIR/logs/.
+# Science round 2's interaction queue (issue 31, docs/results/PROTOCOL.md), in the issue's order,
+# on N parallel lanes (default 2: one torch thread per run on a 2-core machine):
+# scripts/interaction/lanes.sh DATA_DIR [N]. Each lane takes the first run that is neither
+# committed (docs/results/interaction/...), nor claimed by a live lane, nor failed, and runs it
+# with run.sh (which resumes a run that already has a folder). After an interruption, run the
+# same command again. Logs: DATA_DIR/logs/. Round 1 (the old VAE recipe) is in
+# docs/results/interaction-round1/ and is not run again.
 set -eu
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd); repo=$(cd "$here/../.." && pwd)
 D=${1:?usage: scripts/interaction/lanes.sh DATA_DIR [LANES]}; N=${2:-2}
 M="bee smm smm-released disagreement random"
 QUEUE=()
 add() { local d=$1 s=$2; shift 2; for m in "$@"; do QUEUE+=("$d/$m-s$s"); done; }
-add blocks 0 $M                                                # 1
-add door 0 $M; add drawer 0 $M                                 # 2
-add blocks 1 $M                                                # 3
-add blocks 0 bee-released-examples bee-released-disc bee-every-update   # 4
-add door 1 $M; add drawer 1 $M                                 # 5
+for d in door drawer blocks; do for s in 0 1 2; do add $d $s $M; done; done    # 2.1-2.3
+for s in 0 1 2; do add blocks $s bee-released-examples bee-released-disc bee-every-update; done  # 2.4
+for s in 3 4; do for d in door drawer blocks; do add $d $s $M; done; done      # 2.5
 mkdir -p "$D/claims" "$D/failed"
 
 claim() {  # claim ID: atomically, or take over a claim whose lane died

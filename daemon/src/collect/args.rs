@@ -24,8 +24,8 @@ pub const COLLECT_AFTER_HELP: &str = r#"The authors' released code differs from 
   [bee] vae_init_sigma = S               the VAE posterior's σ starts at S for every input (not a
                                          released variant: the encoder ablation's arm A9)
   [bee] smm_example_weight = W           weight of log p* (paper 1; released variant 1000)
-  [bee] vae_lr = R                       the VAE's own Adam rate (not a released variant: at the
-                                         paper's lr = 1e-3 the encoder died on the door)
+  [bee] vae_lr = R                       the VAE's own Adam rate (default 3e-4, the encoder
+                                         ablation's A10; 1e-3 is the paper's and the released one)
   example_style = "released"             or --example-style released: the sim's examples as the
                                          released generator makes them (blocks moved in ±0.2 m,
                                          drawer open 5–14 cm); no effect with --examples-dir

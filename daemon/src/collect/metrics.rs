@@ -456,7 +456,7 @@ mod tests {
 
     fn committed(name: &str) -> Vec<EpisodeRow> {
         let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../docs/results/interaction/blocks")
+            .join("../docs/results/interaction-round1/blocks")
             .join(name)
             .join("metrics.csv");
         csv::Reader::from_path(&p)
@@ -518,7 +518,7 @@ mod tests {
     #[test]
     fn the_health_chart_reads_the_probe_columns() {
         let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../docs/results/interaction/door/bee-a9-bf16-s0/metrics.csv");
+            .join("../docs/results/interaction-round1/door/bee-a9-bf16-s0/metrics.csv");
         let rows: Vec<EpisodeRow> = csv::Reader::from_path(&p)
             .unwrap()
             .deserialize()

@@ -200,6 +200,13 @@ impl RunConfig {
         for (k, v) in unrecorded_recipe() {
             cfg.bee.entry(k).or_insert(v);
         }
+        // Before the A10 default, an unset vae_lr (absent from TOML) meant the run's `lr`.
+        let lr = cfg
+            .bee
+            .get("lr")
+            .cloned()
+            .unwrap_or(toml::Value::Float(1e-3));
+        cfg.bee.entry("vae_lr").or_insert(lr);
         Ok(cfg)
     }
 
@@ -515,6 +522,25 @@ mod tests {
         let b = old.bee_config().unwrap();
         assert_eq!(b.vae_loss, bee::config::VaeLossKind::Paper);
         assert_eq!(b.vae_init_sigma, 0.0);
+        assert_eq!(b.vae_lr, Some(1e-3), "an old run's VAE ran at its lr");
+        // An A9 run (recipe recorded, vae_lr unset, so absent) resumes at its own lr, not A10's.
+        let mut a9 = BeeConfig::preset(Preset::Paper);
+        a9.vae_lr = None;
+        a9.lr = 5e-4;
+        let mut stored = RunConfig::from_toml("domain = \"door\"").unwrap();
+        stored.bee = recorded(&a9);
+        let text = toml::to_string(&stored).unwrap();
+        assert!(!text.contains("vae_lr"), "{text}");
+        let b = RunConfig::from_stored_toml(&text)
+            .unwrap()
+            .bee_config()
+            .unwrap();
+        assert_eq!(b.vae_lr, Some(5e-4));
+        assert_eq!(b.vae_loss, a9.vae_loss);
+        // A new run records A10's rate, so it resumes with it.
+        let mut n = RunConfig::from_toml("domain = \"door\"").unwrap();
+        n.resolve(0).unwrap();
+        assert_eq!(n.bee["vae_lr"].as_float(), Some(3e-4));
     }
 
     #[test]

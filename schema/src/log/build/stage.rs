@@ -272,7 +272,7 @@ impl<'a> Files<'a> {
         file: u64,
     ) -> Result<VideoSpan> {
         if self.encoder.is_none() {
-            let path = self.tmp.join(video::file_path(self.data_files));
+            let path = self.tmp.join(lerobot::video_file_path(self.data_files));
             self.mkdir_for(&path)?;
             self.encoder = Some(video::Encoder::start(&path, &self.w.spec, codec)?);
         }
@@ -324,7 +324,7 @@ impl<'a> Files<'a> {
         if let Some(enc) = self.encoder.take() {
             let frames = enc.frames;
             enc.finish()?;
-            let vrel = video::file_path(self.data_files);
+            let vrel = lerobot::video_file_path(self.data_files);
             self.entries
                 .push(entry(self.tmp, &vrel, Some(frames), Some(eps))?);
         }
