@@ -9,12 +9,15 @@
 set -eu
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd); repo=$(cd "$here/../.." && pwd)
 D=${1:?usage: scripts/interaction/lanes.sh DATA_DIR [LANES]}; N=${2:-2}
-M="bee smm smm-released disagreement random"
+# Per domain, Random's three seeds first: they train nothing and finish in minutes, so a
+# session that ends mid-queue has committed them; then the learned methods seed by seed.
+M="bee smm smm-released disagreement"
 QUEUE=()
 add() { local d=$1 s=$2; shift 2; for m in "$@"; do QUEUE+=("$d/$m-s$s"); done; }
-for d in door drawer blocks; do for s in 0 1 2; do add $d $s $M; done; done    # 2.1-2.3
+domain() { local d=$1; shift; for s in "$@"; do add $d $s random; done; for s in "$@"; do add $d $s $M; done; }
+for d in door drawer blocks; do domain $d 0 1 2; done                            # 2.1-2.3
 for s in 0 1 2; do add blocks $s bee-released-examples bee-released-disc bee-every-update; done  # 2.4
-for s in 3 4; do for d in door drawer blocks; do add $d $s $M; done; done      # 2.5
+for d in door drawer blocks; do domain $d 3 4; done                              # 2.5
 mkdir -p "$D/claims" "$D/failed"
 
 claim() {  # claim ID: atomically, or take over a claim whose lane died
