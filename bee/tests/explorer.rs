@@ -192,17 +192,18 @@ fn a_saved_policy_is_the_checkpoints_weights_and_acts_the_same() {
         // like the trained explorer.
         let mut actor = Explorer::new(cfg, (64, 64), 5, examples(), 7).unwrap();
         let f0 = frame(30, 22);
-        actor.begin_episode(4);
-        let untrained = actor.plan(&f0, 4);
-        actor.load_policy(pol.path()).unwrap();
         let ep = episode(&mut rng, 6);
+        // The plan and the rewards of a fixed transition: CEM's pick can stay the same sample
+        // after a little training (Disagreement at the VAE's 3e-4), the rewards cannot.
         let outcome = |x: &mut Explorer| {
             x.begin_episode(4);
             let plan = x.plan(&f0, 4);
             (plan, x.transition_rewards(&ep.frames, &ep.actions))
         };
+        let untrained = outcome(&mut actor);
+        actor.load_policy(pol.path()).unwrap();
         let want = outcome(&mut ex);
-        assert_ne!(want.0, untrained, "{method:?}: training changed nothing");
+        assert_ne!(want, untrained, "{method:?}: training changed nothing");
         assert_eq!(
             want,
             outcome(&mut actor),
