@@ -6,6 +6,8 @@
 # with run.sh (which resumes a run that already has a folder). After an interruption, run the
 # same command again. Logs: DATA_DIR/logs/. Round 1 (the old VAE recipe) is in
 # docs/results/interaction-round1/ and is not run again.
+# scripts/interaction/lanes.sh DATA_DIR --list prints the queue in order, each run with its
+# state (committed, failed, running, started, queued), and starts nothing.
 set -eu
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd); repo=$(cd "$here/../.." && pwd)
 D=${1:?usage: scripts/interaction/lanes.sh DATA_DIR [LANES]}; N=${2:-2}
@@ -18,6 +20,18 @@ domain() { local d=$1; shift; for s in "$@"; do add $d $s random; done; for s in
 for d in door drawer blocks; do domain $d 0 1 2; done                            # 2.1-2.3
 for s in 0 1 2; do add blocks $s bee-released-examples bee-released-disc bee-every-update; done  # 2.4
 for d in door drawer blocks; do domain $d 3 4; done                              # 2.5
+if [ "$N" = --list ]; then
+  for item in "${QUEUE[@]}"; do
+    id="${item%%/*}-${item#*/}"
+    if [ -f "$repo/docs/results/interaction/$item/metrics.csv" ]; then st=committed
+    elif [ -e "$D/failed/$id" ]; then st=failed
+    elif [ -d "$D/claims/$id" ] && kill -0 "$(cat "$D/claims/$id/pid" 2>/dev/null || echo 0)" 2>/dev/null; then st=running
+    elif [ -d "$D/runs/$id" ]; then st=started
+    else st=queued; fi
+    echo "$item $st"
+  done
+  exit 0
+fi
 mkdir -p "$D/claims" "$D/failed"
 
 claim() {  # claim ID: atomically, or take over a claim whose lane died

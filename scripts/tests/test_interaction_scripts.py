@@ -48,6 +48,27 @@ def test_a_missing_binary_is_a_setup_error_not_a_failed_run(tmp_path):
     assert os.listdir(tmp_path / "claims") == []
 
 
+def test_the_queue_is_round_2s_order_and_list_starts_nothing(tmp_path):
+    r = sh(f"{HERE}/lanes.sh", str(tmp_path), "--list")
+    assert r.returncode == 0, r.stderr
+    rows = [line.split() for line in r.stdout.splitlines()]
+    runs = [run for run, _ in rows]
+    # Per domain Random's three seeds first, then the learned methods seed by seed.
+    assert runs[:8] == ["door/random-s0", "door/random-s1", "door/random-s2", "door/bee-s0",
+                        "door/smm-s0", "door/smm-released-s0", "door/disagreement-s0", "door/bee-s1"]
+    # Parts 2.1-2.3: every method of the protocol, seeds 0-2, in every domain, before part 2.4.
+    first = runs.index("blocks/bee-released-examples-s0")
+    for d in ("door", "drawer", "blocks"):
+        for m in ("bee", "smm", "smm-released", "disagreement", "random"):
+            for seed in range(3):
+                assert runs.index(f"{d}/{m}-s{seed}") < first
+    assert len(runs) == len(set(runs)) == 84
+    # A committed run says so; an empty data folder starts nothing and claims nothing.
+    assert dict(rows)["door/random-s0"] == "committed"
+    assert {st for _, st in rows} <= {"committed", "queued"}
+    assert not (tmp_path / "claims").exists()
+
+
 def write_metrics(path, rows, cols=("episode", "interaction", "reward_loss", "plan_s")):
     path.write_text(",".join(cols) + "\n" + "".join(",".join(str(v) for v in r) + "\n" for r in rows))
     return str(path)
