@@ -69,6 +69,57 @@ def test_the_queue_is_round_2s_order_and_list_starts_nothing(tmp_path):
     assert not (tmp_path / "claims").exists()
 
 
+def test_table1_trains_on_three_seeds_plus_half_as_many_random_episodes(tmp_path):
+    # Every door run finished but smm's seed 2: bee trains on its three seeds plus the extra
+    # Random dataset and plans on both door tasks; smm waits.
+    for m in ("bee", "smm", "smm-released", "disagreement", "random"):
+        for s in (0, 1, 2):
+            if (m, s) != ("smm", 2):
+                # Round 2's door/bee-s1 is Round 7's run, under its own run id and dataset (its
+                # committed config.toml says which).
+                name = "door-bee-a9-vae-lr-s1" if (m, s) == ("bee", 1) else f"door-{m}-s{s}"
+                run = tmp_path / "runs" / name
+                run.mkdir(parents=True)
+                (run / "state.json").write_text(json.dumps({"status": "finished"}))
+    r = sh(f"{HERE}/table1.sh", str(tmp_path), "120",
+           env={"DRY_RUN": "1", "BEE_OFFLINE": "/bin/true", "BEED": "/bin/true"})
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    collect = [x for x in lines if x.startswith("+ /bin/true collect")]
+    assert collect and all("--method random --seed 100 --episodes 600 --dataset door-random-extra" in x
+                           for x in collect), collect
+    train = [x for x in lines if "train sv2p" in x and "sv2p-door-bee" in x]
+    assert len(train) == 1, lines
+    for d in ("door-bee-s0", "door-bee-a9-vae-lr-s1", "door-bee-s2", "door-random-extra"):
+        assert f"--dataset {d} " in train[0], train[0]
+    plans = [x for x in lines if "eval foresight" in x and "sv2p-door-bee" in x]
+    assert [p.split("--task ")[1].split()[0] for p in plans] == ["door-5", "door-3"]
+    assert all("--trials 120" in p for p in plans)
+    assert any(x.startswith("door/smm: pending") and "door-smm-s2" in x for x in lines), lines
+    assert any("--random-baseline" in x for x in lines if "sv2p-door-random" in x)
+    assert not any("sv2p-door-smm " in x for x in lines)
+    # No drawer or blocks run exists: those rows are pending, and a dry run writes nothing.
+    assert any(x.startswith("drawer/bee: pending") for x in lines)
+    assert not (tmp_path / "table1").exists()
+    cfg = open(os.path.join(ROOT, "docs", "results", "interaction", "door", "bee-s1", "config.toml")).read()
+    assert 'run_id = "door-bee-a9-vae-lr-s1"' in cfg and 'dataset = "door-bee-a9-vae-lr-s1"' in cfg
+
+
+def test_the_foresight_table_marks_missing_rows_pending(tmp_path):
+    d = tmp_path / "door-5" / "bee"
+    d.mkdir(parents=True)
+    (d / "foresight.csv").write_text(
+        "policy,dataset,trials,successes,rate,ci_low,ci_high,seconds_per_trial\n"
+        "sv2p,door-bee@v1,100,40,0.4,0.309,0.498,2.5\n")
+    r = subprocess.run(["python3", os.path.join(ROOT, "scripts", "analysis", "foresight_table.py"),
+                        str(tmp_path), "bee", "random"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "| door-5 | bee | 100 | 40 | 0.400 | [0.309, 0.498] | 2.5 |" in r.stdout
+    assert "| door-5 | random | pending |" in r.stdout
+    assert "| open-drawer | bee | pending |" in r.stdout
+    assert (tmp_path / "table.md").read_text() == r.stdout
+
+
 def write_metrics(path, rows, cols=("episode", "interaction", "reward_loss", "plan_s")):
     path.write_text(",".join(cols) + "\n" + "".join(",".join(str(v) for v in r) + "\n" for r in rows))
     return str(path)
