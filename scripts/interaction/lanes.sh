@@ -20,16 +20,18 @@ domain() { local d=$1; shift; for s in "$@"; do add $d $s random; done; for s in
 for d in door drawer blocks; do domain $d 0 1 2; done                            # 2.1-2.3
 for s in 0 1 2; do add blocks $s bee-released-examples bee-released-disc bee-every-update; done  # 2.4
 for d in door drawer blocks; do domain $d 3 4; done                              # 2.5
+# The state of queue item DOMAIN/NAME-sSEED: committed, failed, running (a live lane holds it),
+# started (it has a run folder) or queued. Lanes skip the committed and failed ones.
+state_of() {
+  local id="${1%%/*}-${1#*/}" pid
+  if [ -f "$repo/docs/results/interaction/$1/metrics.csv" ]; then echo committed
+  elif [ -e "$D/failed/$id" ]; then echo failed
+  elif pid=$(cat "$D/claims/$id/pid" 2>/dev/null) && kill -0 "$pid" 2>/dev/null; then echo running
+  elif [ -d "$D/runs/$id" ]; then echo started
+  else echo queued; fi
+}
 if [ "$N" = --list ]; then
-  for item in "${QUEUE[@]}"; do
-    id="${item%%/*}-${item#*/}"
-    if [ -f "$repo/docs/results/interaction/$item/metrics.csv" ]; then st=committed
-    elif [ -e "$D/failed/$id" ]; then st=failed
-    elif [ -d "$D/claims/$id" ] && kill -0 "$(cat "$D/claims/$id/pid" 2>/dev/null || echo 0)" 2>/dev/null; then st=running
-    elif [ -d "$D/runs/$id" ]; then st=started
-    else st=queued; fi
-    echo "$item $st"
-  done
+  for item in "${QUEUE[@]}"; do echo "$item $(state_of "$item")"; done
   exit 0
 fi
 mkdir -p "$D/claims" "$D/failed"
@@ -49,8 +51,7 @@ lane() {
     local picked=""
     for item in "${QUEUE[@]}"; do
       local domain=${item%%/*} rest=${item#*/}; local id="$domain-$rest"
-      [ -f "$repo/docs/results/interaction/$item/metrics.csv" ] && continue
-      [ -e "$D/failed/$id" ] && continue
+      case $(state_of "$item") in committed|failed) continue ;; esac
       if claim "$id"; then picked=$item; break; fi
     done
     [ -z "$picked" ] && { echo "lane $1: nothing left"; return 0; }

@@ -3,8 +3,10 @@
 #   scripts/interaction/table1.sh DATA_DIR [TRIALS]
 # Per domain and method, SV2P is trained the paper's way: on the union of the method's round-2
 # datasets of seeds 0-2 (DOMAIN-METHOD-s0..s2 in DATA_DIR, as run.sh names them) plus a Random
-# dataset of half their episodes (DOMAIN-random-extra: 600 episodes, seed 100, so that none of its
-# episodes repeats Random's seeds 0-2; collected here when absent). Then visual foresight runs
+# dataset of half their episodes (DOMAIN/random-s100: 600 episodes at seed 100, so that none of
+# its episodes repeats Random's seeds 0-2; collected here by run.sh when absent, which resumes it
+# after an interruption and copies its metrics.csv and config.toml to
+# docs/results/downstream-round2/collected/). Then visual foresight runs
 # TRIALS trials (default 100) per model on each of the domain's tasks, plus the random-actions
 # row (with the Random model's trials):
 #   drawer: open-drawer; door: door-5 and door-3; blocks: green-block-left and blue-block-right.
@@ -36,7 +38,7 @@ key_of() {
 tasks_of() { case $1 in drawer) echo open-drawer ;; door) echo door-5 door-3 ;; blocks) echo green-block-left blue-block-right ;; esac; }
 iters=(); [ -n "${ITERATIONS:-}" ] && iters=(--iterations "$ITERATIONS")
 for domain in door drawer blocks; do
-  extra="$domain-random-extra"
+  extra="$domain-random-s100"
   for m in $METHODS; do
     sets=(); pending=""
     for s in 0 1 2; do
@@ -49,8 +51,7 @@ for domain in door drawer blocks; do
     fi
     if [ "$("$here/status.sh" "$D" "$extra")" != finished ]; then
       echo "$(date -u +%FT%TZ) collecting $extra (600 Random episodes, seed 100)"
-      run "$BEED" collect --data-dir "$D" --config "$here/$domain.toml" --method random --seed 100 \
-        --episodes 600 --dataset "$extra" --run-id "$extra"
+      run env EPISODES=600 RESULTS="$OUT/collected" BEED="$BEED" "$here/run.sh" "$D" "$domain/random-s100"
     fi
     ck="$D/table1/sv2p-$domain-$m"
     if [ ! -f "$ck/model.safetensors" ]; then

@@ -85,12 +85,13 @@ def test_table1_trains_on_three_seeds_plus_half_as_many_random_episodes(tmp_path
            env={"DRY_RUN": "1", "BEE_OFFLINE": "/bin/true", "BEED": "/bin/true"})
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
-    collect = [x for x in lines if x.startswith("+ /bin/true collect")]
-    assert collect and all("--method random --seed 100 --episodes 600 --dataset door-random-extra" in x
+    # The extra Random dataset goes through run.sh (which resumes it), 600 episodes at seed 100.
+    collect = [x for x in lines if x.startswith("+ env EPISODES=600")]
+    assert collect and all(x.endswith(f"/run.sh {tmp_path} door/random-s100") and "RESULTS=" in x
                            for x in collect), collect
     train = [x for x in lines if "train sv2p" in x and "sv2p-door-bee" in x]
     assert len(train) == 1, lines
-    for d in ("door-bee-s0", "door-bee-a9-vae-lr-s1", "door-bee-s2", "door-random-extra"):
+    for d in ("door-bee-s0", "door-bee-a9-vae-lr-s1", "door-bee-s2", "door-random-s100"):
         assert f"--dataset {d} " in train[0], train[0]
     plans = [x for x in lines if "eval foresight" in x and "sv2p-door-bee" in x]
     assert [p.split("--task ")[1].split()[0] for p in plans] == ["door-5", "door-3"]
