@@ -17,8 +17,11 @@ use rand::{Rng, SeedableRng};
 use schema::{DatasetReader, VersionSel};
 use tch::{Device, Kind};
 
-/// Arm A9's recipe: the paper loss per pixel, σ starting at 0.1, the VAE at the paper's lr.
-const A9: &str = "vae_loss = \"paper_per_pixel\"\nvae_init_sigma = 0.1\nvae_lr = 1e-3";
+/// Arm A9's recipe: the paper loss per pixel, σ starting at 0.1.
+const A9: &str = "vae_loss = \"paper_per_pixel\"\nvae_init_sigma = 0.1";
+
+/// The paper's rate for the VAE, which every arm but A10 names (A10 is the default since Round 7).
+const PAPER_VAE_LR: &str = "vae_lr = 1e-3";
 
 /// The `[bee]` settings of each named arm (docs/results/encoder/README.md). Each names its loss
 /// and the VAE's rate, so that an arm means the same whatever the preset's defaults are (A10,
@@ -37,14 +40,14 @@ fn arm(name: &str) -> String {
         }
         "A7" => "vae_loss = \"paper_per_pixel\"\nvae_posterior = \"sigma\"\nvae_init = \"torch\"",
         "A8" => "vae_loss = \"paper_per_pixel\"\nvae_decoder_last_relu = false",
-        "A9" => return A9.into(),
+        "A9" => return format!("{A9}\n{PAPER_VAE_LR}"),
         // Round 4: one change each to A9.
-        "A10" => return A9.replace("vae_lr = 1e-3", "vae_lr = 3e-4"),
-        "A11" => return format!("{A9}\ncrop_offsets = \"per_batch\""),
+        "A10" => return format!("{A9}\nvae_lr = 3e-4"),
+        "A11" => return format!("{A9}\n{PAPER_VAE_LR}\ncrop_offsets = \"per_batch\""),
         other => return other.into(),
     };
     // Every arm before A9 leaves σ where the initialisation puts it, whatever the default.
-    format!("{own}\nvae_init_sigma = 0.0\nvae_lr = 1e-3")
+    format!("{own}\nvae_init_sigma = 0.0\n{PAPER_VAE_LR}")
 }
 
 fn main() -> Result<()> {
