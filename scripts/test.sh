@@ -16,9 +16,11 @@ phase "cargo fmt --check"
 cargo fmt --all --check
 phase "cargo clippy (warnings are errors)"
 cargo clippy --release --locked --workspace --all-targets -- -D warnings
-phase "cargo build (the end-to-end tests drive the real binaries)"
-cargo build --release --locked --workspace --bins
-phase "cargo test (the test binaries side by side: scripts/test_binaries.py)"
+phase "cargo build and cargo test (one build of the binaries and test binaries, then the tests side by side: scripts/test_binaries.py)"
+# One cargo invocation builds the release binaries (`beed`, `bee-offline`: the end-to-end tests
+# drive them, and daemon's and offline's integration tests make cargo build them) and the test
+# binaries, so the daemon library and its test-mode copy compile side by side instead of in two
+# phases that each end on one busy core.
 # Unit and integration tests only: the examples are benchmarks and diagnostics (clippy above
 # type-checks them), and there are no doc tests, so linking eight more release binaries and
 # running ten empty rustdoc passes would only cost CI time. The same binaries as

@@ -16,12 +16,24 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 
 
+# The release binaries that the end-to-end tests and scripts/tests run.
+RELEASE_BINS = ("beed", "bee-offline")
+
 # (target name, package folder) of the binaries that must not share the machine.
 SERIAL = {("crash", "schema"), ("panda", "daemon"), ("panda", "tests"), ("load", "tests")}
+
+
+def _json(line):
+    """One line of cargo's JSON messages, or None."""
+    try:
+        return json.loads(line)
+    except ValueError:
+        return None
 
 
 def build():
@@ -33,13 +45,18 @@ def build():
     out = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)
     if out.returncode != 0:
         sys.exit(f"test_binaries: building the tests failed ({' '.join(cmd)})")
+    # The end-to-end tests and scripts/tests drive the release binaries, which this build makes
+    # because daemon's and offline's integration tests need them (there is no separate build).
+    bins = {m["target"]["name"]: m.get("executable") for m in map(_json, out.stdout.splitlines())
+            if m and m.get("reason") == "compiler-artifact" and m["target"]["kind"] == ["bin"]
+            and not m.get("profile", {}).get("test")}
+    missing = [b for b in RELEASE_BINS if not bins.get(b)]
+    if missing:
+        sys.exit(f"test_binaries: the build made no {', '.join(missing)} binary; the end-to-end "
+                 "tests need it (does its package still have integration tests?)")
     found = []
-    for line in out.stdout.splitlines():
-        try:
-            m = json.loads(line)
-        except ValueError:
-            continue
-        if m.get("reason") == "compiler-artifact" and m.get("profile", {}).get("test") and m.get("executable"):
+    for m in map(_json, out.stdout.splitlines()):
+        if m and m.get("reason") == "compiler-artifact" and m.get("profile", {}).get("test") and m.get("executable"):
             name = f"{m['target']['name']} ({m['target']['kind'][0]}, {os.path.basename(os.path.dirname(m['manifest_path']))})"
             serial = (m["target"]["name"], os.path.basename(os.path.dirname(m["manifest_path"]))) in SERIAL
             found.append((name, m["executable"], os.path.dirname(m["manifest_path"]), serial))
@@ -58,7 +75,9 @@ def main():
             last = json.load(f)
     except (OSError, ValueError):
         last = {}
+    t_build = time.monotonic()
     bins = build()
+    print(f"built the binaries and test binaries in {time.monotonic() - t_build:.0f} s", flush=True)
     # Slowest first; a binary with no recorded time counts as slow.
     bins.sort(key=lambda b: -last.get(b[0], 1e9))
     print(f"running {len(bins)} test binaries, {a.jobs} at a time", flush=True)
@@ -67,15 +86,24 @@ def main():
         name, exe, cwd, _serial = b
         env = dict(os.environ, CARGO_MANIFEST_DIR=cwd)
         t0 = time.monotonic()
-        p = subprocess.run([exe, *a.args], cwd=cwd, env=env, stdout=subprocess.PIPE,
-                           stderr=subprocess.STDOUT, text=True, errors="replace")
-        dt = time.monotonic() - t0
-        summary = [l for l in p.stdout.splitlines() if l.startswith("test result:")]
-        status = "ok" if p.returncode == 0 else f"FAILED (exit {p.returncode})"
-        print(f"  {status:>6}  {dt:6.1f} s  {name}  {summary[-1][13:] if summary else ''}", flush=True)
-        if p.returncode != 0:
-            print(f"---- output of {name} ({exe}) ----\n{p.stdout}\n---- end of {name} ----", flush=True)
-        return name, dt, p.returncode
+        with tempfile.TemporaryFile() as log:
+            p = subprocess.Popen([exe, *a.args], cwd=cwd, env=env, stdout=log,
+                                 stderr=subprocess.STDOUT)
+            # wait4 gives the binary's own CPU time (its children's included once reaped), so
+            # the line shows how much of its wall time it kept a core busy.
+            _, status, ru = os.wait4(p.pid, 0)
+            rc = os.waitstatus_to_exitcode(status)
+            dt = time.monotonic() - t0
+            log.seek(0)
+            out = log.read().decode(errors="replace")
+        cpu = ru.ru_utime + ru.ru_stime
+        summary = [l for l in out.splitlines() if l.startswith("test result:")]
+        state = "ok" if rc == 0 else f"FAILED (exit {rc})"
+        print(f"  {state:>6}  {dt:6.1f} s  cpu {cpu:6.1f} s  {name}  {summary[-1][13:] if summary else ''}",
+              flush=True)
+        if rc != 0:
+            print(f"---- output of {name} ({exe}) ----\n{out}\n---- end of {name} ----", flush=True)
+        return name, dt, rc
 
     t0 = time.monotonic()
     with ThreadPoolExecutor(max_workers=a.jobs) as pool:

@@ -78,13 +78,16 @@ pub fn provenance() {
     {
         let git_dir = String::from_utf8_lossy(&top.stdout).trim().to_string();
         if !git_dir.is_empty() {
-            // HEAD names the branch; a commit rewrites the branch's ref file (or packed-refs),
-            // not HEAD: watch the file itself, since a directory's mtime misses a rewrite.
-            println!("cargo:rerun-if-changed={git_dir}/HEAD");
-            println!("cargo:rerun-if-changed={git_dir}/packed-refs");
-            let head = std::fs::read_to_string(format!("{git_dir}/HEAD")).unwrap_or_default();
-            if let Some(r) = head.trim().strip_prefix("ref: ") {
-                println!("cargo:rerun-if-changed={git_dir}/{r}");
+            // HEAD names the branch; a commit rewrites the branch's ref file under refs/heads (or
+            // creates it, where refs were packed), and packing rewrites packed-refs. Cargo scans a
+            // watched folder's files. Only paths that exist: cargo reruns a script whose watched
+            // path is missing on every build, which recompiles the crate each time (a repository
+            // that never packed its refs has no packed-refs).
+            for name in ["HEAD", "refs/heads", "packed-refs"] {
+                let path = format!("{git_dir}/{name}");
+                if std::path::Path::new(&path).exists() {
+                    println!("cargo:rerun-if-changed={path}");
+                }
             }
         }
     }

@@ -6,8 +6,8 @@
 //!
 //! With one collector and `max_policy_lag = 0` this is `beed collect` split in two: the same
 //! replay, schedule, seeds and therefore the same models, episodes and losses
-//! (`tests/tests/learner.rs`). The order it trained in is kept in `trained.json` (written
-//! before each checkpoint), so a resumed learner rebuilds exactly the replay it had.
+//! (`daemon/tests/integration/learner.rs`). The order it trained in is kept in `trained.json`
+//! (written before each checkpoint), so a resumed learner rebuilds exactly the replay it had.
 
 use crate::collect::control::RunControl;
 use crate::collect::metrics::{self, EpisodeRow};

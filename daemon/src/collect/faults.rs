@@ -1,5 +1,6 @@
 //! Test-only fault injection: each hook aborts the process at one point of the loop, as a
-//! `kill -9` there would, when its variable holds the episode index (`daemon/tests/resume.rs`).
+//! `kill -9` there would, when its variable holds the episode index
+//! (`daemon/tests/integration/resume.rs`).
 
 /// `BEED_FAULT_ABORT_AFTER_COMMIT=<i>`: right after episode `i` is committed, before its version
 /// cut, training and checkpoint.

@@ -1,8 +1,6 @@
 //! Damaged files: each gives a typed error that names the file, and nothing panics.
 
-mod common;
-
-use common::{episode, spec, writer};
+use crate::common::{episode, spec, writer};
 use schema::{Dataset, DatasetReader, Error, Provenance, VersionSel};
 use std::path::{Path, PathBuf};
 

@@ -3,9 +3,7 @@
 //! observations included; `examples/transitions.py` builds the (s, a, r, s', done) transitions;
 //! where the venv has `lerobot`, `LeRobotDataset` loads the version.
 
-mod common;
-
-use common::{episode, spec, test_python, writer};
+use crate::common::{episode, spec, test_python, writer};
 use schema::{Dataset, Provenance};
 use serde_json::json;
 use sha2::Digest;

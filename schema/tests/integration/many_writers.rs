@@ -6,9 +6,7 @@
 //! - A writer killed at any moment (mid-upload or mid-cut) loses at most its episode in
 //!   flight, and blocks the others for at most its lease; `CURRENT` stays complete.
 
-mod common;
-
-use common::{episode, spec, writer, Rng};
+use crate::common::{episode, spec, writer, Rng};
 use s3test::Weed;
 use schema::store::{LocalStore, S3Store, Store};
 use schema::{Dataset, DatasetReader, Provenance, VersionId, Writer};
@@ -302,9 +300,11 @@ fn s3_writers_killed_at_random_moments_lose_nothing_acknowledged() {
         let kids: Vec<_> = (0..2u64)
             .map(|j| {
                 let mut c = std::process::Command::new(std::env::current_exe().unwrap());
+                // The child test's name in this binary: its module path less the crate.
+                let here = module_path!().split_once("::").map_or("", |(_, m)| m);
                 c.args([
                     "--exact",
-                    "s3_crash_child",
+                    &format!("{here}::s3_crash_child"),
                     "--nocapture",
                     "--test-threads=1",
                 ])

@@ -4,9 +4,7 @@
 //! unfinished publish is invisible, damage is named, and pruning keeps what it must and leaves
 //! a tombstone.
 
-mod common;
-
-use common::{episode, spec, writer};
+use crate::common::{episode, spec, writer};
 use s3test::Weed;
 use schema::snapshot::{policy_id, RunModels};
 use schema::store::{LocalStore, S3Store, Store};

@@ -1,9 +1,7 @@
 //! Writer and reader on real files: round trip, idempotent commits, locking, spec checks,
 //! recovery, and typed errors on damaged files.
 
-mod common;
-
-use common::{episode, spec, writer};
+use crate::common::{episode, spec, writer};
 use schema::{Dataset, DatasetReader, Error, Provenance, VersionSel};
 use std::os::unix::fs::MetadataExt;
 

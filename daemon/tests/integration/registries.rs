@@ -80,7 +80,7 @@ fn the_catalog_is_the_registries() {
 /// `FIELDS` lists them.
 #[test]
 fn dashboard_form_reads_the_catalog() {
-    let js = include_str!("../assets/app.js");
+    let js = include_str!("../../assets/app.js");
     for (field, from) in [("domain", "c.domains"), ("method", "c.methods")] {
         let key = format!("[\"{field}\", ");
         let line = js

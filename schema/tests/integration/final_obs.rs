@@ -2,9 +2,7 @@
 //! trips through the raw MCAP, recovery and the Parquet versions; datasets written before it
 //! existed (schema 1.0) still open, verify and read, and report it missing instead of failing.
 
-mod common;
-
-use common::{episode, old_episode, spec, writer};
+use crate::common::{episode, old_episode, spec, writer};
 use schema::{
     Dataset, DatasetReader, Episode, Error, FinalObservation, McapImage, Provenance, VersionSel,
 };

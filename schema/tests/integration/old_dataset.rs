@@ -3,9 +3,7 @@
 //! takes new episodes from this build: its unpublished episode is recovered, and the indexes
 //! stay contiguous.
 
-mod common;
-
-use common::{episode, spec, writer};
+use crate::common::{episode, spec, writer};
 use schema::{Dataset, DatasetReader, EnvSpec, Provenance, VersionSel};
 use std::path::Path;
 

@@ -4,9 +4,7 @@
 //! share their parent's video files, and a dataset that refuses a writer with another setting.
 //! These tests run the real ffmpeg (`scripts/setup.sh --test` installs Debian's).
 
-mod common;
-
-use common::{episode, spec, writer};
+use crate::common::{episode, spec, writer};
 use schema::image::psnr_db;
 use schema::{Dataset, DatasetReader, Episode, Error, Provenance, VersionSel, VideoCodec};
 use std::path::Path;

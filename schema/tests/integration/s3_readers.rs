@@ -1,9 +1,7 @@
 //! Python users read a version straight from the bucket: `pyarrow.fs.S3FileSystem` and
 //! `polars.scan_parquet` (from the test venv), against a real S3 server (SeaweedFS).
 
-mod common;
-
-use common::{episode, spec, test_python, writer};
+use crate::common::{episode, spec, test_python, writer};
 use s3test::Weed;
 use schema::store::{S3Store, Store};
 use schema::{Dataset, Provenance};
