@@ -61,8 +61,9 @@ pub enum Command {
     /// RUN is a run id in --data-dir or a run folder by path (any folder with metrics.csv and
     /// config.toml, e.g. docs/results/interaction/blocks/bee-s0). Writes OUT/<domain>.png (each
     /// group's interaction rate over the last 100 episodes; the mean over seeds with a
-    /// standard-error band) and OUT/<domain>-losses.png, and prints each run's final rate with
-    /// its 95% Wilson interval and each group's mean ± standard error over seeds.
+    /// standard-error band, or a 95% t-interval with --band t95) and OUT/<domain>-losses.png,
+    /// and prints each run's final rate with its 95% Wilson interval and each group's mean ±
+    /// standard error over seeds.
     Compare {
         /// Data folder holding the runs named by id.
         #[arg(long, default_value = "data", value_parser = crate::location::parse_data_dir)]
@@ -74,6 +75,12 @@ pub enum Command {
         /// seeds); `run` (default): every run alone.
         #[arg(long, default_value = "run")]
         group_by: crate::tools::compare::GroupBy,
+        /// The band around each group's mean curve: `se` (default), one standard error over
+        /// seeds; `t95`, the 95% t-interval over seeds (t(0.975, seeds − 1) standard errors),
+        /// the statistic of docs/results/PROTOCOL.md. Wide with few seeds: 12.7 s.e. for two,
+        /// 4.3 for three.
+        #[arg(long, default_value = "se")]
+        band: crate::tools::compare::BandKind,
         /// Runs to compare (ids or folders).
         #[arg(required = true)]
         runs: Vec<String>,

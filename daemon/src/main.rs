@@ -53,8 +53,9 @@ fn main() -> ExitCode {
             data_dir,
             out,
             group_by,
+            band,
             runs,
-        } => tools::compare::compare(&data_dir, &runs, &out, group_by).map(|r| {
+        } => tools::compare::compare(&data_dir, &runs, &out, group_by, band).map(|r| {
             print!("{}", tools::compare::markdown(&r));
             for f in &r.figures {
                 println!("plot: {}", f.display());

@@ -1,5 +1,12 @@
 //! The statistics the charts and results tables show: binomial intervals and means over seeds.
 
+/// Student's t two-sided 95% quantiles for 1–30 degrees of freedom (standard tables).
+const T975: [f64; 30] = [
+    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+    2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+    2.052, 2.048, 2.045, 2.042,
+];
+
 /// Wilson score interval for `k` successes in `n` trials at 95% (z = 1.96); `(0, 1)` for n = 0.
 pub fn wilson(k: usize, n: usize) -> (f64, f64) {
     if n == 0 {
@@ -28,9 +35,58 @@ pub fn mean_se(values: &[f64]) -> Option<(f64, Option<f64>)> {
     Some((mean, se))
 }
 
+/// The two-sided 95% quantile of Student's t with `df` degrees of freedom (the half-width of a
+/// 95% t-interval is this times the standard error). Beyond 30 it takes the next tabulated
+/// value below `df` (40, 60, 120, then the normal 1.96), so the interval is never too narrow.
+/// `df = 0` (one value) has no interval: infinity.
+pub fn t975(df: usize) -> f64 {
+    match df {
+        0 => f64::INFINITY,
+        1..=30 => T975[df - 1],
+        31..=39 => 2.042,
+        40..=59 => 2.021,
+        60..=119 => 2.000,
+        120..=999 => 1.980,
+        _ => 1.960,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// P(|T| ≤ q) for Student's t with `df` degrees of freedom, by quadrature: with
+    /// x = √df·tan θ the density (1 + x²/df)^(−(df+1)/2) dx becomes cos^(df−1) θ dθ up to a
+    /// constant, so the probability is a ratio of two integrals of cos^(df−1) over bounded
+    /// ranges, and neither the gamma function nor a table enters.
+    fn t_mass_within(q: f64, df: usize) -> f64 {
+        let integral = |hi: f64| {
+            let n = 20_000;
+            let h = 2.0 * hi / n as f64;
+            let f = |th: f64| th.cos().powi(df as i32 - 1);
+            // Simpson's rule on [-hi, hi].
+            let mut s = f(-hi) + f(hi);
+            for i in 1..n {
+                s += f(-hi + i as f64 * h) * if i % 2 == 1 { 4.0 } else { 2.0 };
+            }
+            s * h / 3.0
+        };
+        integral((q / (df as f64).sqrt()).atan()) / integral(std::f64::consts::FRAC_PI_2)
+    }
+
+    #[test]
+    fn t_quantiles_hold_95_percent_of_the_mass() {
+        for df in (1..=30).chain([40, 60, 120]) {
+            let mass = t_mass_within(t975(df), df);
+            assert!((mass - 0.95).abs() < 2e-4, "df {df}: {mass}");
+        }
+        // Between table rows the next row below is used: wider, never narrower.
+        for df in [31, 45, 100, 500] {
+            assert!(t_mass_within(t975(df), df) >= 0.95 - 2e-4, "df {df}");
+        }
+        assert_eq!(t975(10_000), 1.960);
+        assert!(t975(0).is_infinite());
+    }
 
     #[test]
     fn mean_and_standard_error_match_a_hand_computation() {

@@ -3,7 +3,8 @@
 //! `docs/results/interaction/blocks/bee-s0`). With `--group-by name`, runs of one domain whose
 //! names differ only by a `-s<seed>` suffix form one group. Per domain it draws `<domain>.png` (each group's
 //! interaction rate over the last 100 episodes against episodes: the mean over its seeds, with a
-//! standard-error band) and `<domain>-losses.png` (each group's mean VAE and dynamics losses),
+//! standard-error band, or with `--band t95` a 95% t-interval over seeds, the statistic of
+//! `docs/results/PROTOCOL.md`) and `<domain>-losses.png` (each group's mean VAE and dynamics losses),
 //! and it reports each run's final rate with its 95% Wilson interval and each group's mean ±
 //! standard error over seeds.
 
@@ -11,7 +12,7 @@ use crate::collect::metrics::{self, EpisodeRow};
 use crate::runs::config::RunConfig;
 use crate::runs::RunDir;
 use anyhow::{bail, Context, Result};
-use plot::stats::{mean_se, wilson};
+use plot::stats::{mean_se, t975, wilson};
 use std::path::{Path, PathBuf};
 
 /// How runs are grouped.
@@ -31,6 +32,27 @@ impl std::str::FromStr for GroupBy {
             "run" => Ok(Self::Run),
             "name" => Ok(Self::Name),
             o => Err(format!("unknown grouping '{o}': use run or name")),
+        }
+    }
+}
+
+/// What the band around a group's mean curve shows.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum BandKind {
+    /// Mean ± one standard error over seeds.
+    #[default]
+    Se,
+    /// The 95% t-interval over seeds: mean ± t(0.975, n − 1) standard errors.
+    T95,
+}
+
+impl std::str::FromStr for BandKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "se" => Ok(Self::Se),
+            "t95" => Ok(Self::T95),
+            o => Err(format!("unknown band '{o}': use se or t95")),
         }
     }
 }
@@ -197,10 +219,14 @@ pub type Curve = Vec<(f64, f64)>;
 /// Points `(x, low, high)` of a shaded band.
 pub type Band = Vec<(f64, f64, f64)>;
 
-/// Per episode (1-based x), the mean over `curves` of each curve's value there, with its
-/// standard error; only episodes every curve reaches.
-pub fn mean_curve(curves: &[Curve]) -> (Curve, Band) {
+/// Per episode (1-based x), the mean over `curves` of each curve's value there, with the band
+/// `kind` asks for (none for one curve); only episodes every curve reaches.
+pub fn mean_curve(curves: &[Curve], kind: BandKind) -> (Curve, Band) {
     let len = curves.iter().map(Vec::len).min().unwrap_or(0);
+    let k = match kind {
+        BandKind::Se => 1.0,
+        BandKind::T95 => t975(curves.len().saturating_sub(1)),
+    };
     let (mut line, mut band) = (Vec::with_capacity(len), Vec::new());
     for i in 0..len {
         let vals: Vec<f64> = curves.iter().map(|c| c[i].1).collect();
@@ -208,7 +234,7 @@ pub fn mean_curve(curves: &[Curve]) -> (Curve, Band) {
         let x = curves[0][i].0;
         line.push((x, m));
         if let Some(se) = se {
-            band.push((x, m - se, m + se));
+            band.push((x, m - k * se, m + k * se));
         }
     }
     (line, band)
@@ -233,7 +259,13 @@ fn loss_curve(rows: &[EpisodeRow], pick: fn(&EpisodeRow) -> Option<f64>) -> Vec<
 
 /// Reads the runs, groups them, draws one figure and one loss chart per domain into `out_dir`,
 /// and returns the summaries.
-pub fn compare(data_dir: &Path, args: &[String], out_dir: &Path, by: GroupBy) -> Result<Report> {
+pub fn compare(
+    data_dir: &Path,
+    args: &[String],
+    out_dir: &Path,
+    by: GroupBy,
+    band: BandKind,
+) -> Result<Report> {
     let runs: Vec<RunMetrics> = args
         .iter()
         .map(|a| load_run(data_dir, a))
@@ -301,12 +333,12 @@ pub fn compare(data_dir: &Path, args: &[String], out_dir: &Path, by: GroupBy) ->
                 .iter()
                 .map(|&i| metrics::rate_series("", &runs[i].rows).points)
                 .collect();
-            let (line, band) = mean_curve(&curves);
+            let (line, shade) = mean_curve(&curves, band);
             series.push(plot::Series {
                 label,
                 points: line,
             });
-            bands.push(band);
+            bands.push(shade);
             for (what, pick) in [
                 (
                     "VAE",
@@ -322,7 +354,7 @@ pub fn compare(data_dir: &Path, args: &[String], out_dir: &Path, by: GroupBy) ->
                 if !curves.is_empty() {
                     losses.push(plot::Series {
                         label: format!("{what} ({name})"),
-                        points: mean_curve(&curves).0,
+                        points: mean_curve(&curves, band).0,
                     });
                 }
             }
@@ -332,7 +364,10 @@ pub fn compare(data_dir: &Path, args: &[String], out_dir: &Path, by: GroupBy) ->
         let chart = plot::Chart {
             title: &title,
             x_label: "episodes collected",
-            y_label: "interaction rate (mean over seeds ± s.e.)",
+            y_label: match band {
+                BandKind::Se => "interaction rate (mean over seeds ± s.e.)",
+                BandKind::T95 => "interaction rate (mean over seeds, 95% t-interval)",
+            },
             y_range: Some((0.0, 1.0)),
             log_y: false,
             integer_x: true,
@@ -416,12 +451,15 @@ mod tests {
     fn mean_curve_is_the_pointwise_mean_with_its_standard_error() {
         let a = vec![(1.0, 0.0), (2.0, 0.5), (3.0, 1.0)];
         let b = vec![(1.0, 1.0), (2.0, 0.5)];
-        let (line, band) = mean_curve(&[a.clone(), b]);
+        let (line, band) = mean_curve(&[a.clone(), b.clone()], BandKind::Se);
         assert_eq!(line, vec![(1.0, 0.5), (2.0, 0.5)]);
         // sd of {0, 1} is √0.5, s.e. √0.5/√2 = 0.5.
         assert!((band[0].1 - 0.0).abs() < 1e-12 && (band[0].2 - 1.0).abs() < 1e-12);
         assert_eq!((band[1].1, band[1].2), (0.5, 0.5));
-        let (one, no_band) = mean_curve(&[a]);
+        // Two seeds: the 95% t-interval is 12.706 standard errors each side.
+        let (_, t) = mean_curve(&[a.clone(), b], BandKind::T95);
+        assert!((t[0].1 - (0.5 - 12.706 * 0.5)).abs() < 1e-9 && (t[0].2 - 6.853).abs() < 1e-9);
+        let (one, no_band) = mean_curve(&[a], BandKind::T95);
         assert_eq!(one.len(), 3);
         assert!(no_band.is_empty());
     }
@@ -459,7 +497,14 @@ mod tests {
             folder(tmp.path(), "drawer", "smm-s0", 50, 5),
         ];
         let out = tmp.path().join("figs");
-        let r = compare(Path::new("/nonexistent"), &runs, &out, GroupBy::Name).unwrap();
+        let r = compare(
+            Path::new("/nonexistent"),
+            &runs,
+            &out,
+            GroupBy::Name,
+            BandKind::T95,
+        )
+        .unwrap();
         // A run of another domain with the same name is its own group.
         // Each run's last 100 episodes: 50/100, 25/100 and 10/50.
         let k: Vec<_> = r.runs.iter().map(|s| (s.last_k, s.last_n)).collect();
@@ -488,12 +533,25 @@ mod tests {
         let md = markdown(&r);
         assert!(md.contains("| door | smm | 2 | 0.375 ± 0.125 |"), "{md}");
         // Without grouping, the two door runs stay apart.
-        let r = compare(Path::new("/nonexistent"), &runs[..2], &out, GroupBy::Run).unwrap();
+        let r = compare(
+            Path::new("/nonexistent"),
+            &runs[..2],
+            &out,
+            GroupBy::Run,
+            BandKind::Se,
+        )
+        .unwrap();
         assert_eq!(r.groups.len(), 2);
         // A name that is neither a folder nor a run says so.
-        let e = compare(tmp.path(), &["nope".into()], &out, GroupBy::Run)
-            .err()
-            .unwrap();
+        let e = compare(
+            tmp.path(),
+            &["nope".into()],
+            &out,
+            GroupBy::Run,
+            BandKind::Se,
+        )
+        .err()
+        .unwrap();
         assert!(format!("{e:#}").contains("neither a folder"), "{e:#}");
     }
 }
