@@ -1,6 +1,10 @@
 #!/usr/bin/env python3
 """Builds the workspace's unit and integration test binaries once, then runs them side by side.
 
+The same build makes the release binaries (`beed`, `bee-offline`) that the end-to-end tests and
+scripts/tests drive: cargo builds a package's binaries for its integration tests, and this
+checks that it did.
+
 `cargo test` runs its test binaries one after another. Ours are mostly single-threaded (libtorch
 at one thread, subprocesses, fsyncs), so on a 2-core machine one binary at a time leaves a core
 idle for much of the suite. This runs JOBS binaries at a time (default: the CPU count), the
