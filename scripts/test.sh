@@ -28,7 +28,19 @@ phase "cargo build and cargo test (one build of the binaries and test binaries, 
 # integration test; crates without unit tests say `test = false`), two at a time, the ones that
 # time real deadlines alone at the end.
 python3 scripts/test_binaries.py
-phase "pytest scripts/tests (the Ray launcher, on the release beed)"
-BEED_BIN="${CARGO_TARGET_DIR:-$root/target}/release/beed" "$BEED_CACHE/venv-test/bin/python" -m pytest -q scripts/tests
-phase "pytest tests/browser (the dashboard in headless Chromium, on the release beed)"
-BEED_BIN="${CARGO_TARGET_DIR:-$root/target}/release/beed" "$BEED_CACHE/venv-test/bin/python" -m pytest -q tests/browser
+phase "pytest scripts/tests and tests/browser, side by side (the Ray launcher; the dashboard in headless Chromium; both on the release beed)"
+# The two suites spend much of their time starting Ray and Chromium, so side by side they took
+# 104 s on 2 cores against 57 + 71 s one after the other. Each one's output is printed whole
+# when both are done; the phase fails if either does.
+export BEED_BIN="${CARGO_TARGET_DIR:-$root/target}/release/beed"
+logs="$(mktemp -d)"
+"$BEED_CACHE/venv-test/bin/python" -m pytest -q scripts/tests > "$logs/scripts.log" 2>&1 &
+scripts_pid=$!
+"$BEED_CACHE/venv-test/bin/python" -m pytest -q tests/browser > "$logs/browser.log" 2>&1 &
+browser_pid=$!
+failed=""
+wait "$scripts_pid" || failed="$failed scripts/tests"
+wait "$browser_pid" || failed="$failed tests/browser"
+for suite in scripts browser; do echo "--- pytest ($suite)"; cat "$logs/$suite.log"; done
+rm -rf "$logs"
+if [ -n "$failed" ]; then echo "pytest failed:$failed" >&2; exit 1; fi
