@@ -96,7 +96,7 @@ def main():
             # wait4 gives the binary's own CPU time (its children's included once reaped), so
             # the line shows how much of its wall time it kept a core busy.
             _, status, ru = os.wait4(p.pid, 0)
-            rc = os.waitstatus_to_exitcode(status)
+            rc = p.returncode = os.waitstatus_to_exitcode(status)  # so Popen never reaps it again
             dt = time.monotonic() - t0
             log.seek(0)
             out = log.read().decode(errors="replace")
@@ -114,12 +114,14 @@ def main():
         results = list(pool.map(run, [b for b in bins if not b[3]]))
     print(f"  ({time.monotonic() - t0:.0f} s side by side; now the timed ones, alone)", flush=True)
     results += [run(b) for b in bins if b[3]]
-    times = {n: round(dt, 1) for n, dt, _ in results}
-    try:
-        with open(times_path, "w") as f:
-            json.dump(times, f, indent=1, sort_keys=True)
-    except OSError:
-        pass
+    # Only a full run's times order the next one: a filter or --list would record near-zero times.
+    if not a.args:
+        times = {n: round(dt, 1) for n, dt, _ in results}
+        try:
+            with open(times_path, "w") as f:
+                json.dump(times, f, indent=1, sort_keys=True)
+        except OSError:
+            pass
     failed = [n for n, _, rc in results if rc != 0]
     if failed:
         sys.exit(f"test_binaries: {len(failed)} of {len(results)} test binaries failed: {', '.join(failed)}")
