@@ -49,18 +49,19 @@ def build():
     out = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)
     if out.returncode != 0:
         sys.exit(f"test_binaries: building the tests failed ({' '.join(cmd)})")
+    artifacts = [m for m in map(_json, out.stdout.splitlines())
+                 if m and m.get("reason") == "compiler-artifact" and m.get("executable")]
     # The end-to-end tests and scripts/tests drive the release binaries, which this build makes
     # because daemon's and offline's integration tests need them (there is no separate build).
-    bins = {m["target"]["name"]: m.get("executable") for m in map(_json, out.stdout.splitlines())
-            if m and m.get("reason") == "compiler-artifact" and m["target"]["kind"] == ["bin"]
-            and not m.get("profile", {}).get("test")}
-    missing = [b for b in RELEASE_BINS if not bins.get(b)]
+    bins = {m["target"]["name"] for m in artifacts
+            if m["target"]["kind"] == ["bin"] and not m.get("profile", {}).get("test")}
+    missing = [b for b in RELEASE_BINS if b not in bins]
     if missing:
         sys.exit(f"test_binaries: the build made no {', '.join(missing)} binary; the end-to-end "
                  "tests need it (does its package still have integration tests?)")
     found = []
-    for m in map(_json, out.stdout.splitlines()):
-        if m and m.get("reason") == "compiler-artifact" and m.get("profile", {}).get("test") and m.get("executable"):
+    for m in artifacts:
+        if m.get("profile", {}).get("test"):
             name = f"{m['target']['name']} ({m['target']['kind'][0]}, {os.path.basename(os.path.dirname(m['manifest_path']))})"
             serial = (m["target"]["name"], os.path.basename(os.path.dirname(m["manifest_path"]))) in SERIAL
             found.append((name, m["executable"], os.path.dirname(m["manifest_path"]), serial))
