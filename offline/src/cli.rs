@@ -120,7 +120,10 @@ struct EvalForesight {
     /// Allow a model trained on another domain's data than the task's.
     #[arg(long)]
     allow_domain_mismatch: bool,
-    /// Folder for foresight.md, foresight.csv and trials.csv.
+    /// Folder for foresight.md, foresight.csv and trials.csv. Each trial is appended to
+    /// trials.csv as it ends, so the same command run again after an interruption keeps the
+    /// finished trials and runs the rest (a larger --trials extends the evaluation); other
+    /// settings need another folder.
     #[arg(long, default_value = "foresight")]
     out: PathBuf,
     /// libtorch threads (0 = every core).
@@ -353,12 +356,16 @@ fn train_reward_cmd(a: TrainReward) -> Result<()> {
     Ok(())
 }
 
+/// The random-actions baseline's policy label.
+const RANDOM_ACTIONS: &str = "random actions";
+
 fn foresight_cmd(a: EvalForesight) -> Result<()> {
     use offline::foresight::{
         csv, markdown, run_trial, Cost, EvalRow, ForesightConfig, Policy, SimTrial, TrialEnv,
         TrialResult,
     };
     use offline::train::load_sv2p;
+    use offline::trial_log::{TrialLog, TrialSettings};
     bee::set_torch_threads(a.threads);
     let kind = resolve(a.precision, DeviceKind::Cpu).kind();
     let task = sim::DownstreamTask::by_name(&a.task)?;
@@ -410,37 +417,64 @@ fn foresight_cmd(a: EvalForesight) -> Result<()> {
         models.push((m.clone(), model, vs, meta));
     }
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let weights_sha = |dir: &std::path::Path| -> Result<String> {
+        let p = dir.join(offline::ckpt::WEIGHTS_FILE);
+        Ok(schema::fsutil::sha256_file(&p)
+            .with_context(|| format!("hashing {}", p.display()))?
+            .0)
+    };
+    let mut policies = Vec::new();
+    for (path, ..) in &models {
+        policies.push((path.display().to_string(), Some(weights_sha(path)?)));
+    }
+    if a.random_baseline {
+        policies.push((RANDOM_ACTIONS.to_string(), None));
+    }
+    let settings = TrialSettings {
+        task: task.name.to_string(),
+        cost: a.cost.clone(),
+        reward_sha256: a.reward.as_deref().map(weights_sha).transpose()?,
+        planner: cfg.clone(),
+        precision: format!("{kind:?}"),
+        threads: a.threads,
+        seed: a.seed,
+        policies,
+    };
+    let mut log = TrialLog::open(&a.out, &settings)?;
+    if !log.is_empty() {
+        println!(
+            "resuming: {} trials already in {}",
+            log.len(),
+            a.out.join(offline::trial_log::CSV_FILE).display()
+        );
+    }
     let mut env = SimTrial::new(task.clone(), &sim::SimConfig::default())?;
+    let (goal_image, side) = (env.goal.clone(), env.image_size());
     let mut rows = Vec::new();
-    let mut trial_csv = String::from("policy,trial,seed,success,last_plan_score,seconds\n");
     let total = (a.trials * (models.len() + a.random_baseline as usize)) as u64;
     let bar = offline::train::progress_bar(true, total);
-    let mut record = |label: &str,
-                      dataset: &str,
-                      cost: &str,
-                      results: Vec<TrialResult>,
-                      trial_csv: &mut String| {
-        for r in &results {
-            *trial_csv += &format!(
-                "{label},{},{},{},{},{:.3}\n",
-                r.trial,
-                a.seed + r.trial as u64,
-                r.success,
-                r.last_plan_score.map(|s| s.to_string()).unwrap_or_default(),
-                r.seconds
-            );
+    // Every trial of one policy: those in the log from an earlier, interrupted run are kept.
+    let mut trials = |label: &str, policy: &Policy| -> Result<Vec<TrialResult>> {
+        let mut results: Vec<TrialResult> = Vec::new();
+        for t in 0..a.trials {
+            let r = match log.finished(label, t) {
+                Some(r) => r.clone(),
+                None => {
+                    let r = run_trial(&mut env, policy, &cfg, t, a.seed + t as u64)?;
+                    log.append(label, &r)?;
+                    r
+                }
+            };
+            results.push(r);
+            let k = results.iter().filter(|r| r.success).count();
+            bar.set_message(format!("{label}: {k}/{} solved", results.len()));
+            bar.inc(1);
         }
-        rows.push(EvalRow::new(label, dataset, task.name, cost, &results));
+        Ok(results)
     };
     for (path, model, _vs, meta) in &models {
         let goal = offline::data::resize(
-            &bee::models::images_to_tensor(
-                &env.goal,
-                1,
-                env.image_size(),
-                env.image_size(),
-                tch::Device::Cpu,
-            ),
+            &bee::models::images_to_tensor(&goal_image, 1, side, side, tch::Device::Cpu),
             model.cfg.image_size,
         )
         .squeeze_dim(0);
@@ -448,40 +482,18 @@ fn foresight_cmd(a: EvalForesight) -> Result<()> {
             Some((net, _, _)) => Cost::Reward(net),
             None => Cost::Pixel(goal),
         };
-        let policy = Policy::Foresight { model, cost };
-        let mut results = Vec::new();
-        for t in 0..a.trials {
-            results.push(run_trial(&mut env, &policy, &cfg, t, a.seed + t as u64)?);
-            let k = results.iter().filter(|r| r.success).count();
-            bar.set_message(format!("{}: {k}/{} solved", path.display(), results.len()));
-            bar.inc(1);
-        }
+        let label = path.display().to_string();
+        let results = trials(&label, &Policy::Foresight { model, cost })?;
         let ds = meta
             .dataset
             .as_ref()
             .map(|d| format!("{}@{}", d.name, d.version))
             .unwrap_or_default();
-        record(
-            &path.display().to_string(),
-            &ds,
-            &a.cost,
-            results,
-            &mut trial_csv,
-        );
+        rows.push(EvalRow::new(&label, &ds, task.name, &a.cost, &results));
     }
     if a.random_baseline {
-        let mut results = Vec::new();
-        for t in 0..a.trials {
-            results.push(run_trial(
-                &mut env,
-                &Policy::Random,
-                &cfg,
-                t,
-                a.seed + t as u64,
-            )?);
-            bar.inc(1);
-        }
-        record("random actions", "-", "-", results, &mut trial_csv);
+        let results = trials(RANDOM_ACTIONS, &Policy::Random)?;
+        rows.push(EvalRow::new(RANDOM_ACTIONS, "-", task.name, "-", &results));
     }
     bar.finish_and_clear();
     let md = markdown(&rows);
@@ -491,7 +503,7 @@ fn foresight_cmd(a: EvalForesight) -> Result<()> {
     };
     write("foresight.md", &md)?;
     write("foresight.csv", &csv(&rows))?;
-    write("trials.csv", &trial_csv)?;
+    log.finish()?;
     print!("{md}");
     println!(
         "tables: {}/foresight.md, foresight.csv, trials.csv",

@@ -9,5 +9,6 @@ pub mod foresight;
 pub mod models;
 pub mod reward;
 pub mod train;
+pub mod trial_log;
 
 pub use error::{OfflineError, Result};

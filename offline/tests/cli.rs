@@ -349,8 +349,6 @@ fn one_sim_trial_writes_the_tables() {
             ck.to_str().unwrap(),
             "--task",
             "open-drawer",
-            "--trials",
-            "1",
             "--samples",
             "4",
             "--elites",
@@ -365,7 +363,13 @@ fn one_sim_trial_writes_the_tables() {
         ok(&args)
     };
     let out = root.join("eval");
-    let text = eval(&["--random-baseline", "--out", out.to_str().unwrap()]);
+    let text = eval(&[
+        "--trials",
+        "1",
+        "--random-baseline",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(text.contains("| random actions |"), "{text}");
     let csv = std::fs::read_to_string(out.join("foresight.csv")).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
@@ -406,6 +410,8 @@ fn one_sim_trial_writes_the_tables() {
     ]);
     let out2 = root.join("eval2");
     eval(&[
+        "--trials",
+        "1",
         "--cost",
         "reward",
         "--reward",
@@ -420,5 +426,85 @@ fn one_sim_trial_writes_the_tables() {
             .unwrap()
             .contains(",open-drawer,reward,1,"),
         "{csv}"
+    );
+
+    // Resuming: 2 trials, then the same command with 3 gives the rows of 3 uninterrupted trials.
+    let rows = |dir: &Path| -> Vec<String> {
+        let text = std::fs::read_to_string(dir.join("trials.csv")).unwrap();
+        // Every column but the seconds.
+        (text
+            .lines()
+            .map(|l| l.rsplit_once(',').unwrap().0.to_string()))
+        .collect()
+    };
+    let (whole, resumed) = (root.join("whole"), root.join("resumed"));
+    let with = |n: &'static str, dir: &Path| {
+        eval(&[
+            "--trials",
+            n,
+            "--random-baseline",
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+    };
+    with("3", &whole);
+    with("2", &resumed);
+    assert_eq!(rows(&resumed).len(), 1 + 2 * 2);
+    assert!(with("3", &resumed).contains("resuming: 4 trials already in"));
+    assert_eq!(rows(&resumed), rows(&whole));
+    assert_eq!(rows(&whole).len(), 1 + 2 * 3);
+    assert_eq!(
+        std::fs::read_to_string(resumed.join("foresight.csv"))
+            .unwrap()
+            .lines()
+            .count(),
+        3
+    );
+    // A row a crash cut short is dropped and its trial run again.
+    let csv_path = resumed.join("trials.csv");
+    let mut text = std::fs::read_to_string(&csv_path).unwrap();
+    let kept: Vec<&str> = text.lines().take(6).collect();
+    text = kept.join("\n") + "\nrandom actions,2,2,tr";
+    std::fs::write(&csv_path, text).unwrap();
+    assert!(with("3", &resumed).contains("resuming: 5 trials already in"));
+    assert_eq!(rows(&resumed), rows(&whole));
+    // Other settings, or rows of unknown settings, are refused rather than mixed.
+    let r = resumed.to_str().unwrap();
+    let args = |extra: &[&'static str]| {
+        let mut v = vec![
+            "eval",
+            "foresight",
+            "--model",
+            ck.to_str().unwrap(),
+            "--task",
+            "open-drawer",
+            "--elites",
+            "2",
+            "--horizon",
+            "2",
+            "--replans",
+            "1",
+            "--allow-domain-mismatch",
+            "--trials",
+            "3",
+            "--random-baseline",
+            "--out",
+            r,
+        ];
+        v.extend_from_slice(extra);
+        v
+    };
+    fails_with(
+        &args(&["--samples", "5"]),
+        &["its planner was", "choose another --out"],
+    );
+    fails_with(
+        &args(&["--samples", "4", "--seed", "7"]),
+        &["its seed was 0 and is 7 now"],
+    );
+    std::fs::remove_file(resumed.join("trials.json")).unwrap();
+    fails_with(
+        &args(&["--samples", "4"]),
+        &["trials.json is missing", "choose another --out"],
     );
 }
