@@ -340,28 +340,23 @@ fn one_sim_trial_writes_the_tables() {
         ck.to_str().unwrap(),
         "--quiet",
     ]);
-    // One tiny foresight evaluation of the SV2P checkpoint, with `extra` arguments.
-    let eval = |extra: &[&str]| {
-        let mut args = vec![
-            "eval",
-            "foresight",
-            "--model",
-            ck.to_str().unwrap(),
-            "--task",
-            "open-drawer",
-            "--samples",
-            "4",
-            "--elites",
-            "2",
-            "--horizon",
-            "2",
-            "--replans",
-            "1",
-            "--allow-domain-mismatch",
-        ];
-        args.extend_from_slice(extra);
-        ok(&args)
-    };
+    // One tiny foresight evaluation of the SV2P checkpoint: these arguments, then others.
+    let base = [
+        "eval",
+        "foresight",
+        "--model",
+        ck.to_str().unwrap(),
+        "--task",
+        "open-drawer",
+        "--elites",
+        "2",
+        "--horizon",
+        "2",
+        "--replans",
+        "1",
+        "--allow-domain-mismatch",
+    ];
+    let eval = |extra: &[&str]| ok(&[&base[..], &["--samples", "4"], extra].concat());
     let out = root.join("eval");
     let text = eval(&[
         "--trials",
@@ -471,28 +466,12 @@ fn one_sim_trial_writes_the_tables() {
     // Other settings, or rows of unknown settings, are refused rather than mixed.
     let r = resumed.to_str().unwrap();
     let args = |extra: &[&'static str]| {
-        let mut v = vec![
-            "eval",
-            "foresight",
-            "--model",
-            ck.to_str().unwrap(),
-            "--task",
-            "open-drawer",
-            "--elites",
-            "2",
-            "--horizon",
-            "2",
-            "--replans",
-            "1",
-            "--allow-domain-mismatch",
-            "--trials",
-            "3",
-            "--random-baseline",
-            "--out",
-            r,
-        ];
-        v.extend_from_slice(extra);
-        v
+        [
+            &base[..],
+            &["--trials", "3", "--random-baseline", "--out", r],
+            extra,
+        ]
+        .concat()
     };
     fails_with(
         &args(&["--samples", "5"]),

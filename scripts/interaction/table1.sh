@@ -12,8 +12,8 @@
 #   drawer: open-drawer; door: door-5 and door-3; blocks: green-block-left and blue-block-right.
 # door-3 uses the 5-distractor door data (round 2 has no 3-distractor runs); the blocks tasks use
 # the pink-target blocks runs, as the paper did. A method whose three runs have not all finished
-# is left pending. Finished steps are skipped, so run the same command again after an
-# interruption. THREADS (default 1) sets libtorch's threads; ITERATIONS overrides the cpu
+# is left pending. Finished steps are skipped, and an interrupted foresight evaluation keeps its
+# finished trials (OUT/trials.csv), so run the same command again after an interruption. THREADS (default 1) sets libtorch's threads; ITERATIONS overrides the cpu
 # preset's SV2P iterations. DRY_RUN=1 prints the commands and runs nothing.
 # Checkpoints: DATA_DIR/table1/; results: docs/results/downstream-round2/<task>/<method>/ and
 # docs/results/downstream-round2/table.md.
