@@ -10,7 +10,8 @@ exists, `moved_released` over 100-399, each marked when the run failed (its enco
 probe for 25 episodes in a row after the warm-up, or fewer than 400 episodes). Per domain and
 method: the mean over seeds with a 95% t-interval. Per domain and baseline: BEE / baseline with
 a delta-method interval on the log ratio, and the claim check (point >= 2 and lower end >= 1
-against every baseline). Exits 2 when ROOT holds no runs.
+against every baseline); a domain where BEE or a baseline has fewer than 3 seeds is "not
+decided", with what the check reads on the runs so far. Exits 2 when ROOT holds no runs.
 """
 import csv
 import math
@@ -19,6 +20,7 @@ import re
 import sys
 
 BASELINES = ["smm", "smm-released", "disagreement", "random"]
+SEEDS = 3  # the protocol's seeds per method and domain (0-2); fewer leaves a verdict pending
 WARMUP, END, LAST = 100, 400, 100
 DEAD_WINDOW = 25
 
@@ -143,7 +145,7 @@ def report(runs, endpoint="primary", out=sys.stdout, drop_failed=False):
             p(f"| {domain} | {method} | {st[2]} | {per} | {fmt(st[0])} | [{fmt(lo)}, {fmt(hi)}] |")
     p("\n| domain | BEE / baseline | ratio | 95% interval | ≥ 2 and lower end ≥ 1 |")
     p("|---|---|---|---|---|")
-    verdicts = {}
+    verdicts, missing = {}, {}
     for domain in runs:
         if (domain, "bee") not in stats:
             continue
@@ -158,11 +160,30 @@ def report(runs, endpoint="primary", out=sys.stdout, drop_failed=False):
             ok &= passed
             cis = "not defined" if ci is None else f"[{fmt(ci[0], 2)}, {fmt(ci[1], 2)}]"
             p(f"| {domain} | {b} | {fmt(r, 2)} | {cis} | {'yes' if passed else 'no'} |")
-        verdicts[domain] = ok
+        short = [m for m in ["bee"] + BASELINES
+                 if (domain, m) not in stats or stats[(domain, m)][2] < SEEDS]
+        verdicts[domain] = ok if not short else None
+        missing[domain] = short
     p(f"\n| domain | BEE ≥ 2× every baseline ({endpoint}) |\n|---|---|")
     for d, ok in verdicts.items():
-        p(f"| {d} | {'holds' if ok else 'does not hold'} |")
+        if ok is None:
+            reading = "it would hold" if rule_ok(stats, d) else "it does not hold"
+            p(f"| {d} | not decided: fewer than {SEEDS} seeds of {', '.join(missing[d])}; "
+              f"on the runs so far {reading} |")
+        else:
+            p(f"| {d} | {'holds' if ok else 'does not hold'} |")
     return stats, verdicts
+
+
+def rule_ok(stats, domain):
+    """The claim check on whatever runs exist (a baseline not run fails it)."""
+    for b in BASELINES:
+        if (domain, b) not in stats:
+            return False
+        r, ci = ratio(stats[(domain, "bee")], stats[(domain, b)])
+        if ci is None or r < 2 or ci[0] < 1:
+            return False
+    return True
 
 
 def main(argv):

@@ -49,7 +49,7 @@ def test_seed_means_t_intervals_and_the_ratio(tmp_path):
     assert "| door | random | 3.00 | [1.80, 5.01] | yes |" in out.getvalue()
 
 
-def test_a_missing_baseline_fails_the_claim_and_failed_runs_are_marked(tmp_path):
+def test_a_missing_baseline_leaves_the_claim_undecided_and_failed_runs_are_marked(tmp_path):
     root = fixture(tmp_path, baselines=["random"])
     write_run(root, "door", "smm-s0", 10, dead_from=150)
     write_run(root, "door", "disagreement-s0", 10, episodes=300)
@@ -57,14 +57,28 @@ def test_a_missing_baseline_fails_the_claim_and_failed_runs_are_marked(tmp_path)
     out = io.StringIO()
     _, verdict = protocol.report(runs, out=out)
     text = out.getvalue()
-    assert verdict == {"door": False}
+    assert verdict == {"door": None}
     assert "| door | smm-released | not run | | no |" in text
+    assert ("| door | not decided: fewer than 3 seeds of smm, smm-released, disagreement; "
+            "on the runs so far it does not hold |") in text
     assert "failed: encoder dead 250 episodes in a row" in text
     assert "failed: 300 of 400 episodes" in text
     # A failed run counts in the mean, and is left out only in the table that says so.
     out = io.StringIO()
     stats, _ = protocol.report(runs, out=out, drop_failed=True)
     assert ("door", "smm") not in stats and "failed runs left out" in out.getvalue()
+
+
+def test_every_seed_run_decides_the_claim_either_way(tmp_path):
+    root = fixture(tmp_path)
+    # BEE's seed 2 interacts as often as the baselines: the ratio falls under 2 everywhere.
+    import shutil
+    shutil.rmtree(os.path.join(root, "door", "bee-s2"))
+    write_run(root, "door", "bee-s2", 45)
+    out = io.StringIO()
+    _, verdict = protocol.report(protocol.load(root), out=out)
+    assert verdict == {"door": False}
+    assert "| door | does not hold |" in out.getvalue()
 
 
 def test_no_runs_exits_2(tmp_path):
