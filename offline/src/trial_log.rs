@@ -99,11 +99,14 @@ impl TrialLog {
                 }
             }
             if whole == 0 {
-                return Err(resume("it has no header".into()));
+                // A crash while the header was written: no trial ran yet.
+                schema::fsutil::write_synced(&path, format!("{HEADER}\n").as_bytes())
+                    .map_err(|e| schema_io(&path, e))?;
+            } else {
+                let f = io(&path, OpenOptions::new().write(true).open(&path))?;
+                io(&path, f.set_len(whole as u64))?;
+                io(&path, f.sync_all())?;
             }
-            let f = io(&path, OpenOptions::new().write(true).open(&path))?;
-            io(&path, f.set_len(whole as u64))?;
-            io(&path, f.sync_all())?;
         } else {
             let body = serde_json::to_vec_pretty(settings)
                 .map_err(|e| OfflineError::Config(format!("trial settings: {e}")))?;

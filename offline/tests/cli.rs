@@ -463,6 +463,13 @@ fn one_sim_trial_writes_the_tables() {
     std::fs::write(&csv_path, text).unwrap();
     assert!(with("3", &resumed).contains("resuming: 5 trials already in"));
     assert_eq!(rows(&resumed), rows(&whole));
+    // So is a header a crash cut short, beside its settings.
+    let torn = root.join("torn");
+    std::fs::create_dir_all(&torn).unwrap();
+    std::fs::copy(resumed.join("trials.json"), torn.join("trials.json")).unwrap();
+    std::fs::write(torn.join("trials.csv"), "policy,tri").unwrap();
+    assert!(!with("3", &torn).contains("resuming"));
+    assert_eq!(rows(&torn), rows(&whole));
     // Other settings, or rows of unknown settings, are refused rather than mixed.
     let r = resumed.to_str().unwrap();
     let args = |extra: &[&'static str]| {
