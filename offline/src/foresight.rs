@@ -238,7 +238,7 @@ pub use plot::stats::wilson;
 pub struct EvalRow {
     /// What was evaluated (model folder, or "random actions").
     pub policy: String,
-    /// Training dataset and version (`drawer-bee@v000001`), if any.
+    /// Training datasets and versions, joined by ` + ` (`drawer-bee@v000001`), if any.
     pub dataset: String,
     /// Task name.
     pub task: String,

@@ -81,4 +81,40 @@ fn the_cli_trains_on_several_datasets_and_records_them() {
     assert_eq!(meta["dataset"]["name"], "sq-a");
     assert_eq!(meta["more_datasets"][0]["name"], "sq-b");
     assert_eq!(meta["more_datasets"][0]["episodes"], 3);
+    // Its evaluation's table names both datasets.
+    let eval = dir.path().join("eval");
+    let out = Command::new(env!("CARGO_BIN_EXE_bee-offline"))
+        .args(["eval", "foresight", "--model"])
+        .arg(&ck)
+        .args([
+            "--task",
+            "open-drawer",
+            "--trials",
+            "1",
+            "--samples",
+            "4",
+            "--elites",
+            "2",
+        ])
+        .args([
+            "--horizon",
+            "2",
+            "--replans",
+            "1",
+            "--allow-domain-mismatch",
+            "--out",
+        ])
+        .arg(&eval)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(eval.join("foresight.csv")).unwrap();
+    assert!(
+        csv.contains(",sq-a@v000001 + sq-b@v000001,open-drawer,"),
+        "{csv}"
+    );
 }

@@ -192,11 +192,11 @@ pub(super) fn run(a: EvalForesight) -> Result<()> {
         };
         let label = path.display().to_string();
         let results = trials(&label, &Policy::Foresight { model, cost })?;
-        let ds = meta
-            .dataset
-            .as_ref()
+        // Every dataset the model was trained on (a union names all of them).
+        let ds = (meta.dataset.iter().chain(&meta.more_datasets))
             .map(|d| format!("{}@{}", d.name, d.version))
-            .unwrap_or_default();
+            .collect::<Vec<_>>()
+            .join(" + ");
         rows.push(EvalRow::new(&label, &ds, task.name, &a.cost, &results));
     }
     if a.random_baseline {
