@@ -61,6 +61,9 @@ pub enum OfflineError {
     /// Plotting failed.
     #[error("plot: {0}")]
     Plot(#[from] plot::PlotError),
+    /// A durable file operation of `schema::fsutil` failed (its message names the file).
+    #[error("{0}")]
+    Files(Box<schema::Error>),
     /// A file could not be read or written.
     #[error("{}: {err}", path.display())]
     Io {
@@ -69,6 +72,12 @@ pub enum OfflineError {
         /// The OS error.
         err: std::io::Error,
     },
+}
+
+impl From<schema::Error> for OfflineError {
+    fn from(e: schema::Error) -> Self {
+        OfflineError::Files(Box::new(e))
+    }
 }
 
 /// Result with [`OfflineError`].

@@ -306,18 +306,21 @@ pub fn markdown(rows: &[EvalRow]) -> String {
     s
 }
 
+/// One CSV field: quoted, with its quotes doubled, where it holds a comma or a quote.
+pub(crate) fn csv_field(x: &str) -> String {
+    if x.contains([',', '"']) {
+        format!("\"{}\"", x.replace('"', "\"\""))
+    } else {
+        x.to_string()
+    }
+}
+
 /// The rows as CSV (header included).
 pub fn csv(rows: &[EvalRow]) -> String {
     let mut s = String::from(
         "policy,dataset,task,cost,trials,successes,rate,ci_low,ci_high,seconds_per_trial\n",
     );
-    let q = |x: &str| {
-        if x.contains([',', '"']) {
-            format!("\"{}\"", x.replace('"', "\"\""))
-        } else {
-            x.to_string()
-        }
-    };
+    let q = csv_field;
     for r in rows {
         s += &format!(
             "{},{},{},{},{},{},{:.6},{:.6},{:.6},{:.3}\n",

@@ -6,7 +6,7 @@
 //! of an uninterrupted one, save their seconds.
 
 use crate::error::{io, OfflineError, Result};
-use crate::foresight::{ForesightConfig, TrialResult};
+use crate::foresight::{csv_field, ForesightConfig, TrialResult};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::fs::{File, OpenOptions};
@@ -100,8 +100,7 @@ impl TrialLog {
             }
             if whole == 0 {
                 // A crash while the header was written: no trial ran yet.
-                schema::fsutil::write_synced(&path, format!("{HEADER}\n").as_bytes())
-                    .map_err(|e| schema_io(&path, e))?;
+                schema::fsutil::write_synced(&path, format!("{HEADER}\n").as_bytes())?;
             } else {
                 let f = io(&path, OpenOptions::new().write(true).open(&path))?;
                 io(&path, f.set_len(whole as u64))?;
@@ -110,10 +109,9 @@ impl TrialLog {
         } else {
             let body = serde_json::to_vec_pretty(settings)
                 .map_err(|e| OfflineError::Config(format!("trial settings: {e}")))?;
-            schema::fsutil::write_synced(&json, &body).map_err(|e| schema_io(&json, e))?;
-            schema::fsutil::write_synced(&path, format!("{HEADER}\n").as_bytes())
-                .map_err(|e| schema_io(&path, e))?;
-            schema::fsutil::fsync_dir(out).map_err(|e| schema_io(out, e))?;
+            schema::fsutil::write_synced(&json, &body)?;
+            schema::fsutil::write_synced(&path, format!("{HEADER}\n").as_bytes())?;
+            schema::fsutil::fsync_dir(out)?;
         }
         let file = io(&path, OpenOptions::new().append(true).open(&path))?;
         Ok(TrialLog {
@@ -161,30 +159,18 @@ impl TrialLog {
             text += &row(l, self.settings.seed, r);
         }
         let tmp = self.path.with_extension("csv.tmp");
-        schema::fsutil::write_synced(&tmp, text.as_bytes()).map_err(|e| schema_io(&tmp, e))?;
+        schema::fsutil::write_synced(&tmp, text.as_bytes())?;
         io(&self.path, std::fs::rename(&tmp, &self.path))?;
         let dir = self.path.parent().unwrap_or(Path::new("."));
-        schema::fsutil::fsync_dir(dir).map_err(|e| schema_io(dir, e))
-    }
-}
-
-/// A `schema::fsutil` failure as an I/O error on `path`.
-fn schema_io(path: &Path, e: schema::Error) -> OfflineError {
-    OfflineError::Io {
-        path: path.to_path_buf(),
-        err: std::io::Error::other(e.to_string()),
+        Ok(schema::fsutil::fsync_dir(dir)?)
     }
 }
 
 /// One CSV row (the label quoted where it holds a comma or a quote).
 fn row(policy: &str, seed: u64, r: &TrialResult) -> String {
-    let label = if policy.contains([',', '"']) {
-        format!("\"{}\"", policy.replace('"', "\"\""))
-    } else {
-        policy.to_string()
-    };
     format!(
-        "{label},{},{},{},{},{:.3}\n",
+        "{},{},{},{},{},{:.3}\n",
+        csv_field(policy),
         r.trial,
         seed + r.trial as u64,
         r.success,
