@@ -9,6 +9,7 @@
 //! (`daemon/tests/integration/learner.rs`). The order it trained in is kept in `trained.json`
 //! (written before each checkpoint), so a resumed learner rebuilds exactly the replay it had.
 
+use crate::collect::charts;
 use crate::collect::control::RunControl;
 use crate::collect::metrics::{self, EpisodeRow};
 use crate::collect::session::Models;
@@ -189,7 +190,7 @@ fn learn(
         }
     }
     if !rows.is_empty() {
-        metrics::write_charts(run, &crate::collect::chart_label(cfg), &rows, false)?;
+        charts::write_charts(run, &crate::collect::chart_label(cfg), &rows, false)?;
     }
     let busy = figures.state(0);
     tracing::info!(

@@ -8,6 +8,7 @@
 
 pub mod args;
 pub mod backend;
+pub mod charts;
 pub mod cli;
 pub mod control;
 pub mod episode;

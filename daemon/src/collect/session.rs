@@ -2,6 +2,7 @@
 //! stopped) to its last episode, one [`Session::episode`] at a time, then [`Session::finish`]
 //! cuts the final version and saves the run's status.
 
+use super::charts;
 use super::control::{RunControl, StopMode};
 use super::metrics::{self, EpisodeRow};
 use super::{backend, chart_label, episode, examples, faults, provenance, write_strip, RunEvent};
@@ -343,7 +344,7 @@ impl<'a> Session<'a> {
         self.warn_once(i);
         let is_robot = cfg.robot.is_some();
         if (i + 1).is_multiple_of(10) {
-            metrics::write_charts(run, &chart_label(cfg), &self.rows, !is_robot)?;
+            charts::write_charts(run, &chart_label(cfg), &self.rows, !is_robot)?;
         }
         self.state.episodes_done = i + 1;
         self.state.interaction_rate_100 = (!is_robot).then_some(row.interaction_rate_100);
@@ -489,7 +490,7 @@ impl<'a> Session<'a> {
             self.state.last_version = self.writer.current_version().map(|v| v.to_string());
         }
         if !self.rows.is_empty() {
-            metrics::write_charts(run, &chart_label(cfg), &self.rows, cfg.robot.is_none())?;
+            charts::write_charts(run, &chart_label(cfg), &self.rows, cfg.robot.is_none())?;
         }
         if let Some(why) = paused {
             // Stop the arm before anyone walks up to it (the bridge's watchdog would too).

@@ -8,7 +8,8 @@
 //! and it reports each run's final rate with its 95% Wilson interval and each group's mean ±
 //! standard error over seeds.
 
-use crate::collect::metrics::{self, EpisodeRow};
+use crate::collect::charts;
+use crate::collect::metrics::EpisodeRow;
 use crate::runs::config::RunConfig;
 use crate::runs::RunDir;
 use anyhow::{bail, Context, Result};
@@ -331,7 +332,7 @@ pub fn compare(
             };
             let curves: Vec<_> = members
                 .iter()
-                .map(|&i| metrics::rate_series("", &runs[i].rows).points)
+                .map(|&i| charts::rate_series("", &runs[i].rows).points)
                 .collect();
             let (line, shade) = mean_curve(&curves, band);
             series.push(plot::Series {

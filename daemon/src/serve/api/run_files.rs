@@ -4,7 +4,8 @@
 
 use super::error::{blocking, ApiError};
 use super::AppState;
-use crate::collect::metrics::{self, EpisodeRow, RunChart};
+use crate::collect::charts::{self, RunChart};
+use crate::collect::metrics::EpisodeRow;
 use crate::runs::valid_name;
 use crate::runs::RunDir;
 use axum::extract::{Path, State};
@@ -118,7 +119,7 @@ pub async fn chart(
             Err(_) => Vec::new(),
         };
         let label = crate::collect::chart_label(&cfg);
-        metrics::draw_chart(kind, &label, &rows, None)
+        charts::draw_chart(kind, &label, &rows, None)
             .map_err(|e| ApiError::internal(format!("{e:#}")))?
             .ok_or_else(|| ApiError::internal("no SVG drawn"))
     })
