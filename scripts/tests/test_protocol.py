@@ -81,5 +81,17 @@ def test_every_seed_run_decides_the_claim_either_way(tmp_path):
     assert "| door | does not hold |" in out.getvalue()
 
 
+def test_a_domain_with_baselines_only_is_listed_as_not_decided(tmp_path):
+    root = fixture(tmp_path)
+    for s in range(3):
+        write_run(root, "drawer", f"random-s{s}", 30)
+    out = io.StringIO()
+    _, verdict = protocol.report(protocol.load(root), out=out)
+    assert verdict == {"door": True, "drawer": None}
+    assert ("| drawer | not decided: fewer than 3 seeds of bee, smm, smm-released, disagreement; "
+            "BEE has no run yet |") in out.getvalue()
+    assert "| drawer | random |" not in out.getvalue().split("BEE / baseline")[1], "no ratio rows"
+
+
 def test_no_runs_exits_2(tmp_path):
     assert protocol.main(["protocol.py", str(tmp_path)]) == 2
