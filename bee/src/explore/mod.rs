@@ -4,9 +4,18 @@
 
 pub mod bee;
 pub mod disagreement;
+mod health;
+mod persist;
 pub mod random;
+mod reward;
 mod schedule;
 pub mod smm;
+
+pub use health::{EncoderHealth, ProbeHealth, TrainStats};
+use persist::PROBE_FILE;
+pub use persist::{is_policy_file, load_trained, save_trained, Contents};
+use reward::sample_examples;
+pub use reward::{RewardModel, UpdateCtx};
 
 use crate::config::{BeeConfig, LatentInput, Method};
 use crate::device::{cpu_has_bf16, resolve_precision, select_device, DeviceError, Precision};
@@ -16,185 +25,17 @@ use crate::models::vae::Encoder;
 use crate::planner::cem;
 use crate::probe::{roc_auc, EncoderReport, ProbeSet};
 use crate::replay::Replay;
-use crate::world::{ImageModel, WorldModel};
+use crate::world::WorldModel;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use std::path::Path;
 use tch::{Device, Kind, Tensor};
-
-/// The reward a method plans for.
-pub trait RewardModel {
-    /// State reward `[N]` of latents `[N, L]`, for methods that score states (BEE, SMM).
-    fn latent_reward(&self, z: &Tensor) -> Option<Tensor>;
-
-    /// Score `[M]` of predicted latents `[K, M, T, L]` (K dynamics models): by default the state
-    /// reward summed over the predicted steps t+1..t+T of the ensemble-mean prediction.
-    fn trajectory_score(&self, preds: &Tensor) -> Tensor {
-        let p = if preds.size()[0] == 1 {
-            preds.select(0, 0)
-        } else {
-            preds.mean_dim([0i64].as_slice(), false, Kind::Float)
-        };
-        let (m, t, l) = (p.size()[0], p.size()[1], p.size()[2]);
-        let r = self
-            .latent_reward(&p.view([m * t, l]))
-            .expect("state-reward model");
-        r.view([m, t])
-            .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
-    }
-
-    /// Reward `[T]` of executed transitions: next latents `[T, L]`, one-step predictions `[K, T, L]`.
-    fn transition_rewards(&self, next_z: &Tensor, _one_step: &Tensor) -> Tensor {
-        self.latent_reward(next_z).expect("state-reward model")
-    }
-
-    /// Makes whatever planning reuses until the next update (frozen copies in `kind`); called
-    /// before the plans of an episode. Updates and loads must drop it.
-    fn prepare_plan(&mut self, _kind: Kind) {}
-
-    /// Called in each of the U updates after an episode; returns a loss when it trained.
-    fn update(&mut self, _ctx: &mut UpdateCtx) -> Option<f64> {
-        None
-    }
-
-    /// Called once at the end of each episode's updates; returns a loss when it trained.
-    fn update_per_episode(&mut self, _ctx: &mut UpdateCtx) -> Option<f64> {
-        None
-    }
-
-    /// Saves the model's variables (and, for a checkpoint, its optimizer state) under `dir`.
-    fn save(&self, dir: &Path, what: Contents) -> Result<(), tch::TchError>;
-
-    /// Restores what [`RewardModel::save`] wrote with the same `what`.
-    fn load(&mut self, dir: &Path, what: Contents) -> Result<(), tch::TchError>;
-}
-
-/// What a reward model may use while it trains.
-pub struct UpdateCtx<'a> {
-    /// The image model (frozen here: encode without grad).
-    pub image: &'a ImageModel,
-    /// Agent data.
-    pub replay: &'a Replay,
-    /// Example frames (`K · frame_len` bytes).
-    pub examples: &'a [u8],
-    /// The run's settings.
-    pub cfg: &'a BeeConfig,
-    /// Seeded randomness.
-    pub rng: &'a mut StdRng,
-}
-
-impl UpdateCtx<'_> {
-    /// `n` example frames drawn with replacement.
-    pub fn sample_examples(&mut self, n: usize) -> Vec<u8> {
-        sample_examples(self.examples, self.replay.frame_len(), n, self.rng)
-    }
-}
-
-fn sample_examples(examples: &[u8], fl: usize, n: usize, rng: &mut impl Rng) -> Vec<u8> {
-    let k = examples.len() / fl;
-    let mut out = Vec::with_capacity(n * fl);
-    for _ in 0..n {
-        let i = rng.gen_range(0..k);
-        out.extend_from_slice(&examples[i * fl..(i + 1) * fl]);
-    }
-    out
-}
-
-/// Losses and counters of one round of training.
-#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
-pub struct TrainStats {
-    /// Mean VAE loss over the updates.
-    pub vae_loss: Option<f64>,
-    /// Mean dynamics loss over the updates.
-    pub dynamics_loss: Option<f64>,
-    /// Mean reward-model loss (discriminators / SMM densities).
-    pub reward_loss: Option<f64>,
-    /// Dynamics horizon used.
-    pub horizon: usize,
-    /// With the two-thread schedule: seconds the dynamics thread worked while the main thread
-    /// ran (the overlap the pipeline bought).
-    pub pipeline_overlap_s: Option<f64>,
-    /// The encoder's health on the last episode's frames, after the updates.
-    pub encoder: Option<EncoderHealth>,
-    /// The encoder's health on the run's fixed probe set, after the updates.
-    pub probe: Option<ProbeHealth>,
-    /// For methods that score states (BEE's discriminators, SMM's densities): the ROC AUC of
-    /// that state reward on held-out examples (never trained on) against the probe's frames,
-    /// after the updates. `None` without held-out examples.
-    pub relevance_auc: Option<f64>,
-}
-
-/// [`EncoderReport`] on the run's probe set, flattened for `metrics.csv`.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
-pub struct ProbeHealth {
-    /// Per ReLU layer (eight convolutions, then `enc_fc1`), the fraction of channels that fire
-    /// on some probe image.
-    pub channels: [f64; 9],
-    /// The lowest fraction of positive outputs over the layers, on the probe set.
-    pub min_element: f64,
-    /// The posterior's mean σ on the probe set.
-    pub mean_sigma: f64,
-    /// The posterior mean's spread over the probe examples.
-    pub example_spread: f64,
-    /// The same over the probe frames.
-    pub frame_spread: f64,
-    /// Whether the report passes `EncoderReport::alive`.
-    pub alive: bool,
-}
-
-impl From<&EncoderReport> for ProbeHealth {
-    fn from(r: &EncoderReport) -> Self {
-        let mut channels = [f64::NAN; 9];
-        for (c, v) in channels.iter_mut().zip(&r.channel_fractions) {
-            *c = *v;
-        }
-        Self {
-            channels,
-            min_element: r.min_element_fraction(),
-            mean_sigma: r.mean_sigma,
-            example_spread: r.example_spread,
-            frame_spread: r.frame_spread,
-            alive: r.alive(),
-        }
-    }
-}
-
-/// What a saved explorer holds.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Contents {
-    /// A checkpoint: every network's variables, optimizer state and the probe set, so that
-    /// training goes on exactly (a resumed run, a learner).
-    Checkpoint,
-    /// A policy: the variables alone, what planning and scoring read (a model snapshot that a
-    /// collector acts with and an episode names).
-    Policy,
-}
-
-/// Whether checkpoint file `name` is part of the policy ([`Contents::Policy`]): the networks'
-/// variables, not their optimizer state or the probe set.
-pub fn is_policy_file(name: &str) -> bool {
-    name.ends_with(".safetensors") && !name.ends_with(".adam.safetensors") && name != PROBE_FILE
-}
-
-/// The probe set's file in a checkpoint.
-const PROBE_FILE: &str = "probe.safetensors";
 
 /// Probe examples: the first this many of the run's examples.
 const PROBE_EXAMPLES: usize = 50;
 /// Probe frames: every `PROBE_STRIDE`-th frame of each of the first `PROBE_EPISODES` episodes.
 const PROBE_EPISODES: usize = 10;
 const PROBE_STRIDE: usize = 10;
-
-/// Whether the image encoder still depends on its input. Adam can drive a ReLU layer's
-/// pre-activations negative for every input; the layer is then dead, the posterior mean is the
-/// same for every frame, and every latent-space reward is constant (docs/results/README.md).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
-pub struct EncoderHealth {
-    /// The lowest fraction of positive outputs over the encoder's ReLU layers.
-    pub min_relu_active: f64,
-    /// The mean over latent dimensions of the posterior mean's standard deviation over the frames.
-    pub latent_spread: f64,
-}
 
 /// Errors of building or restoring an explorer.
 #[derive(Debug, thiserror::Error)]
@@ -593,44 +434,4 @@ impl Explorer {
     pub fn world(&self) -> &WorldModel {
         &self.world
     }
-}
-
-/// Saves a network's variables (`<stem>.safetensors`) and, for a checkpoint, its optimizer
-/// state (`<stem>.adam.safetensors`). Both are safetensors, written in Rust: libtorch's zip
-/// writer (`.ot`) aborts the process when a write fails (its destructor throws on a full disk).
-pub fn save_trained<M>(
-    t: &crate::world::Trained<M>,
-    stem: &Path,
-    what: Contents,
-) -> Result<(), tch::TchError> {
-    t.vs.save(stem.with_extension("safetensors"))?;
-    if what == Contents::Policy {
-        return Ok(());
-    }
-    let state: Vec<(String, Tensor)> = t
-        .opt
-        .state()
-        .into_iter()
-        .map(|(k, v)| (k, v.to_device(tch::Device::Cpu).contiguous()))
-        .collect();
-    Tensor::write_safetensors(&state, stem.with_extension("adam.safetensors"))
-}
-
-/// Restores what [`save_trained`] wrote (or, from checkpoints of older builds, the optimizer
-/// state in `<stem>.adam.ot`).
-pub fn load_trained<M>(
-    t: &mut crate::world::Trained<M>,
-    stem: &Path,
-    what: Contents,
-) -> Result<(), tch::TchError> {
-    t.vs.load(stem.with_extension("safetensors"))?;
-    if what == Contents::Policy {
-        return Ok(());
-    }
-    let st = stem.with_extension("adam.safetensors");
-    let state = match st.exists() {
-        true => Tensor::read_safetensors(st)?,
-        false => Tensor::load_multi(stem.with_extension("adam.ot"))?,
-    };
-    t.opt.load_state(state)
 }
