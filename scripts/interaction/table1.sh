@@ -16,13 +16,13 @@
 # finished trials (OUT/trials.csv), so run the same command again after an interruption. THREADS (default 1) sets libtorch's threads; ITERATIONS overrides the cpu
 # preset's SV2P iterations. DRY_RUN=1 prints the commands and runs nothing.
 # Checkpoints: DATA_DIR/table1/; results: docs/results/downstream-round2/<task>/<method>/ and
-# docs/results/downstream-round2/table.md.
+# docs/results/downstream-round2/table.md (TABLE1_OUT=DIR writes them under DIR instead).
 set -eu
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd); repo=$(cd "$here/../.." && pwd)
 D=${1:?usage: scripts/interaction/table1.sh DATA_DIR [TRIALS]}; TRIALS=${2:-100}; THREADS=${THREADS:-1}
 OFF=${BEE_OFFLINE:-${CARGO_TARGET_DIR:-$repo/target}/release/bee-offline}
 BEED=${BEED:-${CARGO_TARGET_DIR:-$repo/target}/release/beed}
-OUT="$repo/docs/results/downstream-round2"
+OUT=${TABLE1_OUT:-$repo/docs/results/downstream-round2}
 METHODS="bee smm smm-released disagreement random"
 for b in "$OFF" "$BEED"; do
   [ -x "$b" ] || { echo "table1.sh: no binary at $b: build it (cargo build --release) or set BEE_OFFLINE / BEED" >&2; exit 3; }

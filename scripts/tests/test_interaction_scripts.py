@@ -82,7 +82,9 @@ def test_table1_trains_on_three_seeds_plus_half_as_many_random_episodes(tmp_path
                 run.mkdir(parents=True)
                 (run / "state.json").write_text(json.dumps({"status": "finished"}))
     r = sh(f"{HERE}/table1.sh", str(tmp_path), "120",
-           env={"DRY_RUN": "1", "BEE_OFFLINE": "/bin/true", "BEED": "/bin/true"})
+           env={"DRY_RUN": "1", "BEE_OFFLINE": "/bin/true", "BEED": "/bin/true",
+                # An empty results folder, so that the rows committed so far skip nothing here.
+                "TABLE1_OUT": str(tmp_path / "out")})
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
     # The extra Random dataset goes through run.sh (which resumes it), 600 episodes at seed 100.
