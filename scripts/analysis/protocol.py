@@ -149,9 +149,10 @@ def report(runs, endpoint="primary", out=sys.stdout, drop_failed=False):
     for domain in runs:
         short = [m for m in ["bee"] + BASELINES
                  if (domain, m) not in stats or stats[(domain, m)][2] < SEEDS]
+        missing[domain] = short
         if (domain, "bee") not in stats:
             # Only baselines so far: no ratio to print, and the verdict says BEE has no run.
-            verdicts[domain], missing[domain] = None, short
+            verdicts[domain] = None
             continue
         ok = True
         for b in BASELINES:
@@ -165,16 +166,16 @@ def report(runs, endpoint="primary", out=sys.stdout, drop_failed=False):
             cis = "not defined" if ci is None else f"[{fmt(ci[0], 2)}, {fmt(ci[1], 2)}]"
             p(f"| {domain} | {b} | {fmt(r, 2)} | {cis} | {'yes' if passed else 'no'} |")
         verdicts[domain] = ok if not short else None
-        missing[domain] = short
     p(f"\n| domain | BEE ≥ 2× every baseline ({endpoint}) |\n|---|---|")
     for d, ok in verdicts.items():
-        if ok is None and (d, "bee") not in stats:
+        if ok is None:
+            if (d, "bee") not in stats:
+                reading = "BEE has no run yet"
+            else:
+                reading = "on the runs so far it " + (
+                    "would hold" if rule_ok(stats, d) else "does not hold")
             p(f"| {d} | not decided: fewer than {SEEDS} seeds of {', '.join(missing[d])}; "
-              f"BEE has no run yet |")
-        elif ok is None:
-            reading = "it would hold" if rule_ok(stats, d) else "it does not hold"
-            p(f"| {d} | not decided: fewer than {SEEDS} seeds of {', '.join(missing[d])}; "
-              f"on the runs so far {reading} |")
+              f"{reading} |")
         else:
             p(f"| {d} | {'holds' if ok else 'does not hold'} |")
     return stats, verdicts
