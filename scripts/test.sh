@@ -10,6 +10,12 @@ phase() { echo "    ($phase_name took $((SECONDS - last)) s)"; last=$SECONDS; ph
 trap 'echo "    ($phase_name took $((SECONDS - last)) s; total $SECONDS s)"' EXIT
 bash scripts/setup.sh --test "$@"
 . scripts/env.sh
+# beed re-executes itself once to bound libgomp's spin at barriers unless GOMP_SPINCOUNT or
+# OMP_WAIT_POLICY is set (bee/src/device.rs). The tests start beed and bee-offline often, so the
+# same value here saves that second load of libtorch (about 0.5 s of CPU) each time, and bounds
+# the spin of the test binaries that run libtorch themselves. The doctor test clears it to check
+# the re-exec.
+export GOMP_SPINCOUNT="${GOMP_SPINCOUNT:-10000}"
 phase "pytest robot/bridge (the Panda bridge against its fake robot)"
 "$BEED_CACHE/venv-test/bin/python" -m pytest -q robot/bridge/tests
 phase "cargo fmt --check"

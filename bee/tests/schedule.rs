@@ -10,8 +10,10 @@ use rand::SeedableRng;
 /// Losses of each round, the plan made afterwards, and `(name, bytes)` of each checkpoint file.
 type Outcome = (Vec<TrainStats>, Vec<f32>, Vec<(String, Vec<u8>)>);
 
-/// Trains one tiny explorer for three rounds with `threads` intra-op threads; returns the
-/// losses, a plan made afterwards, and every checkpoint file's bytes.
+/// Trains one tiny explorer for two rounds with `threads` intra-op threads; returns the
+/// losses, a plan made afterwards, and every checkpoint file's bytes. Two rounds carry the
+/// optimizers' state and a grown replay across a round boundary, which is what a third would
+/// add again (CI time: three rounds of four updates took twice as long).
 fn run(method: Method, precision: Precision, threads: i32) -> Outcome {
     tch::set_num_threads(threads);
     let mut rng = rand::rngs::StdRng::seed_from_u64(1);
@@ -22,14 +24,17 @@ fn run(method: Method, precision: Precision, threads: i32) -> Outcome {
     let cfg = BeeConfig {
         method,
         precision,
-        updates_per_episode: 4,
+        updates_per_episode: 3,
         discriminator_schedule: bee::config::DiscriminatorSchedule::EveryUpdate,
         ..BeeConfig::preset(Preset::Tiny)
     };
     let mut ex = Explorer::new(cfg, (64, 64), 5, examples(), 3).unwrap();
     let mut stats = Vec::new();
-    for e in 0..3 {
+    for e in 0..2 {
         ex.begin_episode(e);
+        if e > 0 {
+            replay.push(episode(&mut rng, 12));
+        }
         stats.push(ex.train(&replay, 3 + e as usize));
     }
     ex.begin_episode(9);

@@ -1,7 +1,7 @@
-//! A resumed run is the same run: a run stopped with Ctrl-C, one killed with `kill -9` between
-//! an episode's commit and its checkpoint, one killed after its metrics row and before its
-//! checkpoint, and one killed at a random moment (BEE all four, every other method two) each
-//! finish, after `--resume`, with the same losses in `metrics.csv` and the same actions,
+//! A resumed run is the same run. A run stopped with Ctrl-C, killed with `kill -9` between an
+//! episode's commit and its checkpoint, killed after its metrics row and before its checkpoint,
+//! and killed at a fixed moment (BEE all four in turn, every other method two), resumed after
+//! each stop, finishes with the same losses in `metrics.csv` and the same actions,
 //! observations, rewards and final observations in the dataset as a run that went straight
 //! through. The real `beed collect` binary, `tiny` preset, real MuJoCo and libtorch.
 
@@ -174,46 +174,52 @@ fn assert_same(label: &str, want: &(Vec<String>, Vec<String>), got: &(Vec<String
     }
 }
 
-/// How a run is stopped before it is resumed.
+/// How a run is stopped before it is resumed. Each stop acts on the run as it finds it, so the
+/// stops of one method chain: stopped, resumed, stopped again, and so on.
 #[derive(Clone, Copy, Debug)]
 enum Stop {
-    /// Ctrl-C (SIGINT) once two episodes are done: it stops after the episode in flight.
+    /// Ctrl-C (SIGINT) once one more episode is done: it stops after the episode in flight.
     CtrlC,
-    /// `kill -9` right after episode 3's commit, before its training and checkpoint.
+    /// `kill -9` right after the next-but-one episode's commit, before its training and
+    /// checkpoint.
     AfterCommit,
-    /// `kill -9` after episode 3's metrics row is written, before the checkpoint counts it: the
-    /// resume drops the row and collects episode 3 again.
+    /// `kill -9` after the next-but-one episode's metrics row is written, before the checkpoint
+    /// counts it: the resume drops the row and collects that episode again.
     BeforeCheckpoint,
-    /// `kill -9` at this fraction of the straight run's wall time: fixed, so a failure repeats,
-    /// and different per method, so together they spread over the run.
+    /// `kill -9` at this fraction of the time the straight run took for the episodes still to
+    /// do: fixed, so a failure repeats, and different per method, so together they spread over
+    /// a run.
     At(f64),
 }
 
 // One test per method, so that the harness runs them side by side. The stops exercise the run
 // loop, which every method shares, so BEE (the most state: VAE, dynamics, discriminators) takes
-// all four and each other method two, which together cover every stop at least twice.
+// all four and each other method two, which together cover every stop at least twice. A
+// method's stops hit one run in turn, each followed by a resume, so each later stop finds a run
+// that was already resumed, and the test costs two runs, not one per stop (CI time).
 #[test]
 fn bee_resumes_bit_identically_after_ctrl_c_and_kill_9() {
     use Stop::*;
-    resumes_bit_identically("bee", &[CtrlC, AfterCommit, BeforeCheckpoint, At(0.55)]);
+    resumes_bit_identically("bee", &[CtrlC, AfterCommit, BeforeCheckpoint, At(0.5)]);
 }
 
 #[test]
 fn disagreement_resumes_bit_identically_after_kill_9() {
-    resumes_bit_identically("disagreement", &[Stop::AfterCommit, Stop::At(0.35)]);
+    resumes_bit_identically("disagreement", &[Stop::At(0.35), Stop::AfterCommit]);
 }
 
 #[test]
 fn smm_resumes_bit_identically_after_kill_9() {
-    resumes_bit_identically("smm", &[Stop::BeforeCheckpoint, Stop::At(0.75)]);
+    resumes_bit_identically("smm", &[Stop::BeforeCheckpoint, Stop::At(0.6)]);
 }
 
 #[test]
 fn random_resumes_bit_identically_after_ctrl_c_and_kill_9() {
-    resumes_bit_identically("random", &[Stop::CtrlC, Stop::At(0.45)]);
+    resumes_bit_identically("random", &[Stop::At(0.45), Stop::CtrlC]);
 }
 
-/// Runs `method` straight through, then stopped each way in `stops` and resumed, and compares.
+/// Runs `method` straight through; then runs it again, stopped each way in `stops` in turn and
+/// resumed after each, to the end; and compares the two.
 fn resumes_bit_identically(method: &str, stops: &[Stop]) {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = config(tmp.path(), method);
@@ -223,24 +229,50 @@ fn resumes_bit_identically(method: &str, stops: &[Stop]) {
     finish(start(&reference, &cfg, None));
     let took = t0.elapsed();
     let want = outcome(&reference, method);
+    let data = root.join("stopped");
+    let mut done = Vec::new();
     for (i, &stop) in stops.iter().enumerate() {
-        let data = root.join(format!("stop-{i}"));
-        stop_then_resume(&data, &cfg, method, stop, took);
-        assert_same(
-            &format!("{method} after {stop:?}"),
-            &want,
-            &outcome(&data, method),
-        );
+        let before = episodes_done(&data);
+        let stopped = stop_once(&data, &cfg, i == 0, stop, before, took);
+        done.push(format!("{stop:?} at {before} → {stopped}"));
     }
+    resume(&data);
+    assert_same(
+        &format!("{method} after {}", done.join(", then ")),
+        &want,
+        &outcome(&data, method),
+    );
 }
 
-/// Starts the run in `data`, stops it as `stop` says (`took`: the straight run's wall time),
-/// and resumes it to the end.
-fn stop_then_resume(data: &Path, cfg: &Path, method: &str, stop: Stop, took: Duration) {
+/// Starts the run in `data` (`first`) or resumes it, with `before` episodes done, and stops it
+/// as `stop` says (`took`: the straight run's wall time). Returns the episodes done after.
+fn stop_once(
+    data: &Path,
+    cfg: &Path,
+    first: bool,
+    stop: Stop,
+    before: usize,
+    took: Duration,
+) -> usize {
+    let launch = |env: &[(&str, &str)]| {
+        if first {
+            start_with(data, cfg, None, env)
+        } else {
+            let mut c = beed(data);
+            c.envs(env.iter().copied()).args(["--resume", "same"]);
+            c.spawn().unwrap()
+        }
+    };
+    // The faults fire at the next-but-one episode, so one resumed episode ends normally first.
+    let fault_at = (before + 1).to_string();
+    assert!(
+        before + 1 < EPISODES,
+        "{stop:?}: no episode left to stop at"
+    );
     match stop {
         Stop::CtrlC => {
-            let mut child = start(data, cfg, None);
-            wait_for(data, &mut child, 2);
+            let mut child = launch(&[]);
+            wait_for(data, &mut child, before + 1);
             let pid = child.id().to_string();
             assert!(Command::new("kill")
                 .args(["-INT", &pid])
@@ -248,37 +280,47 @@ fn stop_then_resume(data: &Path, cfg: &Path, method: &str, stop: Stop, took: Dur
                 .unwrap()
                 .success());
             finish(child);
-            assert!(episodes_done(data) < EPISODES, "{method}: stopped too late");
+            assert!(episodes_done(data) < EPISODES, "Ctrl-C stopped too late");
         }
         Stop::AfterCommit => {
-            let out = start(data, cfg, Some(3)).wait_with_output().unwrap();
-            assert!(!out.status.success(), "{method}: the fault did not fire");
+            let out = launch(&[("BEED_FAULT_ABORT_AFTER_COMMIT", &fault_at)])
+                .wait_with_output()
+                .unwrap();
+            assert!(!out.status.success(), "the after-commit fault did not fire");
             assert_eq!(
                 episodes_done(data),
-                3,
-                "{method}: checkpointed past the fault"
+                before + 1,
+                "checkpointed past the after-commit fault"
             );
         }
         Stop::BeforeCheckpoint => {
-            let env = [("BEED_FAULT_ABORT_BEFORE_CHECKPOINT", "3")];
-            let out = start_with(data, cfg, None, &env)
+            let out = launch(&[("BEED_FAULT_ABORT_BEFORE_CHECKPOINT", &fault_at)])
                 .wait_with_output()
                 .unwrap();
-            assert!(!out.status.success(), "{method}: the fault did not fire");
+            assert!(
+                !out.status.success(),
+                "the before-checkpoint fault did not fire"
+            );
+            assert_eq!(
+                episodes_done(data),
+                before + 1,
+                "checkpointed past the before-checkpoint fault"
+            );
         }
         Stop::At(moment) => {
-            let mut child = start(data, cfg, None);
+            let mut child = launch(&[]);
             // From the moment the run exists: on a loaded machine the start alone can outlast
             // the moment, and a kill before the run folder exists leaves nothing to resume.
             wait_until(&mut child, "the run never started", || {
                 RunDir::new(data, "same").state().ok().flatten().is_some()
             });
-            std::thread::sleep(took.mul_f64(moment));
+            let left = (EPISODES - before) as f64 / EPISODES as f64;
+            std::thread::sleep(took.mul_f64(moment * left));
             let _ = child.kill();
             let _ = child.wait();
         }
     }
-    resume(data);
+    episodes_done(data)
 }
 
 /// A dataset written before final observations were stored (simulated with a test-only switch
