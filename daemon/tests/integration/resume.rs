@@ -215,7 +215,9 @@ fn smm_resumes_bit_identically_after_kill_9() {
 
 #[test]
 fn random_resumes_bit_identically_after_ctrl_c_and_kill_9() {
-    resumes_bit_identically("random", &[Stop::At(0.45), Stop::CtrlC]);
+    // Ctrl-C first: a random episode takes milliseconds, so after a kill at a moment too few
+    // episodes may be left for Ctrl-C to land before the end.
+    resumes_bit_identically("random", &[Stop::CtrlC, Stop::At(0.45)]);
 }
 
 /// Runs `method` straight through; then runs it again, stopped each way in `stops` in turn and
