@@ -13,7 +13,7 @@ type Outcome = (Vec<TrainStats>, Vec<f32>, Vec<(String, Vec<u8>)>);
 /// Trains one tiny explorer for two rounds with `threads` intra-op threads; returns the
 /// losses, a plan made afterwards, and every checkpoint file's bytes. Two rounds carry the
 /// optimizers' state and a grown replay across a round boundary, which is what a third would
-/// add again (CI time: three rounds of four updates took twice as long).
+/// add again; two rounds, not three, for CI time.
 fn run(method: Method, precision: Precision, threads: i32) -> Outcome {
     tch::set_num_threads(threads);
     let mut rng = rand::rngs::StdRng::seed_from_u64(1);

@@ -72,8 +72,15 @@ fn finish(child: Child) {
     );
 }
 
+/// Resumes the run in `data` with `env` set.
+fn start_resume(data: &Path, env: &[(&str, &str)]) -> Child {
+    let mut c = beed(data);
+    c.envs(env.iter().copied()).args(["--resume", "same"]);
+    c.spawn().unwrap()
+}
+
 fn resume(data: &Path) {
-    finish(beed(data).args(["--resume", "same"]).spawn().unwrap());
+    finish(start_resume(data, &[]));
     let state = RunDir::new(data, "same").state().unwrap().unwrap();
     assert_eq!(state.status, RunStatus::Finished);
     assert_eq!(state.episodes_done, EPISODES);
@@ -233,10 +240,9 @@ fn resumes_bit_identically(method: &str, stops: &[Stop]) {
     let want = outcome(&reference, method);
     let data = root.join("stopped");
     let mut done = Vec::new();
-    for (i, &stop) in stops.iter().enumerate() {
-        let before = episodes_done(&data);
-        let stopped = stop_once(&data, &cfg, i == 0, stop, before, took);
-        done.push(format!("{stop:?} at {before} → {stopped}"));
+    for &stop in stops {
+        let (before, after) = stop_once(&data, &cfg, stop, took);
+        done.push(format!("{stop:?} at {before} → {after}"));
     }
     resume(&data);
     assert_same(
@@ -246,23 +252,16 @@ fn resumes_bit_identically(method: &str, stops: &[Stop]) {
     );
 }
 
-/// Starts the run in `data` (`first`) or resumes it, with `before` episodes done, and stops it
-/// as `stop` says (`took`: the straight run's wall time). Returns the episodes done after.
-fn stop_once(
-    data: &Path,
-    cfg: &Path,
-    first: bool,
-    stop: Stop,
-    before: usize,
-    took: Duration,
-) -> usize {
+/// Starts the run in `data`, or resumes it if it exists, and stops it as `stop` says (`took`:
+/// the straight run's wall time). Returns the episodes done before and after.
+fn stop_once(data: &Path, cfg: &Path, stop: Stop, took: Duration) -> (usize, usize) {
+    let exists = RunDir::new(data, "same").state().ok().flatten().is_some();
+    let before = episodes_done(data);
     let launch = |env: &[(&str, &str)]| {
-        if first {
-            start_with(data, cfg, None, env)
+        if exists {
+            start_resume(data, env)
         } else {
-            let mut c = beed(data);
-            c.envs(env.iter().copied()).args(["--resume", "same"]);
-            c.spawn().unwrap()
+            start_with(data, cfg, None, env)
         }
     };
     // The faults fire at the next-but-one episode, so one resumed episode ends normally first.
@@ -322,7 +321,7 @@ fn stop_once(
             let _ = child.wait();
         }
     }
-    episodes_done(data)
+    (before, episodes_done(data))
 }
 
 /// A dataset written before final observations were stored (simulated with a test-only switch
